@@ -1,0 +1,53 @@
+"""quad-ftc-gym: a faulty quadrotor for comparing fault-tolerant control with reinforcement learning.
+
+``import quad_ftc_gym`` registers ``QuadAttitudeFault-v0`` (single env and native vector env).
+"""
+
+from gymnasium.envs.registration import register, registry
+
+from quad_ftc_gym.actuators import ActionMap, ActuatorModel
+from quad_ftc_gym.channels import CHANNELS, ROTORS
+from quad_ftc_gym.disturbances import BandLimitedNoise, Disturbance, RandomSinusoids
+from quad_ftc_gym.envs import QuadAttitudeFaultEnv, QuadAttitudeFaultVectorEnv
+from quad_ftc_gym.faults import FaultEvent, FaultSchedule, HeldOutFaults, RandomFaults
+from quad_ftc_gym.params import PAPER_UNCERTAINTY, QuadParams, Uncertainty
+from quad_ftc_gym.references import Reference
+from quad_ftc_gym.scenarios import Scenario, make_scenario, scenario_names
+from quad_ftc_gym.signals import Signal, Sine, SmoothStep
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "ActionMap",
+    "ActuatorModel",
+    "BandLimitedNoise",
+    "CHANNELS",
+    "Disturbance",
+    "FaultEvent",
+    "FaultSchedule",
+    "HeldOutFaults",
+    "PAPER_UNCERTAINTY",
+    "QuadAttitudeFaultEnv",
+    "QuadAttitudeFaultVectorEnv",
+    "QuadParams",
+    "ROTORS",
+    "RandomFaults",
+    "RandomSinusoids",
+    "Reference",
+    "Scenario",
+    "Signal",
+    "Sine",
+    "SmoothStep",
+    "Uncertainty",
+    "make_scenario",
+    "scenario_names",
+]
+
+ENV_ID = "QuadAttitudeFault-v0"
+if ENV_ID not in registry:
+    register(
+        id=ENV_ID,
+        entry_point="quad_ftc_gym.envs:QuadAttitudeFaultEnv",
+        vector_entry_point="quad_ftc_gym.envs:QuadAttitudeFaultVectorEnv",
+        max_episode_steps=None,
+    )

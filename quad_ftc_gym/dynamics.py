@@ -1,0 +1,538 @@
+"""The physics, written once: mixer, equations of motion (1), fault model (4), RK4 and the env step.
+
+Everything here is compiled with numba and works on plain float64 arrays, so the single env, the
+vector env, the controllers' nominal model and the fast evaluation paths all call the same code.
+Conventions (channel order (z, phi, theta, psi), units, signs) are in ``docs/conventions.md``.
+
+State ``x`` (8,): ``[z, phi, theta, psi, zdot, phidot, thetadot, psidot]`` [m, rad, m/s, rad/s].
+Virtual inputs ``u`` (4,): ``[u1, u2, u3, u4]`` = total thrust [N], roll, pitch, yaw torque [N m].
+Signed squared rotor speeds ``w`` (4,): ``w_i = Omega_i |Omega_i|`` [rad^2/s^2]; thrust is
+``bT w_i``, so the mixer (2) is linear in ``w`` and reversible rotors need no special case.
+
+Equations of motion (paper eq. (1), with the gyroscopic signs corrected, see docs/conventions.md)::
+
+    zddot     = u1 cos(phi) cos(theta) / m - g - kt zdot / m                 + d1
+    phiddot   = (thetadot psidot (Iy - Iz) - Ir thetadot Omega_t - kr phidot + u2) / Ix + d2
+    thetaddot = (phidot psidot (Iz - Ix)   + Ir phidot Omega_t   - kr thetadot + u3) / Iy + d3
+    psiddot   = (phidot thetadot (Ix - Iy)                       - kr psidot + u4) / Iz + d4
+
+with ``Omega_t = -Omega_1 + Omega_2 - Omega_3 + Omega_4`` and the faulty inputs of eq. (4),
+``u_f = sigma * u + xi`` per virtual channel.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import types
+
+import numpy as np
+from numba import njit, prange
+
+__all__ = [
+    "mixer",
+    "inverse_mixer",
+    "rotor_speeds",
+    "accelerations",
+    "rk4_step",
+    "exogenous",
+    "observe",
+    "step_batch",
+    "step_batch_parallel",
+    "eval_signal",
+    "OBS_DIM",
+    "INFO_DIM",
+    "CFG_DIM",
+    "EV_DIM",
+    "REASONS",
+]
+
+# Indices into the packed parameter vector (QuadParams.pack).
+P_M, P_L, P_IX, P_IY, P_IZ, P_KT, P_KR, P_G, P_BT, P_CD, P_IR = range(11)
+
+# Indices into the per-env config vector (built by envs._batch).
+C_CENTER = 0  # 4 entries: action-map centre [N, N m]
+C_HALF = 4  # 4 entries: action-map half range [N, N m]
+C_WMIN = 8  # lower bound of w [rad^2/s^2]
+C_WMAX = 9  # upper bound of w [rad^2/s^2]
+C_LIMITED = 10  # 1.0: digital actuators (clip action and rotor speeds); 0.0: ideal
+C_ATT_LIMIT = 11  # |phi|, |theta| above this terminates [rad]
+C_Z_FLOOR = 12  # z below this terminates (ground) [m]
+C_RATE_LIMIT = 13  # any |rate| above this terminates [rad/s or m/s]
+C_W_TRACK = 14  # 4 entries: tracking weights per channel
+C_W_RATE = 18  # rate weight
+C_W_EFFORT = 19  # effort weight
+CFG_DIM = 20
+
+# Columns of a fault-event row.
+EV_TARGET, EV_T_ON, EV_T_OFF, EV_S_OFF, EV_S_AMP, EV_S_OMEGA, EV_S_PHASE, EV_XI = range(8)
+EV_DIM = 8
+
+# Observation layout (float32): see docs/conventions.md and the env docstring.
+O_Q, O_QD, O_R, O_RD, O_RDD, O_E, O_ED, O_OMEGA_T, O_T = 0, 4, 8, 12, 16, 20, 24, 28, 29
+OBS_DIM = 30
+
+# Info layout (float64, values at the start of the step, held by it).
+I_SIGMA, I_XI, I_ROTOR_SIGMA, I_DIST, I_UCMD, I_UAPP, I_ROTOR_SPEED, I_SAT, I_T = 0, 4, 8, 12, 16, 20, 24, 28, 29
+INFO_DIM = 30
+
+# Termination reasons returned by the kernel (index into REASONS).
+R_NONE, R_NONFINITE, R_ATTITUDE, R_GROUND, R_RATE, R_BAD_ACTION = 0, 1, 2, 3, 4, 5
+REASONS = ("", "non_finite_state", "attitude_limit", "ground", "rate_limit", "non_finite_action")
+
+
+# ---------------------------------------------------------------------------------------------
+# Scalar core. Everything hot works on floats and 4-tuples so numba keeps it in registers; the
+# array functions further down are thin wrappers for tests, controllers and users.
+# ---------------------------------------------------------------------------------------------
+@njit(cache=True, inline="always")
+def _mix(w0, w1, w2, w3, p):
+    bt = p[P_BT]
+    bl = bt * p[P_L]
+    cd = p[P_CD]
+    return (bt * (w0 + w1 + w2 + w3), bl * (w3 - w1), bl * (w0 - w2), cd * (-w0 + w1 - w2 + w3))
+
+
+@njit(cache=True, inline="always")
+def _unmix(u0, u1, u2, u3, p):
+    s = u0 / p[P_BT]
+    a = u3 / p[P_CD]
+    r = u1 / (p[P_BT] * p[P_L])
+    q = u2 / (p[P_BT] * p[P_L])
+    return (0.25 * (s - a) + 0.5 * q, 0.25 * (s + a) - 0.5 * r, 0.25 * (s - a) - 0.5 * q, 0.25 * (s + a) + 0.5 * r)
+
+
+@njit(cache=True, inline="always")
+def _accel(phi, theta, vz, vp, vt, vs, u, d, omega_t, p):
+    ix = p[P_IX]
+    iy = p[P_IY]
+    iz = p[P_IZ]
+    ir = p[P_IR]
+    kr = p[P_KR]
+    m = p[P_M]
+    return (
+        u[0] * math.cos(phi) * math.cos(theta) / m - p[P_G] - p[P_KT] * vz / m + d[0],
+        (vt * vs * (iy - iz) - ir * vt * omega_t - kr * vp + u[1]) / ix + d[1],
+        (vp * vs * (iz - ix) + ir * vp * omega_t - kr * vt + u[2]) / iy + d[2],
+        (vp * vt * (ix - iy) - kr * vs + u[3]) / iz + d[3],
+    )
+
+
+@njit(cache=True, inline="always")
+def _sum_sines(off, sines, i, ch, t):
+    v = off[i, ch]
+    for k in range(sines.shape[2]):
+        amp = sines[i, ch, k, 0]
+        if amp != 0.0:
+            v += amp * math.sin(sines[i, ch, k, 1] * t + sines[i, ch, k, 2])
+    return v
+
+
+@njit(cache=True, inline="always")
+def _sigma(events, i, e, t):
+    s = events[i, e, EV_S_OFF]
+    amp = events[i, e, EV_S_AMP]
+    if amp != 0.0:
+        s += amp * math.sin(events[i, e, EV_S_OMEGA] * t + events[i, e, EV_S_PHASE])
+    return s
+
+
+@njit(cache=True, inline="always")
+def _faults(events, i, t):
+    """(sigma, xi, rotor sigma) at ``t``: three 4-tuples, healthy outside every window."""
+    s0 = s1 = s2 = s3 = 1.0
+    x0 = x1 = x2 = x3 = 0.0
+    r0 = r1 = r2 = r3 = 1.0
+    for e in range(events.shape[1]):
+        if events[i, e, EV_T_ON] <= t < events[i, e, EV_T_OFF]:
+            tgt = int(events[i, e, EV_TARGET])
+            s = _sigma(events, i, e, t)
+            xi = events[i, e, EV_XI]
+            if tgt == 0:
+                s0, x0 = s, xi
+            elif tgt == 1:
+                s1, x1 = s, xi
+            elif tgt == 2:
+                s2, x2 = s, xi
+            elif tgt == 3:
+                s3, x3 = s, xi
+            elif tgt == 4:
+                r0 = s
+            elif tgt == 5:
+                r1 = s
+            elif tgt == 6:
+                r2 = s
+            else:
+                r3 = s
+    return (s0, s1, s2, s3), (x0, x1, x2, x3), (r0, r1, r2, r3)
+
+
+@njit(cache=True, inline="always")
+def _exogenous(w, events, dist_off, dist_sin, i, t, p):
+    """Faulty inputs reaching the airframe and the disturbance at time ``t``.
+
+    ``u_act = M (sigma_rotor * w)`` (per-rotor loss of effectiveness), then eq. (4) on each virtual
+    channel: ``u_f = sigma * u_act + xi``. Returns (u_f, d, sigma, xi, sigma_rotor).
+    """
+    sig, xi, sr = _faults(events, i, t)
+    ua = _mix(sr[0] * w[0], sr[1] * w[1], sr[2] * w[2], sr[3] * w[3], p)
+    uf = (
+        sig[0] * ua[0] + xi[0],
+        sig[1] * ua[1] + xi[1],
+        sig[2] * ua[2] + xi[2],
+        sig[3] * ua[3] + xi[3],
+    )
+    d = (
+        _sum_sines(dist_off, dist_sin, i, 0, t),
+        _sum_sines(dist_off, dist_sin, i, 1, t),
+        _sum_sines(dist_off, dist_sin, i, 2, t),
+        _sum_sines(dist_off, dist_sin, i, 3, t),
+    )
+    return uf, d, sig, xi, sr
+
+
+@njit(cache=True, inline="always")
+def _rk4(x, h, u0, d0, um, dm, u1, d1, omega_t, p):
+    """One classical RK4 step of eq. (1); ``x`` is an 8-tuple, inputs held (zero-order hold).
+
+    The exogenous inputs are given at the step start (``u0``, ``d0``), midpoint and end.
+    """
+    z, ph, th, ps, vz, vp, vt, vs = x
+    a1 = _accel(ph, th, vz, vp, vt, vs, u0, d0, omega_t, p)
+    hh = 0.5 * h
+    ph2, th2 = ph + hh * vp, th + hh * vt
+    vz2, vp2, vt2, vs2 = vz + hh * a1[0], vp + hh * a1[1], vt + hh * a1[2], vs + hh * a1[3]
+    a2 = _accel(ph2, th2, vz2, vp2, vt2, vs2, um, dm, omega_t, p)
+    ph3, th3 = ph + hh * vp2, th + hh * vt2
+    vz3, vp3, vt3, vs3 = vz + hh * a2[0], vp + hh * a2[1], vt + hh * a2[2], vs + hh * a2[3]
+    a3 = _accel(ph3, th3, vz3, vp3, vt3, vs3, um, dm, omega_t, p)
+    ph4, th4 = ph + h * vp3, th + h * vt3
+    vz4, vp4, vt4, vs4 = vz + h * a3[0], vp + h * a3[1], vt + h * a3[2], vs + h * a3[3]
+    a4 = _accel(ph4, th4, vz4, vp4, vt4, vs4, u1, d1, omega_t, p)
+    h6 = h / 6.0
+    return (
+        z + h6 * (vz + 2.0 * vz2 + 2.0 * vz3 + vz4),
+        ph + h6 * (vp + 2.0 * vp2 + 2.0 * vp3 + vp4),
+        th + h6 * (vt + 2.0 * vt2 + 2.0 * vt3 + vt4),
+        ps + h6 * (vs + 2.0 * vs2 + 2.0 * vs3 + vs4),
+        vz + h6 * (a1[0] + 2.0 * a2[0] + 2.0 * a3[0] + a4[0]),
+        vp + h6 * (a1[1] + 2.0 * a2[1] + 2.0 * a3[1] + a4[1]),
+        vt + h6 * (a1[2] + 2.0 * a2[2] + 2.0 * a3[2] + a4[2]),
+        vs + h6 * (a1[3] + 2.0 * a2[3] + 2.0 * a3[3] + a4[3]),
+    )
+
+
+@njit(cache=True, inline="always")
+def _signal3(off, sines, steps, i, ch, t):
+    """Value and first two derivatives of ``offset + sum sines + sum quintic steps`` at ``t``."""
+    v = off[i, ch]
+    dv = 0.0
+    ddv = 0.0
+    for k in range(sines.shape[2]):
+        amp = sines[i, ch, k, 0]
+        if amp != 0.0:
+            om = sines[i, ch, k, 1]
+            arg = om * t + sines[i, ch, k, 2]
+            s = math.sin(arg)
+            v += amp * s
+            dv += amp * om * math.cos(arg)
+            ddv -= amp * om * om * s
+    for k in range(steps.shape[2]):
+        hgt = steps[i, ch, k, 2]
+        if hgt != 0.0:
+            dur = steps[i, ch, k, 1]
+            tau = (t - steps[i, ch, k, 0]) / dur
+            if tau >= 1.0:
+                v += hgt
+            elif tau > 0.0:
+                t2 = tau * tau
+                v += hgt * t2 * tau * (10.0 - 15.0 * tau + 6.0 * t2)
+                dv += hgt * 30.0 * t2 * (1.0 - 2.0 * tau + t2) / dur
+                ddv += hgt * 60.0 * tau * (1.0 - 3.0 * tau + 2.0 * t2) / (dur * dur)
+    return v, dv, ddv
+
+
+# ---------------------------------------------------------------------------------------------
+# Array API (tests, controllers, users). Single-env arrays get a leading batch axis of one.
+# ---------------------------------------------------------------------------------------------
+@njit(cache=True, inline="always")
+def _ptuple(p):
+    return (p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7], p[8], p[9], p[10])
+
+
+@njit(cache=True)
+def mixer(w, p):
+    """Virtual inputs from signed squared rotor speeds, eq. (2): ``u = M w``.
+
+    Parameters
+    ----------
+    w : (4,) float64 array
+        Signed squared rotor speeds ``Omega_i |Omega_i|`` [rad^2/s^2].
+    p : (11,) float64 array
+        Packed :class:`~quad_ftc_gym.params.QuadParams`.
+
+    Returns
+    -------
+    u : (4,) float64 array
+        Thrust [N], roll, pitch and yaw torque [N m].
+    """
+    return np.array(_mix(w[0], w[1], w[2], w[3], _ptuple(p)))
+
+
+@njit(cache=True)
+def inverse_mixer(u, p):
+    """Signed squared rotor speeds that produce ``u``: ``w = M^-1 u`` (closed form of eq. (2))."""
+    return np.array(_unmix(u[0], u[1], u[2], u[3], _ptuple(p)))
+
+
+@njit(cache=True)
+def rotor_speeds(w):
+    """Signed rotor speeds ``sgn(w_i) sqrt(|w_i|)`` [rad/s] and ``Omega_t`` [rad/s]."""
+    om = np.empty(4)
+    for k in range(4):
+        om[k] = math.copysign(math.sqrt(abs(w[k])), w[k])
+    return om, -om[0] + om[1] - om[2] + om[3]
+
+
+@njit(cache=True)
+def accelerations(x, u, d, omega_t, p):
+    """Second derivatives of (z, phi, theta, psi), eq. (1) with corrected gyroscopic signs.
+
+    Parameters
+    ----------
+    x : (8,) float64 array
+        State ``[z, phi, theta, psi, zdot, phidot, thetadot, psidot]``.
+    u : (4,) float64 array
+        Inputs *as applied to the airframe* (after saturation and faults) [N, N m].
+    d : (4,) float64 array
+        External disturbances, accelerations [m/s^2, rad/s^2].
+    omega_t : float
+        Net rotor speed ``-Omega_1 + Omega_2 - Omega_3 + Omega_4`` [rad/s].
+    p : (11,) float64 array
+        Packed plant parameters.
+
+    Returns
+    -------
+    (4,) float64 array of accelerations [m/s^2, rad/s^2].
+    """
+    ut = (u[0], u[1], u[2], u[3])
+    dt = (d[0], d[1], d[2], d[3])
+    return np.array(_accel(x[1], x[2], x[4], x[5], x[6], x[7], ut, dt, omega_t, _ptuple(p)))
+
+
+@njit(cache=True)
+def rk4_step(x, h, u, d, omega_t, p):
+    """One RK4 step of eq. (1) from state ``x`` (8,) with inputs ``u`` and disturbance ``d`` held.
+
+    The reference integrator for tests: the env kernel uses the same ``_rk4`` with time-varying
+    faults and disturbances evaluated at the stage times.
+    """
+    ut = (u[0], u[1], u[2], u[3])
+    dt = (d[0], d[1], d[2], d[3])
+    xt = (x[0], x[1], x[2], x[3], x[4], x[5], x[6], x[7])
+    return np.array(_rk4(xt, h, ut, dt, ut, dt, ut, dt, omega_t, _ptuple(p)))
+
+
+@njit(cache=True)
+def eval_signal(offset, sines, steps, t):
+    """(value, first, second derivative) (4, 3) of a packed 4-channel signal at ``t``.
+
+    ``offset`` (4,), ``sines`` (4, K, 3), ``steps`` (4, J, 3): see ``quad_ftc_gym.signals``.
+    """
+    out = np.empty((4, 3))
+    off = offset.reshape((1, 4))
+    sn = sines.reshape((1,) + sines.shape)
+    st = steps.reshape((1,) + steps.shape)
+    for ch in range(4):
+        v, dv, ddv = _signal3(off, sn, st, 0, ch, t)
+        out[ch, 0] = v
+        out[ch, 1] = dv
+        out[ch, 2] = ddv
+    return out
+
+
+@njit(cache=True)
+def exogenous(w, events, dist_off, dist_sin, t, p):
+    """Faulty inputs ``u_f`` (4,) and disturbance ``d`` (4,) at ``t`` for squared speeds ``w``.
+
+    ``events`` (E, 8), ``dist_off`` (4,), ``dist_sin`` (4, K, 3) as packed by ``faults`` and
+    ``disturbances``.
+    """
+    wt = (w[0], w[1], w[2], w[3])
+    ev = events.reshape((1,) + events.shape)
+    off = dist_off.reshape((1, 4))
+    sn = dist_sin.reshape((1,) + dist_sin.shape)
+    uf, d, _, _, _ = _exogenous(wt, ev, off, sn, 0, t, _ptuple(p))
+    return np.array(uf), np.array(d)
+
+
+# ---------------------------------------------------------------------------------------------
+# One env step for a batch of envs
+# ---------------------------------------------------------------------------------------------
+@njit(cache=True, inline="always")
+def _observe(x, i, t, ref_off, ref_sin, ref_step, omega_t, obs, e):
+    for k in range(4):
+        r, rd, rdd = _signal3(ref_off, ref_sin, ref_step, i, k, t)
+        ek = x[i, k] - r
+        edk = x[i, 4 + k] - rd
+        obs[i, O_Q + k] = x[i, k]
+        obs[i, O_QD + k] = x[i, 4 + k]
+        obs[i, O_R + k] = r
+        obs[i, O_RD + k] = rd
+        obs[i, O_RDD + k] = rdd
+        obs[i, O_E + k] = ek
+        obs[i, O_ED + k] = edk
+        e[i, k] = ek
+        e[i, 4 + k] = edk
+    obs[i, O_OMEGA_T] = omega_t
+    obs[i, O_T] = t
+
+
+@njit(cache=True)
+def observe(x, t, ref_off, ref_sin, ref_step, omega_t, obs, ebuf):
+    """Observations (N, 30) of a batch at times ``t`` (N,) (reset uses it; a step does the same).
+
+    ``ebuf`` (N, 8) receives the tracking errors (e, edot).
+    """
+    for i in range(x.shape[0]):
+        _observe(x, i, t[i], ref_off, ref_sin, ref_step, omega_t[i], obs, ebuf)
+
+
+@njit(cache=True)
+def _step_one(
+    i, steps, x, actions, plant, cfg, events, dist_off, dist_sin, ref_off, ref_sin, ref_step,
+    dt, nsub, obs, rew, info, reason, ebuf,
+):  # fmt: skip
+    p = (
+        plant[i, 0], plant[i, 1], plant[i, 2], plant[i, 3], plant[i, 4], plant[i, 5],
+        plant[i, 6], plant[i, 7], plant[i, 8], plant[i, 9], plant[i, 10],
+    )  # fmt: skip
+    limited = cfg[i, C_LIMITED] != 0.0
+    a0, a1, a2, a3 = actions[i, 0], actions[i, 1], actions[i, 2], actions[i, 3]
+    if not (math.isfinite(a0) and math.isfinite(a1) and math.isfinite(a2) and math.isfinite(a3)):
+        reason[i] = R_BAD_ACTION
+        return
+    if limited:
+        a0 = min(1.0, max(-1.0, a0))
+        a1 = min(1.0, max(-1.0, a1))
+        a2 = min(1.0, max(-1.0, a2))
+        a3 = min(1.0, max(-1.0, a3))
+    effort = a0 * a0 + a1 * a1 + a2 * a2 + a3 * a3
+    ucmd = (
+        cfg[i, C_CENTER] + cfg[i, C_HALF] * a0,
+        cfg[i, C_CENTER + 1] + cfg[i, C_HALF + 1] * a1,
+        cfg[i, C_CENTER + 2] + cfg[i, C_HALF + 2] * a2,
+        cfg[i, C_CENTER + 3] + cfg[i, C_HALF + 3] * a3,
+    )
+    w = _unmix(ucmd[0], ucmd[1], ucmd[2], ucmd[3], p)
+    sat = 0.0
+    if limited:
+        lo = cfg[i, C_WMIN]
+        hi = cfg[i, C_WMAX]
+        wc = (min(hi, max(lo, w[0])), min(hi, max(lo, w[1])), min(hi, max(lo, w[2])), min(hi, max(lo, w[3])))
+        if wc[0] != w[0] or wc[1] != w[1] or wc[2] != w[2] or wc[3] != w[3]:
+            sat = 1.0
+        w = wc
+    om0 = math.copysign(math.sqrt(abs(w[0])), w[0])
+    om1 = math.copysign(math.sqrt(abs(w[1])), w[1])
+    om2 = math.copysign(math.sqrt(abs(w[2])), w[2])
+    om3 = math.copysign(math.sqrt(abs(w[3])), w[3])
+    omega_t = -om0 + om1 - om2 + om3
+
+    xs = (x[i, 0], x[i, 1], x[i, 2], x[i, 3], x[i, 4], x[i, 5], x[i, 6], x[i, 7])
+    t_start = steps[i] * dt
+    h = dt / nsub
+    u0, d0, sig, xi, sr = _exogenous(w, events, dist_off, dist_sin, i, t_start, p)
+    # What the step applied, reported at its start.
+    for k in range(4):
+        info[i, I_SIGMA + k] = sig[k]
+        info[i, I_XI + k] = xi[k]
+        info[i, I_ROTOR_SIGMA + k] = sr[k]
+        info[i, I_DIST + k] = d0[k]
+        info[i, I_UCMD + k] = ucmd[k]
+        info[i, I_UAPP + k] = u0[k]
+    info[i, I_ROTOR_SPEED] = om0
+    info[i, I_ROTOR_SPEED + 1] = om1
+    info[i, I_ROTOR_SPEED + 2] = om2
+    info[i, I_ROTOR_SPEED + 3] = om3
+    info[i, I_SAT] = sat
+    info[i, I_T] = t_start
+
+    r = R_NONE
+    t_end = t_start + dt
+    for j in range(nsub):
+        t0 = t_start + j * h
+        um, dm, _, _, _ = _exogenous(w, events, dist_off, dist_sin, i, t0 + 0.5 * h, p)
+        u1, d1, _, _, _ = _exogenous(w, events, dist_off, dist_sin, i, t0 + h, p)
+        xn = _rk4(xs, h, u0, d0, um, dm, u1, d1, omega_t, p)
+        finite = True
+        for k in range(8):
+            if not math.isfinite(xn[k]):
+                finite = False
+        if not finite:
+            # Keep the last finite state: observations are never NaN.
+            r = R_NONFINITE
+            t_end = t0
+            break
+        xs = xn
+        u0 = u1
+        d0 = d1
+
+    for k in range(8):
+        x[i, k] = xs[k]
+    if r == R_NONE:
+        if abs(xs[1]) > cfg[i, C_ATT_LIMIT] or abs(xs[2]) > cfg[i, C_ATT_LIMIT]:
+            r = R_ATTITUDE
+        elif xs[0] < cfg[i, C_Z_FLOOR]:
+            r = R_GROUND
+        else:
+            for k in range(4, 8):
+                if abs(xs[k]) > cfg[i, C_RATE_LIMIT]:
+                    r = R_RATE
+    reason[i] = r
+    steps[i] += 1
+
+    _observe(x, i, t_end, ref_off, ref_sin, ref_step, omega_t, obs, ebuf)
+    track = 0.0
+    rate = 0.0
+    for k in range(4):
+        track += cfg[i, C_W_TRACK + k] * abs(ebuf[i, k])
+        rate += ebuf[i, 4 + k] * ebuf[i, 4 + k]
+    rew[i, 0] = -track
+    rew[i, 1] = -cfg[i, C_W_RATE] * rate
+    rew[i, 2] = -cfg[i, C_W_EFFORT] * effort
+
+
+def _step_batch(
+    steps, x, actions, plant, cfg, events, dist_off, dist_sin, ref_off, ref_sin, ref_step,
+    dt, nsub, active, obs, rew, info, reason, ebuf,
+):  # fmt: skip
+    """Advance every active env of a batch by one control period ``dt`` (``nsub`` RK4 substeps).
+
+    Arrays are per env along axis 0 and updated in place: ``steps`` (N,) int64, ``x`` (N, 8),
+    ``obs`` (N, 30) float32, ``rew`` (N, 3) reward terms, ``info`` (N, 30), ``reason`` (N,) int8
+    (index into ``REASONS``). ``actions`` (N, 4) are normalised actions, mapped by ``cfg``.
+    """
+    for i in prange(x.shape[0]):
+        if active[i]:
+            _step_one(
+                i, steps, x, actions, plant, cfg, events, dist_off, dist_sin, ref_off, ref_sin,
+                ref_step, dt, nsub, obs, rew, info, reason, ebuf,
+            )  # fmt: skip
+
+
+def _renamed(func, name):
+    """A copy of ``func`` under another name, so numba caches its parallel build separately."""
+    code = func.__code__.replace(co_name=name)
+    if sys.version_info >= (3, 11):
+        code = code.replace(co_qualname=name)
+    copy = types.FunctionType(code, func.__globals__, name, func.__defaults__, func.__closure__)
+    copy.__qualname__ = name
+    copy.__doc__ = func.__doc__
+    return copy
+
+
+#: Serial batch step (single env, small batches: no thread start-up cost).
+step_batch = njit(cache=True)(_step_batch)
+#: The same code with the env loop spread over the cores (large batches).
+step_batch_parallel = njit(cache=True, parallel=True)(_renamed(_step_batch, "_step_batch_parallel"))

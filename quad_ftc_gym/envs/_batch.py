@@ -1,0 +1,185 @@
+"""The simulation state of N episodes in packed arrays, stepped by one compiled kernel.
+
+The single env is a batch of one; the vector env a batch of N. Both call this class, so they
+cannot disagree (tests/test_vector_env.py checks it anyway).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+
+from quad_ftc_gym import dynamics as D
+from quad_ftc_gym.actuators import ActionMap
+from quad_ftc_gym.disturbances import Disturbance, make_disturbance
+from quad_ftc_gym.faults import FaultSchedule, make_fault_source
+from quad_ftc_gym.scenarios import Scenario, _state8, make_scenario
+from quad_ftc_gym.signals import pack_signals
+
+RESET_OPTIONS = frozenset(
+    {"scenario", "fault_schedule", "initial_state", "disturbance", "fault_index", "initial_index"}
+)
+
+#: Batches at least this large use the multi-core kernel.
+PARALLEL_THRESHOLD = 64
+
+
+def validate_options(options: Mapping[str, Any] | None) -> dict[str, Any]:
+    if options is None:
+        return {}
+    if not isinstance(options, Mapping):
+        raise TypeError(f"reset options must be a dict, got {type(options).__name__}")
+    unknown = set(options) - RESET_OPTIONS
+    if unknown:
+        raise ValueError(f"unknown reset option(s) {sorted(unknown)}; valid options: {sorted(RESET_OPTIONS)}")
+    return dict(options)
+
+
+def config_row(scen: Scenario) -> np.ndarray:
+    """The per-env config vector (see ``dynamics.C_*``)."""
+    amap = ActionMap.for_airframe(scen.nominal)
+    wmin, wmax = scen.actuator.w_bounds()
+    c = np.zeros(D.CFG_DIM)
+    c[D.C_CENTER : D.C_CENTER + 4] = amap.center
+    c[D.C_HALF : D.C_HALF + 4] = amap.half
+    c[D.C_WMIN] = wmin if np.isfinite(wmin) else -1e300
+    c[D.C_WMAX] = wmax if np.isfinite(wmax) else 1e300
+    c[D.C_LIMITED] = 1.0 if scen.actuator.limited else 0.0
+    c[D.C_ATT_LIMIT] = scen.attitude_limit
+    c[D.C_Z_FLOOR] = scen.z_floor
+    c[D.C_RATE_LIMIT] = scen.rate_limit
+    c[D.C_W_TRACK : D.C_W_TRACK + 4] = scen.reward.track
+    c[D.C_W_RATE] = scen.reward.rate
+    c[D.C_W_EFFORT] = scen.reward.effort
+    return c
+
+
+class SimBatch:
+    """Packed state, schedules and signals of ``n`` episodes sharing one control period."""
+
+    def __init__(self, n: int, scenario: Scenario, parallel: bool | None = None) -> None:
+        if n < 1:
+            raise ValueError(f"number of envs must be >= 1, got {n}")
+        self.n = n
+        self.base = scenario
+        self.scenarios: list[Scenario] = [scenario] * n
+        self.dt = scenario.control_dt
+        self.nsub = scenario.n_substeps
+        self.parallel = n >= PARALLEL_THRESHOLD if parallel is None else parallel
+        self._kernel = D.step_batch_parallel if self.parallel else D.step_batch
+        self.steps = np.zeros(n, dtype=np.int64)
+        self.x = np.zeros((n, 8))
+        self.actions = np.zeros((n, 4))
+        self.plant = np.tile(scenario.plant.pack(), (n, 1))
+        self.cfg = np.tile(config_row(scenario), (n, 1))
+        self.events = FaultSchedule.none().pack(4)[None].repeat(n, axis=0)
+        self.dist_off = np.zeros((n, 4))
+        self.dist_sin = np.zeros((n, 4, 1, 3))
+        self.ref_off = np.zeros((n, 4))
+        self.ref_sin = np.zeros((n, 4, 1, 3))
+        self.ref_step = np.zeros((n, 4, 1, 3))
+        self.ref_step[..., 1] = 1.0
+        self.active = np.ones(n, dtype=np.bool_)
+        self.obs = np.zeros((n, D.OBS_DIM), dtype=np.float32)
+        self.rew = np.zeros((n, 3))
+        self.info = np.zeros((n, D.INFO_DIM))
+        self.reason = np.zeros(n, dtype=np.int8)
+        self.ebuf = np.zeros((n, 8))
+        self.max_steps = np.full(n, scenario.max_steps, dtype=np.int64)
+        self.schedules: list[FaultSchedule] = [FaultSchedule.none()] * n
+        self.disturbances: list[Disturbance] = [Disturbance.none()] * n
+        self._reset_info_template = np.zeros(D.INFO_DIM)
+
+    # ---------------------------------------------------------------------------------------------
+    def _grow(self, name: str, axis: int, size: int, pad_inf: bool = False) -> None:
+        arr = getattr(self, name)
+        if arr.shape[axis] >= size:
+            return
+        shape = list(arr.shape)
+        shape[axis] = size
+        new = np.zeros(shape)
+        if name == "events":
+            new[:, :, 1] = np.inf
+            new[:, :, 2] = np.inf
+        if name == "ref_step":
+            new[..., 1] = 1.0
+        index = tuple(slice(0, s) for s in arr.shape)
+        new[index] = arr
+        setattr(self, name, new)
+
+    def reset_one(self, i: int, rng: np.random.Generator, options: Mapping[str, Any] | None = None) -> dict[str, Any]:
+        """Start episode ``i``: draw or take its scenario, faults, disturbance and initial state."""
+        opts = validate_options(options)
+        scen = make_scenario(opts["scenario"]) if "scenario" in opts else self.base
+        if scen.control_dt != self.dt or scen.n_substeps != self.nsub:
+            raise ValueError(
+                f"scenario {scen.name!r} has control_dt={scen.control_dt}, n_substeps={scen.n_substeps}, but this env "
+                f"was built with control_dt={self.dt}, n_substeps={self.nsub}; make a new env for another setting"
+            )
+        fault_src = make_fault_source(opts["fault_schedule"]) if "fault_schedule" in opts else scen.faults
+        sched = fault_src.sample(rng, opts.get("fault_index"))
+        dist_src = make_disturbance(opts["disturbance"]) if "disturbance" in opts else scen.disturbance
+        dist = dist_src.sample(rng)
+        if "initial_state" in opts:
+            x0 = _state8(opts["initial_state"], "options['initial_state']")
+        else:
+            x0 = scen.sample_initial_state(rng, opts.get("initial_index"))
+
+        self.scenarios[i] = scen
+        self.schedules[i] = sched
+        self.disturbances[i] = dist
+        self.plant[i] = scen.plant.pack()
+        self.cfg[i] = config_row(scen)
+        self.max_steps[i] = scen.max_steps
+        self._grow("events", 1, len(sched.events))
+        self.events[i] = sched.pack(self.events.shape[1])
+        n_dsin = max(len(s.sines) for s in dist.channels)
+        self._grow("dist_sin", 2, n_dsin)
+        self.dist_off[i], self.dist_sin[i], _ = pack_signals(dist.channels, self.dist_sin.shape[2], 0)
+        ref = scen.reference
+        self._grow("ref_sin", 2, max(len(s.sines) for s in ref.channels))
+        self._grow("ref_step", 2, max(len(s.steps) for s in ref.channels))
+        self.ref_off[i], self.ref_sin[i], self.ref_step[i] = pack_signals(
+            ref.channels, self.ref_sin.shape[2], self.ref_step.shape[2]
+        )
+        self.steps[i] = 0
+        self.x[i] = x0
+        self.reason[i] = 0
+        self.rew[i] = 0.0
+        self.info[i] = 0.0
+        D.observe(self.x[i : i + 1], np.zeros(1), self.ref_off[i : i + 1], self.ref_sin[i : i + 1],
+                  self.ref_step[i : i + 1], np.zeros(1), self.obs[i : i + 1], self.ebuf[i : i + 1])  # fmt: skip
+        return {
+            "scenario": scen.id,
+            "setting": scen.setting,
+            "fault_schedule": sched.to_dict(),
+            "initial_state": x0.copy(),
+            "t": 0.0,
+        }
+
+    def step(self, actions: np.ndarray, active: np.ndarray | None = None) -> None:
+        """Advance the active episodes by one control period (results in obs, rew, info, reason)."""
+        self.actions[:] = actions
+        act = self.active if active is None else active
+        if self.n > 1 and not np.isfinite(self.actions[act]).all():
+            # Check before stepping anything, so a bad batch leaves every env as it was.
+            self.reason[act & ~np.isfinite(self.actions).all(axis=1)] = D.R_BAD_ACTION
+            self._raise_bad_action(act)
+        self._kernel(
+            self.steps, self.x, self.actions, self.plant, self.cfg, self.events, self.dist_off, self.dist_sin,
+            self.ref_off, self.ref_sin, self.ref_step, self.dt, self.nsub, act, self.obs, self.rew, self.info,
+            self.reason, self.ebuf,
+        )  # fmt: skip
+        if self.n == 1 and self.reason[0] == D.R_BAD_ACTION:
+            self._raise_bad_action(act)
+
+    def _raise_bad_action(self, act: np.ndarray) -> None:
+        bad = act & (self.reason == D.R_BAD_ACTION)
+        if bad.any():
+            i = int(np.flatnonzero(bad)[0])
+            raise ValueError(
+                f"action {self.actions[i].tolist()} for env {i} is not finite; actions must be finite numbers in "
+                "[-1, 1] (check the policy's output for NaN or inf)"
+            )

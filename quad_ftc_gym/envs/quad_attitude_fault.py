@@ -1,0 +1,213 @@
+"""``QuadAttitudeFault-v0``: quadrotor attitude and altitude under actuator faults."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from quad_ftc_gym import dynamics as D
+from quad_ftc_gym.actuators import ActionMap
+from quad_ftc_gym.envs._batch import SimBatch
+from quad_ftc_gym.scenarios import Scenario, make_scenario
+
+__all__ = ["QuadAttitudeFaultEnv", "OBS_LAYOUT", "step_info"]
+
+#: Observation entries, in order, with units (the table of the env docstring).
+OBS_LAYOUT: tuple[tuple[str, str], ...] = (
+    *((f"q.{c}", u) for c, u in zip(("z", "phi", "theta", "psi"), ("m", "rad", "rad", "rad"))),
+    *((f"qdot.{c}", u) for c, u in zip(("z", "phi", "theta", "psi"), ("m/s", "rad/s", "rad/s", "rad/s"))),
+    *((f"ref.{c}", u) for c, u in zip(("z", "phi", "theta", "psi"), ("m", "rad", "rad", "rad"))),
+    *((f"ref_dot.{c}", u) for c, u in zip(("z", "phi", "theta", "psi"), ("m/s", "rad/s", "rad/s", "rad/s"))),
+    *((f"ref_ddot.{c}", u) for c, u in zip(("z", "phi", "theta", "psi"), ("m/s^2", "rad/s^2", "rad/s^2", "rad/s^2"))),
+    *((f"e.{c}", u) for c, u in zip(("z", "phi", "theta", "psi"), ("m", "rad", "rad", "rad"))),
+    *((f"e_dot.{c}", u) for c, u in zip(("z", "phi", "theta", "psi"), ("m/s", "rad/s", "rad/s", "rad/s"))),
+    ("omega_t", "rad/s"),
+    ("t", "s"),
+)
+
+
+def step_info(row: np.ndarray, rew: np.ndarray, reason: int, t: float) -> dict[str, Any]:
+    """The ``info`` dict of one step from the kernel's info row (copied, never a view)."""
+    r = row.copy()
+    return {
+        "t": t,
+        "fault_sigma": r[D.I_SIGMA : D.I_SIGMA + 4],
+        "fault_xi": r[D.I_XI : D.I_XI + 4],
+        "rotor_sigma": r[D.I_ROTOR_SIGMA : D.I_ROTOR_SIGMA + 4],
+        "disturbance": r[D.I_DIST : D.I_DIST + 4],
+        "u_cmd": r[D.I_UCMD : D.I_UCMD + 4],
+        "u_applied": r[D.I_UAPP : D.I_UAPP + 4],
+        "rotor_speed": r[D.I_ROTOR_SPEED : D.I_ROTOR_SPEED + 4],
+        "saturated": bool(r[D.I_SAT]),
+        "reward_tracking": float(rew[0]),
+        "reward_rate": float(rew[1]),
+        "reward_effort": float(rew[2]),
+        "termination_reason": D.REASONS[reason],
+    }
+
+
+class QuadAttitudeFaultEnv(gym.Env[np.ndarray, np.ndarray]):
+    r"""Quadrotor attitude (roll, pitch, yaw) and altitude with actuator faults.
+
+    ## Description
+
+    The quadrotor of Ranjan & Kumari (eqs. (1)-(4)): altitude z and attitude (phi, theta, psi),
+    driven by four rotors through the mixer (2), with drag, the gyroscopic term through
+    Omega_t, model uncertainty (the plant's inertia and drag differ from the nominal model a
+    controller is given), external disturbances and actuator faults: loss of effectiveness and
+    bias on each virtual channel, ``u_f = sigma(t) u + xi`` (eq. (4)), and loss of effectiveness
+    of single rotors, on time windows. What an episode contains is a *scenario*
+    (:mod:`quad_ftc_gym.scenarios`). Channel order is (z, phi, theta, psi) everywhere
+    (docs/conventions.md). Integration: RK4 with the command held over the control period,
+    ``n_substeps`` physics steps per env step.
+
+    ## Action Space
+
+    ``Box(-1, 1, (4,), float32)``, one entry per channel, mapped by one affine map
+    ``u_cmd = center + half * a`` (:class:`~quad_ftc_gym.actuators.ActionMap`):
+
+    | index | command | centre (a = 0) | half range (default airframe) | unit |
+    |---|---|---|---|---|
+    | 0 | total thrust u1 | m g = 19.62 | 100.4 | N |
+    | 1 | roll torque u2 | 0 | 12.0 | N m |
+    | 2 | pitch torque u3 | 0 | 12.0 | N m |
+    | 3 | yaw torque u4 | 0 | 120.0 | N m |
+
+    The rotor speeds that realise ``u_cmd`` are clipped to the actuator limits (digital
+    setting; the action is clipped to the box first) or applied as given (ideal setting, where
+    actions outside the box are allowed). Float64 actions are used at full precision.
+
+    ## Observation Space
+
+    ``Box(-inf, inf, (30,), float32)``: everything a model-based controller needs.
+
+    | index | entry | unit |
+    |---|---|---|
+    | 0-3 | q = (z, phi, theta, psi) | m, rad |
+    | 4-7 | qdot | m/s, rad/s |
+    | 8-11 | reference r(t) | m, rad |
+    | 12-15 | rdot(t) | m/s, rad/s |
+    | 16-19 | rddot(t) | m/s^2, rad/s^2 |
+    | 20-23 | error e = q - r | m, rad |
+    | 24-27 | edot = qdot - rdot | m/s, rad/s |
+    | 28 | Omega_t of the last command (0 at reset) | rad/s |
+    | 29 | time t | s |
+
+    ## Rewards
+
+    ``reward = tracking + rate + effort`` with ``tracking = -sum_i w_i |e_i|``,
+    ``rate = -w_rate sum_i edot_i^2`` and ``effort = -w_effort |a|^2`` (``a`` after clipping),
+    at the end of the step; weights in :class:`~quad_ftc_gym.scenarios.RewardWeights`
+    (default w = 1, w_rate = 0.01, w_effort = 0.001). Each term is in ``info``.
+
+    ## Starting State
+
+    From the scenario: a fixed state, one of a fixed set, or uniform in a box, drawn with the
+    env's ``np_random``; or ``options["initial_state"]``.
+
+    ## Faults
+
+    A :class:`~quad_ftc_gym.faults.FaultSchedule` per episode, from the scenario (the paper's
+    Section IV schedule, none, random draws or the held-out family) or
+    ``options["fault_schedule"]``. ``info`` reports sigma and xi of each channel and each
+    rotor's effectiveness; ``reset`` reports the whole schedule.
+
+    ## Episode End
+
+    *Terminated* on physical failure, with ``info["termination_reason"]``: ``"attitude_limit"``
+    (abs(phi) or abs(theta) above 80 degrees), ``"ground"`` (z below ``z_floor``, -1 m),
+    ``"rate_limit"`` (a rate above 50), ``"non_finite_state"`` (the integration blew up; the last
+    finite state is returned). *Truncated* at the scenario's horizon (``max_steps`` control
+    steps): the horizon is part of the scenario and ``reset`` may switch scenario, so the env
+    counts steps itself and the registration sets no ``max_episode_steps``.
+    A non-finite action raises ``ValueError``.
+
+    ## Info
+
+    ``t`` (time of the observation), ``fault_sigma``, ``fault_xi``, ``rotor_sigma``,
+    ``disturbance``, ``u_cmd``, ``u_applied`` (after saturation and faults), ``rotor_speed``,
+    ``saturated`` (values at the start of the step, held by it), ``reward_*`` and
+    ``termination_reason`` ("" while running).
+
+    ## Arguments
+
+    ``scenario`` (name or :class:`~quad_ftc_gym.scenarios.Scenario`, default
+    ``"paper-tracking"``), ``setting`` (``"digital"`` default, or ``"ideal"``), ``render_mode``
+    (``"rgb_array"``).
+
+    >>> import gymnasium as gym, quad_ftc_gym
+    >>> env = gym.make("QuadAttitudeFault-v0", scenario="paper-tracking")
+    >>> obs, info = env.reset(seed=0)
+    >>> obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
+
+    ## Version History
+
+    * v0: initial release.
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 50}
+
+    def __init__(
+        self, scenario: str | Scenario = "paper-tracking", setting: str | None = None, render_mode: str | None = None
+    ) -> None:
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode {render_mode!r} is not supported; valid: {self.metadata['render_modes']}")
+        self.render_mode = render_mode
+        self.scenario = make_scenario(scenario, setting)
+        self.action_space = spaces.Box(-1.0, 1.0, shape=(4,), dtype=np.float32)
+        self.observation_space = spaces.Box(-np.inf, np.inf, shape=(D.OBS_DIM,), dtype=np.float32)
+        self.action_map = ActionMap.for_airframe(self.scenario.nominal)
+        self._sim = SimBatch(1, self.scenario, parallel=False)
+        self._needs_reset = True
+
+    @property
+    def dt(self) -> float:
+        """Control period [s]."""
+        return self._sim.dt
+
+    @property
+    def active_scenario(self) -> Scenario:
+        """The scenario of the current episode (``reset`` options may change it)."""
+        return self._sim.scenarios[0]
+
+    @property
+    def fault_schedule(self):
+        return self._sim.schedules[0]
+
+    @property
+    def state(self) -> np.ndarray:
+        """True state (8,) [z, phi, theta, psi, zdot, phidot, thetadot, psidot] (a copy)."""
+        return self._sim.x[0].copy()
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        super().reset(seed=seed)
+        info = self._sim.reset_one(0, self.np_random, options)
+        self.action_map = ActionMap.for_airframe(self.active_scenario.nominal)
+        self._needs_reset = False
+        return self._sim.obs[0].copy(), info
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        if self._needs_reset:
+            raise RuntimeError("call reset() before step() (and after an episode ends)")
+        sim = self._sim
+        sim.step(action)
+        reason = int(sim.reason[0])
+        terminated = reason != 0
+        truncated = bool(not terminated and sim.steps[0] >= sim.max_steps[0])
+        self._needs_reset = terminated or truncated
+        rew = sim.rew[0]
+        info = step_info(sim.info[0], rew, reason, float(sim.info[0, D.I_T] + sim.dt))
+        return sim.obs[0].copy(), float(rew[0] + rew[1] + rew[2]), terminated, truncated, info
+
+    def render(self) -> np.ndarray | None:
+        if self.render_mode is None:
+            gym.logger.warn("render() called without a render_mode; make the env with render_mode='rgb_array'")
+            return None
+        from quad_ftc_gym.render import draw_frame
+
+        return draw_frame(self._sim.x[0], self._sim.obs[0], self._sim.info[0])

@@ -1,0 +1,175 @@
+"""Native batched vector env of ``QuadAttitudeFault-v0`` on the same compiled physics."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+from gymnasium.utils import seeding
+from gymnasium.vector import AutoresetMode, VectorEnv
+
+from quad_ftc_gym import dynamics as D
+from quad_ftc_gym.envs._batch import SimBatch
+from quad_ftc_gym.envs.quad_attitude_fault import QuadAttitudeFaultEnv
+from quad_ftc_gym.scenarios import Scenario, make_scenario
+
+__all__ = ["QuadAttitudeFaultVectorEnv"]
+
+
+class QuadAttitudeFaultVectorEnv(VectorEnv):
+    """``num_envs`` copies of :class:`~quad_ftc_gym.envs.QuadAttitudeFaultEnv` in one batch.
+
+    Every sub-env has its own generator (``reset(seed=s)`` seeds sub-env ``i`` with ``s + i``, or
+    with ``seed[i]`` for a list), hence its own fault schedule, disturbance and initial state.
+    Step for step identical to the single env with the same seed. Autoreset: ``"next_step"``
+    (Gymnasium's default) or ``"same_step"`` (ended episodes restart within the step; their last
+    observation and info are in ``info["final_obs"]`` and ``info["final_info"]``).
+    ``reset(options=...)`` takes the single env's options for every sub-env, plus ``reset_mask``.
+    Batches of 64 or more run on all cores.
+
+    >>> import gymnasium as gym, quad_ftc_gym
+    >>> envs = gym.make_vec("QuadAttitudeFault-v0", num_envs=8)
+    >>> obs, info = envs.reset(seed=0)
+    """
+
+    metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
+
+    def __init__(
+        self,
+        num_envs: int = 1,
+        scenario: str | Scenario = "paper-tracking",
+        setting: str | None = None,
+        autoreset_mode: str | AutoresetMode = AutoresetMode.NEXT_STEP,
+        parallel: bool | None = None,
+        max_episode_steps: int | None = None,
+    ) -> None:
+        mode = AutoresetMode(autoreset_mode) if not isinstance(autoreset_mode, AutoresetMode) else autoreset_mode
+        if mode not in (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP):
+            raise ValueError(f"autoreset_mode {mode} is not supported; use NEXT_STEP or SAME_STEP")
+        self.metadata = {**self.metadata, "autoreset_mode": mode}
+        self.autoreset_mode = mode
+        self.num_envs = int(num_envs)
+        self.scenario = make_scenario(scenario, setting)
+        self._sim = SimBatch(self.num_envs, self.scenario, parallel)
+        self._max_episode_steps = max_episode_steps
+        self.single_action_space = spaces.Box(-1.0, 1.0, shape=(4,), dtype=np.float32)
+        self.single_observation_space = spaces.Box(-np.inf, np.inf, shape=(D.OBS_DIM,), dtype=np.float32)
+        self.action_space = spaces.Box(-1.0, 1.0, shape=(self.num_envs, 4), dtype=np.float32)
+        self.observation_space = spaces.Box(-np.inf, np.inf, shape=(self.num_envs, D.OBS_DIM), dtype=np.float32)
+        self._rngs: list[np.random.Generator] = [seeding.np_random()[0] for _ in range(self.num_envs)]
+        self._autoreset = np.zeros(self.num_envs, dtype=np.bool_)
+        self._started = False
+
+    @property
+    def dt(self) -> float:
+        return self._sim.dt
+
+    @property
+    def sim(self) -> SimBatch:
+        """The packed batch (read-only use: states, schedules, scenarios per sub-env)."""
+        return self._sim
+
+    def _episode_limit(self) -> np.ndarray:
+        if self._max_episode_steps is None:
+            return self._sim.max_steps
+        return np.minimum(self._sim.max_steps, self._max_episode_steps)
+
+    def reset(self, *, seed: int | Sequence[int | None] | None = None, options: dict[str, Any] | None = None):
+        opts = dict(options or {})
+        mask = np.asarray(opts.pop("reset_mask", np.ones(self.num_envs, dtype=np.bool_)), dtype=np.bool_)
+        if mask.shape != (self.num_envs,):
+            raise ValueError(f"reset_mask must have shape ({self.num_envs},), got {mask.shape}")
+        if seed is None:
+            seeds: list[int | None] = [None] * self.num_envs
+        elif isinstance(seed, (int, np.integer)):
+            seeds = [int(seed) + i for i in range(self.num_envs)]
+        else:
+            seeds = list(seed)
+            if len(seeds) != self.num_envs:
+                raise ValueError(f"got {len(seeds)} seeds for {self.num_envs} envs")
+        infos: list[dict[str, Any]] = []
+        for i in np.flatnonzero(mask):
+            if seeds[i] is not None or not self._started:
+                self._rngs[i] = seeding.np_random(seeds[i])[0]
+            infos.append(self._sim.reset_one(int(i), self._rngs[i], opts))
+        self._started = True
+        self._autoreset[mask] = False
+        info = {"reset_info": infos, "_reset_info": mask.copy()}
+        return self._sim.obs.copy(), info
+
+    def _step_infos(self, rew: np.ndarray, reasons: np.ndarray) -> dict[str, Any]:
+        inf = self._sim.info
+        n = self.num_envs
+        out: dict[str, Any] = {
+            "t": inf[:, D.I_T] + self._sim.dt,
+            "fault_sigma": inf[:, D.I_SIGMA : D.I_SIGMA + 4].copy(),
+            "fault_xi": inf[:, D.I_XI : D.I_XI + 4].copy(),
+            "rotor_sigma": inf[:, D.I_ROTOR_SIGMA : D.I_ROTOR_SIGMA + 4].copy(),
+            "disturbance": inf[:, D.I_DIST : D.I_DIST + 4].copy(),
+            "u_cmd": inf[:, D.I_UCMD : D.I_UCMD + 4].copy(),
+            "u_applied": inf[:, D.I_UAPP : D.I_UAPP + 4].copy(),
+            "rotor_speed": inf[:, D.I_ROTOR_SPEED : D.I_ROTOR_SPEED + 4].copy(),
+            "saturated": inf[:, D.I_SAT] != 0.0,
+            "reward_tracking": rew[:, 0].copy(),
+            "reward_rate": rew[:, 1].copy(),
+            "reward_effort": rew[:, 2].copy(),
+            "termination_reason": np.array(D.REASONS, dtype=object)[reasons],
+        }
+        ones = np.ones(n, dtype=np.bool_)
+        for key in list(out):
+            out["_" + key] = ones
+        return out
+
+    def step(self, actions: np.ndarray):
+        actions = np.asarray(actions, dtype=np.float64)
+        if actions.shape != (self.num_envs, 4):
+            raise ValueError(f"actions must have shape ({self.num_envs}, 4), got {actions.shape}")
+        sim = self._sim
+        resetting = (
+            self._autoreset.copy()
+            if self.autoreset_mode == AutoresetMode.NEXT_STEP
+            else np.zeros(self.num_envs, np.bool_)
+        )
+        stepping = ~resetting
+        sim.step(actions, stepping)
+        reasons = np.where(stepping, sim.reason, 0).astype(np.intp)
+        terminated = stepping & (reasons != 0)
+        truncated = stepping & ~terminated & (sim.steps >= self._episode_limit())
+        rew = np.where(stepping[:, None], sim.rew, 0.0)
+        reward = rew.sum(axis=1)
+        infos = self._step_infos(rew, reasons)
+        for key in [k for k in infos if not k.startswith("_")]:
+            infos["_" + key] = stepping
+        ended = terminated | truncated
+        if self.autoreset_mode == AutoresetMode.NEXT_STEP:
+            for i in np.flatnonzero(resetting):
+                sim.reset_one(int(i), self._rngs[i])
+            self._autoreset = ended
+        elif ended.any():
+            infos["final_obs"] = sim.obs.copy()
+            infos["_final_obs"] = ended.copy()
+            final = {k: v for k, v in infos.items() if not k.startswith("_") and k != "final_obs"}
+            final.update({"_" + k: ended.copy() for k in list(final)})
+            infos["final_info"] = final
+            infos["_final_info"] = ended.copy()
+            for i in np.flatnonzero(ended):
+                sim.reset_one(int(i), self._rngs[i])
+        return sim.obs.copy(), reward, terminated, truncated, infos
+
+    def call(self, name: str, *args: Any, **kwargs: Any) -> tuple[Any, ...]:
+        value = getattr(self, name)
+        return (value(*args, **kwargs) if callable(value) else value,) * self.num_envs
+
+    def get_attr(self, name: str) -> tuple[Any, ...]:
+        return self.call(name)
+
+    def __repr__(self) -> str:
+        return f"QuadAttitudeFaultVectorEnv({self.scenario.id}, num_envs={self.num_envs})"
+
+
+# The single env's docstring is the spec of both.
+QuadAttitudeFaultVectorEnv.__doc__ = (
+    (QuadAttitudeFaultVectorEnv.__doc__ or "") + "\n" + (QuadAttitudeFaultEnv.__doc__ or "")
+)

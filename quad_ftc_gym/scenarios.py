@@ -1,0 +1,330 @@
+"""Named, versioned scenarios: everything an episode needs except the policy.
+
+A :class:`Scenario` fixes the nominal airframe and the plant's uncertainty, the actuators, the fault
+source, the disturbance, the reference, the initial state, the control period, the physics substeps
+and the horizon. ``make_scenario("paper-tracking")`` returns the registered one;
+``scenario.with_setting("ideal")`` switches to the paper's continuous-time setting (ideal
+actuators, control and physics at ``IDEAL_DT``, see ``docs/integration.md``).
+
+==================  ====================================================================
+name                what it is
+==================  ====================================================================
+paper-regulation    Fig. 2: regulation from a fixed set of initial states, no faults
+paper-tracking      Figs. 3-5 and Table I: Section IV faults, disturbances, uncertainty
+nominal             the tracking task on the nominal plant: no faults, no disturbance
+random-faults       training: random fault schedules, random sinusoidal disturbances
+heldout-faults      evaluation: a fixed family of 1000 schedules drawn from other seeds
+==================  ====================================================================
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from quad_ftc_gym.actuators import ActuatorModel
+from quad_ftc_gym.disturbances import Disturbance, RandomSinusoids
+from quad_ftc_gym.faults import FaultSchedule, HeldOutFaults, RandomFaults
+from quad_ftc_gym.params import NO_UNCERTAINTY, PAPER_UNCERTAINTY, QuadParams, Uncertainty
+from quad_ftc_gym.references import Reference
+
+__all__ = [
+    "Scenario",
+    "InitialStates",
+    "UniformInitialState",
+    "RewardWeights",
+    "make_scenario",
+    "scenario_names",
+    "register_scenario",
+    "DIGITAL_DT",
+    "DIGITAL_SUBSTEPS",
+    "IDEAL_DT",
+]
+
+#: Default digital setting: 1 kHz control, 10 RK4 substeps of 0.1 ms (docs/integration.md).
+DIGITAL_DT = 1e-3
+DIGITAL_SUBSTEPS = 10
+#: Ideal (continuous-time) setting: control and physics step [s] (docs/integration.md).
+IDEAL_DT = 1e-5
+
+
+def _state8(value: Any, what: str) -> np.ndarray:
+    arr = np.asarray(value, dtype=float)
+    if arr.shape == (4,):
+        arr = np.concatenate([arr, np.zeros(4)])
+    if arr.shape != (8,):
+        raise ValueError(
+            f"{what} must have 8 entries [z, phi, theta, psi, zdot, phidot, thetadot, psidot] "
+            f"(or 4 positions, rates zero), got shape {arr.shape}"
+        )
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{what} must be finite, got {arr}")
+    return arr
+
+
+@dataclass(frozen=True)
+class InitialStates:
+    """A fixed set of initial states (8 each); ``index`` picks one, else the env's rng does."""
+
+    states: tuple[tuple[float, ...], ...]
+
+    def __post_init__(self) -> None:
+        if not self.states:
+            raise ValueError("InitialStates needs at least one state")
+        object.__setattr__(self, "states", tuple(tuple(_state8(s, "initial state")) for s in self.states))
+
+    def __len__(self) -> int:
+        return len(self.states)
+
+    def sample(self, rng: np.random.Generator, index: int | None = None) -> np.ndarray:
+        if index is None:
+            index = int(rng.integers(len(self.states))) if len(self.states) > 1 else 0
+        if not (0 <= index < len(self.states)):
+            raise ValueError(f"initial state index {index} out of range [0, {len(self.states)})")
+        return np.array(self.states[index])
+
+
+@dataclass(frozen=True)
+class UniformInitialState:
+    """Initial state uniform in the box [low, high] (8 entries each)."""
+
+    low: tuple[float, ...]
+    high: tuple[float, ...]
+
+    def __post_init__(self) -> None:
+        lo, hi = _state8(self.low, "low"), _state8(self.high, "high")
+        if np.any(lo > hi):
+            raise ValueError(f"UniformInitialState needs low <= high, got {lo} and {hi}")
+        object.__setattr__(self, "low", tuple(lo))
+        object.__setattr__(self, "high", tuple(hi))
+
+    def sample(self, rng: np.random.Generator, index: int | None = None) -> np.ndarray:
+        return rng.uniform(np.array(self.low), np.array(self.high))
+
+
+@dataclass(frozen=True)
+class RewardWeights:
+    """``reward = tracking + rate + effort`` per step, each term in ``info``:
+
+    tracking = -sum_i track_i |e_i|, rate = -rate * sum_i edot_i^2, effort = -effort * |a|^2
+    (``a`` the normalised action after clipping).
+    """
+
+    track: tuple[float, float, float, float] = (1.0, 1.0, 1.0, 1.0)
+    rate: float = 0.01
+    effort: float = 0.001
+
+    def __post_init__(self) -> None:
+        vals = (*self.track, self.rate, self.effort)
+        if len(self.track) != 4 or not all(math.isfinite(v) and v >= 0 for v in vals):
+            raise ValueError(f"RewardWeights must be finite and >= 0 (track has 4 entries), got {self}")
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """Everything that defines an episode. Validated on construction; see the module table."""
+
+    name: str
+    version: int = 0
+    nominal: QuadParams = field(default_factory=QuadParams)
+    uncertainty: Uncertainty = PAPER_UNCERTAINTY
+    actuator: ActuatorModel = field(default_factory=ActuatorModel.digital)
+    faults: Any = field(default_factory=FaultSchedule.none)
+    disturbance: Any = field(default_factory=Disturbance.paper)
+    reference: Reference = field(default_factory=Reference.paper_tracking)
+    initial_state: Any = field(default_factory=lambda: InitialStates(((0.0, math.pi / 21, -math.pi / 20, 0.0),)))
+    control_dt: float = DIGITAL_DT
+    n_substeps: int = DIGITAL_SUBSTEPS
+    horizon: float = 35.0
+    attitude_limit: float = math.radians(80.0)
+    z_floor: float = -1.0
+    rate_limit: float = 50.0
+    reward: RewardWeights = field(default_factory=RewardWeights)
+    setting: str = "digital"
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.control_dt) and self.control_dt > 0):
+            raise ValueError(f"Scenario {self.name!r}: control_dt must be > 0 s, got {self.control_dt}")
+        if not (isinstance(self.n_substeps, (int, np.integer)) and self.n_substeps >= 1):
+            raise ValueError(f"Scenario {self.name!r}: n_substeps must be an integer >= 1, got {self.n_substeps!r}")
+        if not (math.isfinite(self.horizon) and self.horizon >= self.control_dt):
+            raise ValueError(f"Scenario {self.name!r}: horizon must be >= control_dt, got {self.horizon}")
+        if not (0 < self.attitude_limit < math.pi / 2):
+            raise ValueError(
+                f"Scenario {self.name!r}: attitude_limit must be in (0, pi/2) rad, got {self.attitude_limit}"
+            )
+        if not (math.isfinite(self.rate_limit) and self.rate_limit > 0):
+            raise ValueError(f"Scenario {self.name!r}: rate_limit must be > 0, got {self.rate_limit}")
+        for what, obj in (
+            ("faults", self.faults),
+            ("disturbance", self.disturbance),
+            ("initial_state", self.initial_state),
+        ):
+            if not hasattr(obj, "sample"):
+                raise TypeError(f"Scenario {self.name!r}: {what} must have a sample(rng) method, got {obj!r}")
+        self.plant  # noqa: B018  (validates nominal + uncertainty: the plant must be physical)
+
+    @property
+    def plant(self) -> QuadParams:
+        """The true (uncertain) airframe the simulator integrates."""
+        return self.nominal.perturbed(self.uncertainty)
+
+    @property
+    def max_steps(self) -> int:
+        """Episode length in control steps (truncation)."""
+        return round(self.horizon / self.control_dt)
+
+    @property
+    def physics_dt(self) -> float:
+        return self.control_dt / self.n_substeps
+
+    @property
+    def id(self) -> str:
+        return f"{self.name}-v{self.version}"
+
+    def with_setting(self, setting: str) -> Scenario:
+        """``"digital"`` (1 kHz control, rotor limits) or ``"ideal"`` (no limits, ``IDEAL_DT``)."""
+        if setting == "digital":
+            return dataclasses.replace(
+                self,
+                actuator=ActuatorModel.digital(),
+                control_dt=DIGITAL_DT,
+                n_substeps=DIGITAL_SUBSTEPS,
+                setting="digital",
+            )
+        if setting == "ideal":
+            return dataclasses.replace(
+                self, actuator=ActuatorModel.ideal(), control_dt=IDEAL_DT, n_substeps=1, setting="ideal"
+            )
+        raise ValueError(f"unknown setting {setting!r}; valid settings: 'digital', 'ideal'")
+
+    def replace(self, **changes: Any) -> Scenario:
+        return dataclasses.replace(self, **changes)
+
+    def sample_faults(self, rng: np.random.Generator, index: int | None = None) -> FaultSchedule:
+        return self.faults.sample(rng, index)
+
+    def sample_disturbance(self, rng: np.random.Generator) -> Disturbance:
+        return self.disturbance.sample(rng)
+
+    def sample_initial_state(self, rng: np.random.Generator, index: int | None = None) -> np.ndarray:
+        return self.initial_state.sample(rng, index)
+
+    def describe(self) -> dict[str, Any]:
+        """A JSON-serialisable summary (what evaluation writes beside its results)."""
+        return {
+            "id": self.id,
+            "setting": self.setting,
+            "nominal": self.nominal.to_dict(),
+            "uncertainty": self.uncertainty.to_dict(),
+            "actuator": self.actuator.to_dict(),
+            "faults": self.faults.to_dict() if hasattr(self.faults, "to_dict") else repr(self.faults),
+            "disturbance": self.disturbance.to_dict()
+            if hasattr(self.disturbance, "to_dict")
+            else repr(self.disturbance),
+            "reference": self.reference.to_dict(),
+            "control_dt": self.control_dt,
+            "n_substeps": self.n_substeps,
+            "horizon": self.horizon,
+        }
+
+
+# ------------------------------------------------------------------------------------------------
+# Registry
+# ------------------------------------------------------------------------------------------------
+def _paper_regulation() -> Scenario:
+    # Fig. 2: initial attitudes up to 1 rad and altitude errors up to 1.5 m, regulation to
+    # (z, phi, theta, psi) = (1 m, 0, 0, 0); rates zero. The paper does not list its initial states.
+    states = (
+        (0.0, math.pi / 21, -math.pi / 20, 0.0),
+        (0.0, 0.5, -0.4, 0.3),
+        (2.0, -0.8, 0.6, -0.5),
+        (0.5, 1.0, 1.0, 1.0),
+        (2.5, -1.0, -1.0, -1.0),
+        (-0.5, 0.3, 0.8, -0.9),
+    )
+    return Scenario(
+        "paper-regulation",
+        faults=FaultSchedule.none(),
+        reference=Reference.constant(z=1.0),
+        initial_state=InitialStates(states),
+        horizon=8.0,
+    )
+
+
+def _paper_tracking() -> Scenario:
+    return Scenario("paper-tracking", faults=FaultSchedule.paper(), horizon=35.0)
+
+
+def _nominal() -> Scenario:
+    return Scenario(
+        "nominal",
+        uncertainty=NO_UNCERTAINTY,
+        faults=FaultSchedule.none(),
+        disturbance=Disturbance.none(),
+        horizon=20.0,
+    )
+
+
+_RANDOM_START = UniformInitialState(
+    low=(-0.5, -0.3, -0.3, -0.3, -0.5, -0.5, -0.5, -0.5), high=(0.5, 0.3, 0.3, 0.3, 0.5, 0.5, 0.5, 0.5)
+)
+
+
+def _random_faults() -> Scenario:
+    return Scenario(
+        "random-faults",
+        faults=RandomFaults(),
+        disturbance=RandomSinusoids(),
+        initial_state=_RANDOM_START,
+        horizon=30.0,
+    )
+
+
+def _heldout_faults() -> Scenario:
+    return Scenario("heldout-faults", faults=HeldOutFaults(RandomFaults(), size=1000), horizon=30.0)
+
+
+_REGISTRY: dict[str, Callable[[], Scenario]] = {
+    "paper-regulation": _paper_regulation,
+    "paper-tracking": _paper_tracking,
+    "nominal": _nominal,
+    "random-faults": _random_faults,
+    "heldout-faults": _heldout_faults,
+}
+
+
+def register_scenario(name: str, factory: Callable[[], Scenario]) -> None:
+    """Add a named scenario (a factory, so every use gets a fresh, frozen object)."""
+    if name in _REGISTRY:
+        raise ValueError(f"scenario {name!r} is already registered")
+    _REGISTRY[name] = factory
+
+
+def scenario_names() -> list[str]:
+    return sorted(_REGISTRY)
+
+
+def make_scenario(spec: str | Scenario, setting: str | None = None) -> Scenario:
+    """A registered scenario by name (``"paper-tracking"`` or ``"paper-tracking-v0"``), optionally
+    switched to ``setting`` (``"digital"`` or ``"ideal"``)."""
+    if isinstance(spec, Scenario):
+        scen = spec
+    elif isinstance(spec, str):
+        name, version = spec, None
+        if "-v" in spec and spec.rsplit("-v", 1)[1].isdigit():
+            name, v = spec.rsplit("-v", 1)
+            version = int(v)
+        if name not in _REGISTRY:
+            raise ValueError(f"unknown scenario {spec!r}; valid scenarios: {scenario_names()}")
+        scen = _REGISTRY[name]()
+        if version is not None and version != scen.version:
+            raise ValueError(f"scenario {name!r} has version v{scen.version}, not v{version}")
+    else:
+        raise TypeError(f"scenario must be a name or a Scenario, got {spec!r}")
+    return scen if setting is None else scen.with_setting(setting)

@@ -1,0 +1,1 @@
+"""train: see README."""
