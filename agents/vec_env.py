@@ -41,7 +41,7 @@ class Sb3VecEnv(VecEnv):
         self._seed = None
         return obs
 
-    def seed(self, seed: int | None = None) -> Sequence[None | int]:
+    def seed(self, seed: int | None = None) -> Sequence[int | None]:
         self._seed = seed
         return [None if seed is None else seed + i for i in range(self.num_envs)]
 
@@ -55,7 +55,7 @@ class Sb3VecEnv(VecEnv):
     def step_async(self, actions: np.ndarray) -> None:
         self._actions = np.asarray(actions)
 
-    def step_wait(self):  # noqa: ANN201
+    def step_wait(self):
         if self._actions is None:
             raise RuntimeError("step_wait() called without step_async()")
         obs, reward, terminated, truncated, info = self.venv.step(self._actions)
@@ -69,10 +69,10 @@ class Sb3VecEnv(VecEnv):
                     infos[i][key] = values[i]
         if dones.any():
             final_obs = info["final_obs"]
-            for i in np.flatnonzero(dones):
-                infos[i]["terminal_observation"] = final_obs[i]
-                infos[i]["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
-                infos[i]["termination_reason"] = info["final_info"]["termination_reason"][i]
+            for j in np.flatnonzero(dones):
+                infos[j]["terminal_observation"] = final_obs[j]
+                infos[j]["TimeLimit.truncated"] = bool(truncated[j] and not terminated[j])
+                infos[j]["termination_reason"] = info["final_info"]["termination_reason"][j]
         return obs, reward.astype(np.float32), dones, infos
 
     def close(self) -> None:
@@ -99,7 +99,11 @@ class Sb3VecEnv(VecEnv):
         return list(indices)
 
 
-def make_sb3_vec_env(num_envs: int, scenario: str | Scenario = "random-faults", setting: str | None = None, **kwargs: Any) -> Sb3VecEnv:
+def make_sb3_vec_env(
+    num_envs: int, scenario: str | Scenario = "random-faults", setting: str | None = None, **kwargs: Any
+) -> Sb3VecEnv:
     """A ready :class:`Sb3VecEnv` of ``num_envs`` sub-envs (multi-core from 64 envs)."""
-    venv = QuadAttitudeFaultVectorEnv(num_envs, scenario=scenario, setting=setting, autoreset_mode=AutoresetMode.SAME_STEP, **kwargs)
+    venv = QuadAttitudeFaultVectorEnv(
+        num_envs, scenario=scenario, setting=setting, autoreset_mode=AutoresetMode.SAME_STEP, **kwargs
+    )
     return Sb3VecEnv(venv)

@@ -102,7 +102,9 @@ def main(argv: list[str] | None = None) -> None:
     args = parser.parse_args(argv)
     out = run(DemoConfig(args.scenario, args.setting, args.seed))
     print(f"scenario {out['scenario']} ({out['setting']}), faults: {', '.join(out['faults'])}")  # type: ignore[arg-type]
-    print(f"simulated {out['sim_time']:.2f} s in {out['steps']} steps, {out['wall']:.2f} s wall; ended by: {out['end']}")
+    print(
+        f"simulated {out['sim_time']:.2f} s in {out['steps']} steps, {out['wall']:.2f} s wall; ended by: {out['end']}"
+    )
     print("demo PD law (not a shipped controller)")
     print("| channel | IAE | max abs(e) |")
     print("|---|---|---|")

@@ -2,7 +2,7 @@
 
 Rotors are limited in *speed*; thrust and torques follow through the mixer (2), so saturation
 happens where it does on a real vehicle, per rotor, and couples the channels. The default digital
-airframe has reversible ("3D") rotors, |Omega| <= 1225 rad/s (30 N per rotor). Why reversible, and
+airframe has reversible ("3D") rotors, |Omega| <= 1400 rad/s (39.2 N per rotor). Why reversible, and
 why this limit, is derived in ``docs/actuators.md``: with l = 0.2 m and Ix = Iy = 1.25 kg m^2 the
 paper's disturbances need negative rotor thrust at hover, so a conventional quadrotor with these
 parameters cannot reject them at all. ``ActuatorModel.conventional()`` gives that airframe for
@@ -26,8 +26,8 @@ from quad_ftc_gym.params import QuadParams
 
 __all__ = ["ActuatorModel", "ActionMap", "DEFAULT_MAX_ROTOR_SPEED"]
 
-#: Default rotor speed limit [rad/s] (11,700 rpm): 30 N per rotor with bT = 2e-5 N s^2.
-DEFAULT_MAX_ROTOR_SPEED = 1225.0
+#: Default rotor speed limit [rad/s] (13,400 rpm): 39.2 N per rotor with bT = 2e-5 N s^2 (docs/actuators.md).
+DEFAULT_MAX_ROTOR_SPEED = 1400.0
 
 
 @dataclass(frozen=True)

@@ -14,7 +14,7 @@ from __future__ import annotations
 import itertools
 import json
 import math
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
@@ -340,7 +340,7 @@ def make_fault_source(spec: Any) -> FaultSchedule | RandomFaults | HeldOutFaults
     if isinstance(spec, (FaultSchedule, RandomFaults, HeldOutFaults)):
         return spec
     if isinstance(spec, str):
-        presets = {
+        presets: dict[str, Callable[[], Any]] = {
             "paper": FaultSchedule.paper,
             "none": FaultSchedule.none,
             "random": RandomFaults,

@@ -12,6 +12,7 @@ import math
 import numpy as np
 
 from quad_ftc_gym import dynamics as D
+from quad_ftc_gym.actuators import DEFAULT_MAX_ROTOR_SPEED
 
 SIZE = 256
 _BG = np.array([24, 26, 33], dtype=np.uint8)
@@ -78,7 +79,7 @@ def draw_frame(x: np.ndarray, obs: np.ndarray, info: np.ndarray) -> np.ndarray:
     speed = np.abs(info[D.I_ROTOR_SPEED : D.I_ROTOR_SPEED + 4])
     healthy = info[D.I_ROTOR_SIGMA : D.I_ROTOR_SIGMA + 4] >= 1.0
     for k in range(4):
-        r = 6.0 + 10.0 * min(1.0, speed[k] / 1225.0)
+        r = 6.0 + 10.0 * min(1.0, speed[k] / DEFAULT_MAX_ROTOR_SPEED)
         _disc(img, pts[k], r, (80, 200, 120) if healthy[k] else (230, 70, 60))
     # Altitude gauge, -1 m .. 3 m.
     x0, top, bottom = SIZE - 40, 20, SIZE - 20

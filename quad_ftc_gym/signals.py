@@ -72,9 +72,9 @@ class Signal:
         for s in self.sines:
             if not isinstance(s, Sine):
                 raise TypeError(f"Signal.sines must hold Sine terms, got {s!r}")
-        for s in self.steps:
-            if not isinstance(s, SmoothStep):
-                raise TypeError(f"Signal.steps must hold SmoothStep terms, got {s!r}")
+        for st in self.steps:
+            if not isinstance(st, SmoothStep):
+                raise TypeError(f"Signal.steps must hold SmoothStep terms, got {st!r}")
 
     def __call__(self, t: float | np.ndarray) -> np.ndarray:
         """Value, first and second derivative at ``t``: array of shape ``(3,) + shape(t)``."""

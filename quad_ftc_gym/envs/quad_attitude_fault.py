@@ -71,10 +71,10 @@ class QuadAttitudeFaultEnv(gym.Env[np.ndarray, np.ndarray]):
 
     | index | command | centre (a = 0) | half range (default airframe) | unit |
     |---|---|---|---|---|
-    | 0 | total thrust u1 | m g = 19.62 | 100.4 | N |
-    | 1 | roll torque u2 | 0 | 12.0 | N m |
-    | 2 | pitch torque u3 | 0 | 12.0 | N m |
-    | 3 | yaw torque u4 | 0 | 120.0 | N m |
+    | 0 | total thrust u1 | m g = 19.62 | 137.2 | N |
+    | 1 | roll torque u2 | 0 | 15.68 | N m |
+    | 2 | pitch torque u3 | 0 | 15.68 | N m |
+    | 3 | yaw torque u4 | 0 | 156.8 | N m |
 
     The rotor speeds that realise ``u_cmd`` are clipped to the actuator limits (digital
     setting; the action is clipped to the box first) or applied as given (ideal setting, where
@@ -148,7 +148,7 @@ class QuadAttitudeFaultEnv(gym.Env[np.ndarray, np.ndarray]):
     * v0: initial release.
     """
 
-    metadata = {"render_modes": ["rgb_array"], "render_fps": 50}
+    metadata: dict[str, Any] = {"render_modes": ["rgb_array"], "render_fps": 50}
 
     def __init__(
         self, scenario: str | Scenario = "paper-tracking", setting: str | None = None, render_mode: str | None = None

@@ -34,7 +34,7 @@ class QuadAttitudeFaultVectorEnv(VectorEnv):
     >>> obs, info = envs.reset(seed=0)
     """
 
-    metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
+    metadata: dict[str, Any] = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
 
     def __init__(
         self,
