@@ -34,6 +34,7 @@ __all__ = [
     "inverse_mixer",
     "rotor_speeds",
     "accelerations",
+    "control_affine",
     "rk4_step",
     "exogenous",
     "observe",
@@ -103,18 +104,32 @@ def _unmix(u0, u1, u2, u3, p):
 
 
 @njit(cache=True, inline="always")
-def _accel(phi, theta, vz, vp, vt, vs, u, d, omega_t, p):
+def _affine(phi, theta, vz, vp, vt, vs, omega_t, p):
+    """The control-affine form of eq. (3): ``qddot = f(x) + b(x) u``; returns (f, b) as 4-tuples."""
     ix = p[P_IX]
     iy = p[P_IY]
     iz = p[P_IZ]
     ir = p[P_IR]
     kr = p[P_KR]
     m = p[P_M]
+    f = (
+        -p[P_G] - p[P_KT] * vz / m,
+        (vt * vs * (iy - iz) - ir * vt * omega_t - kr * vp) / ix,
+        (vp * vs * (iz - ix) + ir * vp * omega_t - kr * vt) / iy,
+        (vp * vt * (ix - iy) - kr * vs) / iz,
+    )
+    b = (math.cos(phi) * math.cos(theta) / m, 1.0 / ix, 1.0 / iy, 1.0 / iz)
+    return f, b
+
+
+@njit(cache=True, inline="always")
+def _accel(phi, theta, vz, vp, vt, vs, u, d, omega_t, p):
+    f, b = _affine(phi, theta, vz, vp, vt, vs, omega_t, p)
     return (
-        u[0] * math.cos(phi) * math.cos(theta) / m - p[P_G] - p[P_KT] * vz / m + d[0],
-        (vt * vs * (iy - iz) - ir * vt * omega_t - kr * vp + u[1]) / ix + d[1],
-        (vp * vs * (iz - ix) + ir * vp * omega_t - kr * vt + u[2]) / iy + d[2],
-        (vp * vt * (ix - iy) - kr * vs + u[3]) / iz + d[3],
+        f[0] + b[0] * u[0] + d[0],
+        f[1] + b[1] * u[1] + d[1],
+        f[2] + b[2] * u[2] + d[2],
+        f[3] + b[3] * u[3] + d[3],
     )
 
 
@@ -318,6 +333,14 @@ def accelerations(x, u, d, omega_t, p):
     ut = (u[0], u[1], u[2], u[3])
     dt = (d[0], d[1], d[2], d[3])
     return np.array(_accel(x[1], x[2], x[4], x[5], x[6], x[7], ut, dt, omega_t, _ptuple(p)))
+
+
+@njit(cache=True)
+def control_affine(x, omega_t, p):
+    """``f(x)`` (4,) and ``b(x)`` (4,) of eq. (3), ``qddot = f + b u + d``: the nominal model a
+    controller builds from the parameters ``p`` it is given (eq. (1), corrected gyroscopic signs)."""
+    f, b = _affine(x[1], x[2], x[4], x[5], x[6], x[7], omega_t, _ptuple(p))
+    return np.array(f), np.array(b)
 
 
 @njit(cache=True)

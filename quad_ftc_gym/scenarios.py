@@ -49,8 +49,13 @@ __all__ = [
 #: Default digital setting: 1 kHz control, 10 RK4 substeps of 0.1 ms (docs/integration.md).
 DIGITAL_DT = 1e-3
 DIGITAL_SUBSTEPS = 10
+#: Rates above this [rad/s, m/s] end a digital episode (a tumbling vehicle).
+DIGITAL_RATE_LIMIT = 50.0
 #: Ideal (continuous-time) setting: control and physics step [s] (docs/integration.md).
 IDEAL_DT = 1e-5
+#: Ideal setting's rate limit: a blow-up detector only. The predefined-time laws drive transient
+#: rates past 70 rad/s there (docs/integration.md); the digital setting keeps 50 rad/s.
+IDEAL_RATE_LIMIT = 1e4
 
 
 def _state8(value: Any, what: str) -> np.ndarray:
@@ -143,7 +148,7 @@ class Scenario:
     horizon: float = 35.0
     attitude_limit: float = math.radians(80.0)
     z_floor: float = -1.0
-    rate_limit: float = 50.0
+    rate_limit: float = DIGITAL_RATE_LIMIT
     reward: RewardWeights = field(default_factory=RewardWeights)
     setting: str = "digital"
 
@@ -195,11 +200,17 @@ class Scenario:
                 actuator=ActuatorModel.digital(),
                 control_dt=DIGITAL_DT,
                 n_substeps=DIGITAL_SUBSTEPS,
+                rate_limit=DIGITAL_RATE_LIMIT,
                 setting="digital",
             )
         if setting == "ideal":
             return dataclasses.replace(
-                self, actuator=ActuatorModel.ideal(), control_dt=IDEAL_DT, n_substeps=1, setting="ideal"
+                self,
+                actuator=ActuatorModel.ideal(),
+                control_dt=IDEAL_DT,
+                n_substeps=1,
+                rate_limit=IDEAL_RATE_LIMIT,
+                setting="ideal",
             )
         raise ValueError(f"unknown setting {setting!r}; valid settings: 'digital', 'ideal'")
 

@@ -1,0 +1,162 @@
+"""Step-size study behind the ideal and digital settings (docs/integration.md).
+
+*Ideal setting* (no actuator limits, control at every physics step): NPFTC on ``paper-tracking``
+(faults, disturbances, uncertainty, 35 s) and on the largest initial errors of
+``paper-regulation`` (8 s), with steps from 2e-4 s down to 2.5e-6 s. For each step: Table I's
+metrics (convergence time into abs(e) <= 0.01 before the first fault, ITAE) per channel and their
+largest relative change against the next finer step. All runs sample the errors every 0.1 ms,
+so they are compared on one grid.
+
+*Digital setting* (1 kHz control, rotor limits): (a) the closed loop with 1-50 RK4 substeps per
+control period; (b) the command sequence of the finest closed-loop run replayed open loop with
+each substep count, against the finest replay: the integrator's own error, free of the closed
+loop's sensitivity.
+
+    python -m eval.integration_study [--horizon 35] [--out runs/integration_study.json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from quad_ftc_gym import dynamics as D
+from quad_ftc_gym.channels import CHANNELS
+from quad_ftc_gym.controllers import NPFTC
+from quad_ftc_gym.envs._batch import SimBatch
+from quad_ftc_gym.metrics import convergence_time, itae
+from quad_ftc_gym.rollout import Trajectory, simulate
+from quad_ftc_gym.scenarios import Scenario, make_scenario
+
+SAMPLE = 1e-4  # [s] common sampling grid of the errors
+IDEAL_STEPS = (2e-4, 1e-4, 5e-5, 2e-5, 1e-5, 5e-6, 2.5e-6)
+DIGITAL_SUBSTEPS = (1, 2, 5, 10, 20, 50)
+REGULATION_INDEX = 4  # (z, phi, theta, psi)(0) = (2.5, -1, -1, -1): the largest errors of Fig. 2
+
+
+@dataclass
+class Row:
+    step: float
+    ok: bool
+    end: str
+    conv: list[float]
+    itae: list[float]
+    max_rate: float
+    wall: float
+
+
+def closed_loop(scen: Scenario, options: dict | None = None) -> tuple[Row, Trajectory]:
+    record_every = max(1, round(SAMPLE / scen.control_dt))
+    ctrl = NPFTC(scen.nominal, scen.control_dt)
+    t0 = time.perf_counter()
+    tr = simulate(ctrl, scen, seeds=0, options=options, record_every=record_every)
+    wall = time.perf_counter() - t0
+    e = tr.error[0].T  # (4, R)
+    ok = tr.reason[0] == ""
+    nan = [float("nan")] * 4
+    row = Row(
+        step=scen.physics_dt,
+        ok=ok,
+        end=tr.reason[0] or f"ran {tr.end_step[0] * scen.control_dt:.4f} s",
+        conv=convergence_time(tr.t, e, until=tr.schedules[0].first_onset).tolist() if ok else nan,
+        itae=itae(tr.t, e).tolist() if ok else nan,
+        max_rate=float(np.abs(tr.obs[0, :, 4:8]).max()),
+        wall=wall,
+    )
+    return row, tr
+
+
+def change(a: Row, b: Row) -> str:
+    if not (a.ok and b.ok):
+        return "-"
+    x, y = np.array(a.conv + a.itae), np.array(b.conv + b.itae)
+    both = np.isfinite(x) & np.isfinite(y) & (y != 0)
+    return f"{100 * np.max(np.abs(x - y)[both] / np.abs(y[both])):.3f} %"
+
+
+def table(rows: list[Row], label: str) -> str:
+    head = " | ".join(f"T {c} [s]" for c in CHANNELS) + " | " + " | ".join(f"ITAE {c}" for c in CHANNELS)
+    lines = [f"| {label} | {head} | max change vs next finer | max rate | wall [s] |", "|---" * 12 + "|"]
+    for k, r in enumerate(rows):
+        note = change(r, rows[k + 1]) if k + 1 < len(rows) else "(finest)"
+        if not r.ok:
+            note = f"failed: {r.end}"
+        vals = " | ".join(f"{v:.4f}" for v in r.conv) + " | " + " | ".join(f"{v:.5f}" for v in r.itae)
+        lines.append(f"| {r.step:.2e} | {vals} | {note} | {r.max_rate:.1f} | {r.wall:.1f} |")
+    return "\n".join(lines)
+
+
+def replay(scen: Scenario, actions: np.ndarray) -> np.ndarray:
+    """States (steps + 1, 8) of ``scen`` under a fixed action sequence (open loop)."""
+    sim = SimBatch(1, scen)
+    sim.reset_one(0, np.random.default_rng(0))
+    xs = np.empty((actions.shape[0] + 1, 8))
+    xs[0] = sim.x[0]
+    for k, a in enumerate(actions):
+        sim.step(a[None])
+        xs[k + 1] = sim.x[0]
+    return xs
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--horizon", type=float, default=35.0, help="simulated time of paper-tracking [s]")
+    parser.add_argument("--out", type=Path, default=None, help="write all rows as JSON here")
+    args = parser.parse_args(argv)
+    out: dict[str, list[dict]] = {}
+
+    tracking = make_scenario("paper-tracking").replace(horizon=args.horizon)
+    regulation = make_scenario("paper-regulation")
+    for name, base, opts in (
+        ("ideal / paper-tracking", tracking, None),
+        (
+            f"ideal / paper-regulation, initial state {REGULATION_INDEX}",
+            regulation,
+            {"initial_index": REGULATION_INDEX},
+        ),
+    ):
+        ideal = base.with_setting("ideal")
+        rows = [closed_loop(ideal.replace(control_dt=h), opts)[0] for h in IDEAL_STEPS]
+        print(f"\n{name}: NPFTC, step = control = physics step [s]\n")
+        print(table(rows, "step [s]"))
+        out[name] = [dataclasses.asdict(r) for r in rows]
+
+    runs = [closed_loop(tracking.replace(n_substeps=n)) for n in DIGITAL_SUBSTEPS]
+    rows = [r for r, _ in runs]
+    trajs = [t for _, t in runs]
+    print("\ndigital / paper-tracking: NPFTC closed loop, 1 kHz control, step = physics substep [s]\n")
+    print(table(rows, "substep [s]"))
+    out["digital / closed loop"] = [dataclasses.asdict(r) for r in rows]
+
+    finest = trajs[-1]
+    u_cmd = finest.info[0, 1:, D.I_UCMD : D.I_UCMD + 4]
+    amap = NPFTC(tracking.nominal, tracking.control_dt).action_map
+    actions = (u_cmd - np.asarray(amap.center)) / np.asarray(amap.half)
+    ref = replay(tracking.replace(n_substeps=DIGITAL_SUBSTEPS[-1]), actions)
+    print("\ndigital / paper-tracking: the finest run's commands replayed open loop\n")
+    print("| substeps | substep [s] | max abs error vs finest: z [m] | phi | theta | psi [rad] | rates [m/s, rad/s] |")
+    print("|---|---|---|---|---|---|---|")
+    replay_rows = []
+    for n in DIGITAL_SUBSTEPS[:-1]:
+        err = np.abs(replay(tracking.replace(n_substeps=n), actions) - ref).max(axis=0)
+        replay_rows.append({"substeps": n, "max_error": err.tolist()})
+        print(
+            f"| {n} | {tracking.control_dt / n:.1e} | "
+            + " | ".join(f"{v:.2e}" for v in err[:4])
+            + f" | {err[4:].max():.2e} |"
+        )
+    out["digital / open-loop replay"] = replay_rows
+    if args.out is not None:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(json.dumps(out, indent=1))
+        print(f"\nwrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()

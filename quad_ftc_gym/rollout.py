@@ -1,0 +1,177 @@
+"""Closed-loop episodes of a fixed controller, compiled end to end when the controller allows it.
+
+:func:`simulate` runs a batch of episodes of one scenario under one controller and records the
+observations and ``info`` rows on a grid. A controller with a compiled law (``Controller.law``,
+e.g. :class:`~quad_ftc_gym.controllers.NPFTC`) runs inside one numba loop together with the env
+kernel: no Python per step, which is what makes the ideal setting (10 us steps, millions per
+episode) and Monte Carlo sweeps affordable. Any other policy runs through the same env kernel with
+a Python loop. Both paths give the same numbers (tests/test_rollout.py).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numba import njit
+from tqdm.auto import tqdm
+
+from quad_ftc_gym import dynamics as D
+from quad_ftc_gym.envs._batch import SimBatch
+from quad_ftc_gym.scenarios import Scenario, make_scenario
+
+__all__ = ["Trajectory", "simulate"]
+
+
+@dataclass
+class Trajectory:
+    """Recorded episodes: ``obs`` (N, R, 30), ``info`` (N, R, 30) on times ``t`` (R,).
+
+    ``info[:, 0]`` (the reset row) is zero. ``end_step`` (N,) is the number of control steps each
+    episode ran, ``reason`` (N,) its termination reason ("" for the time limit). Samples after an
+    episode's end repeat its last observation.
+    """
+
+    t: np.ndarray
+    obs: np.ndarray
+    info: np.ndarray
+    end_step: np.ndarray
+    reason: list[str]
+    scenario: Scenario
+    schedules: list[Any]
+    dt: float
+
+    @property
+    def error(self) -> np.ndarray:
+        """Tracking errors e (N, R, 4)."""
+        return self.obs[:, :, D.O_E : D.O_E + 4].astype(np.float64)
+
+    @property
+    def u_applied(self) -> np.ndarray:
+        return self.info[:, :, D.I_UAPP : D.I_UAPP + 4]
+
+
+@njit(cache=True)
+def _closed_loop(
+    law, n_steps, rec_every, steps, x, actions, plant, cfg, events, dist_off, dist_sin, ref_off, ref_sin,
+    ref_step, dt, nsub, active, obs, rew, info, reason, ebuf, p_nom, gains, centers, state_a, state_b,
+    adapt, center, half, u, s, rec_obs, rec_info, end_step, end_reason,
+):  # fmt: skip
+    n = x.shape[0]
+    for i in range(n):
+        for j in range(obs.shape[1]):
+            rec_obs[i, 0, j] = obs[i, j]
+    r = 1
+    for k in range(n_steps):
+        law(obs, p_nom, gains, centers, state_a, state_b, dt, adapt, u, s)
+        for i in range(n):
+            for ch in range(4):
+                actions[i, ch] = (u[i, ch] - center[ch]) / half[ch]
+        D.step_batch(steps, x, actions, plant, cfg, events, dist_off, dist_sin, ref_off, ref_sin, ref_step,
+                     dt, nsub, active, obs, rew, info, reason, ebuf)  # fmt: skip
+        for i in range(n):
+            if active[i] and reason[i] != 0:
+                active[i] = False
+                end_step[i] = k + 1
+                end_reason[i] = reason[i]
+        if (k + 1) % rec_every == 0:
+            for i in range(n):
+                for j in range(obs.shape[1]):
+                    rec_obs[i, r, j] = obs[i, j]
+                for j in range(info.shape[1]):
+                    rec_info[i, r, j] = info[i, j]
+            r += 1
+        if not active.any():
+            for rr in range(r, rec_obs.shape[1]):
+                for i in range(n):
+                    for j in range(obs.shape[1]):
+                        rec_obs[i, rr, j] = obs[i, j]
+            break
+
+
+def simulate(
+    controller: Any,
+    scenario: str | Scenario,
+    *,
+    seeds: Sequence[int] | int = 0,
+    options: Mapping[str, Any] | Sequence[Mapping[str, Any]] | None = None,
+    record_every: int = 1,
+    setting: str | None = None,
+    progress: bool = False,
+    policy: Callable[[np.ndarray], np.ndarray] | None = None,
+) -> Trajectory:
+    """Run one episode per seed of ``scenario`` under ``controller`` and record it.
+
+    Parameters
+    ----------
+    controller
+        A :class:`~quad_ftc_gym.controllers.Controller`. Its compiled law is used when it has one
+        (``controller.law`` is not None); otherwise ``controller.act`` is called every step.
+    scenario
+        A scenario or its name (``setting`` switches it to "digital" or "ideal").
+    seeds
+        One seed per episode (or one int for a single episode).
+    options
+        Reset options for every episode, or one mapping per episode.
+    record_every
+        Record every this many control steps (plus the initial observation).
+    progress
+        Show a progress bar (Python path only; the compiled path runs in one call).
+    """
+    scen = make_scenario(scenario, setting)
+    seed_list = [seeds] if isinstance(seeds, (int, np.integer)) else list(seeds)
+    n = len(seed_list)
+    opts_list = (
+        [dict(options or {})] * n if options is None or isinstance(options, Mapping) else [dict(o) for o in options]
+    )
+    if len(opts_list) != n:
+        raise ValueError(f"got {len(opts_list)} option sets for {n} seeds")
+    if record_every < 1:
+        raise ValueError(f"record_every must be >= 1, got {record_every}")
+    sim = SimBatch(n, scen, parallel=False)
+    for i, (sd, op) in enumerate(zip(seed_list, opts_list)):
+        sim.reset_one(i, np.random.default_rng(sd), op)
+    n_steps = int(sim.max_steps.max())
+    n_rec = n_steps // record_every + 1
+    rec_obs = np.zeros((n, n_rec, D.OBS_DIM), dtype=np.float32)
+    rec_info = np.zeros((n, n_rec, D.INFO_DIM))
+    end_step = np.full(n, n_steps, dtype=np.int64)
+    end_reason = np.zeros(n, dtype=np.int8)
+    controller.reset(n)
+    law = getattr(controller, "law", None)
+    if law is not None and policy is None:
+        center = np.asarray(controller.action_map.center)
+        half = np.asarray(controller.action_map.half)
+        u = np.zeros((n, 4))
+        s = np.zeros((n, 4))
+        a, b, p_nom, gains, centers = controller.law_args()
+        _closed_loop(
+            law, n_steps, record_every, sim.steps, sim.x, sim.actions, sim.plant, sim.cfg, sim.events, sim.dist_off,
+            sim.dist_sin, sim.ref_off, sim.ref_sin, sim.ref_step, sim.dt, sim.nsub, sim.active, sim.obs, sim.rew,
+            sim.info, sim.reason, sim.ebuf, p_nom, gains, centers, a, b, controller.adapt, center, half, u, s,
+            rec_obs, rec_info, end_step, end_reason,
+        )  # fmt: skip
+    else:
+        act = policy if policy is not None else controller.act
+        rec_obs[:, 0] = sim.obs
+        r = 1
+        for k in tqdm(range(n_steps), disable=not progress, desc=f"{scen.id}", unit="step", mininterval=0.5):
+            sim.step(act(sim.obs))
+            ended = sim.active & (sim.reason != 0)
+            if ended.any():
+                end_step[ended] = k + 1
+                end_reason[ended] = sim.reason[ended]
+                sim.active[ended] = False
+            if (k + 1) % record_every == 0:
+                rec_obs[:, r] = sim.obs
+                rec_info[:, r] = sim.info
+                r += 1
+            if not sim.active.any():
+                rec_obs[:, r:] = sim.obs[:, None]
+                break
+    t = np.arange(n_rec) * record_every * sim.dt
+    return Trajectory(
+        t, rec_obs, rec_info, end_step, [D.REASONS[int(c)] for c in end_reason], scen, list(sim.schedules), sim.dt
+    )

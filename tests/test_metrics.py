@@ -1,0 +1,44 @@
+"""Metrics against analytic answers."""
+
+import numpy as np
+import pytest
+
+from quad_ftc_gym.metrics import convergence_time, iae, itae
+
+
+def test_itae_of_exponential_decay_matches_closed_form():
+    # e(t) = e0 exp(-t) on [0, T]: ITAE = e0 (1 - (T + 1) exp(-T)), IAE = e0 (1 - exp(-T)).
+    e0, horizon = 0.3, 5.0
+    t = np.linspace(0.0, horizon, 20001)
+    e = e0 * np.exp(-t)
+    assert itae(t, e) == pytest.approx(e0 * (1 - (horizon + 1) * np.exp(-horizon)), rel=1e-7)
+    assert iae(t, -e) == pytest.approx(e0 * (1 - np.exp(-horizon)), rel=1e-7)
+
+
+def test_itae_reduces_the_last_axis_only():
+    t = np.linspace(0.0, 2.0, 2001)
+    e = np.stack([np.ones_like(t), 2 * np.ones_like(t)])[None]  # (1, 2, R)
+    out = itae(t, e)
+    assert out.shape == (1, 2)
+    np.testing.assert_allclose(out[0], [2.0, 4.0], rtol=1e-12)  # integral of t over [0, 2] is 2
+
+
+def test_convergence_time_is_the_start_of_the_final_in_band_stretch():
+    t = np.linspace(0.0, 10.0, 10001)
+    e = 0.5 * np.exp(-t)  # enters 0.01 at ln(50)
+    assert convergence_time(t, e) == pytest.approx(np.log(50.0), abs=1.5e-3)
+    # Leaves the band again at t = 6 s for a moment: convergence is after that excursion.
+    bump = e + 0.05 * ((t > 6.0) & (t < 6.5))
+    assert convergence_time(t, bump) == pytest.approx(6.5, abs=1.5e-3)
+    # ... unless we stop looking at the first fault onset (5 s).
+    assert convergence_time(t, bump, until=5.0) == pytest.approx(np.log(50.0), abs=1.5e-3)
+
+
+def test_convergence_time_edge_cases():
+    t = np.linspace(0.0, 1.0, 11)
+    assert convergence_time(t, np.zeros(11)) == 0.0
+    assert np.isnan(convergence_time(t, np.ones(11)))
+    with pytest.raises(ValueError, match="strictly increasing"):
+        convergence_time(t[::-1], np.zeros(11))
+    with pytest.raises(ValueError, match=r"\(\.\.\., R\)"):
+        itae(t, np.zeros(5))
