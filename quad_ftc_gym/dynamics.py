@@ -74,8 +74,21 @@ O_Q, O_QD, O_R, O_RD, O_RDD, O_E, O_ED, O_OMEGA_T, O_T = 0, 4, 8, 12, 16, 20, 24
 OBS_DIM = 30
 
 # Info layout (float64, values at the start of the step, held by it).
-I_SIGMA, I_XI, I_ROTOR_SIGMA, I_DIST, I_UCMD, I_UAPP, I_ROTOR_SPEED, I_SAT, I_T = 0, 4, 8, 12, 16, 20, 24, 28, 29
-INFO_DIM = 30
+# I_T is the step's start time; I_T_OBS the time of the observation it returns (its end, or the
+# start of the failed substep when the integration blew up).
+I_SIGMA, I_XI, I_ROTOR_SIGMA, I_DIST, I_UCMD, I_UAPP, I_ROTOR_SPEED, I_SAT, I_T, I_T_OBS = (
+    0,
+    4,
+    8,
+    12,
+    16,
+    20,
+    24,
+    28,
+    29,
+    30,
+)
+INFO_DIM = 31
 
 # Termination reasons returned by the kernel (index into REASONS).
 R_NONE, R_NONFINITE, R_ATTITUDE, R_GROUND, R_RATE, R_BAD_ACTION = 0, 1, 2, 3, 4, 5
@@ -153,13 +166,18 @@ def _sigma(events, i, e, t):
 
 
 @njit(cache=True, inline="always")
-def _faults(events, i, t):
-    """(sigma, xi, rotor sigma) at ``t``: three 4-tuples, healthy outside every window."""
+def _faults(events, i, t, t_act):
+    """(sigma, xi, rotor sigma) at ``t``: three 4-tuples, healthy outside every window.
+
+    Whether an event is active is decided at ``t_act``: the integrator passes the midpoint of its
+    substep, so a window edge on the step grid switches between substeps, never inside one (a
+    switch inside an RK4 step would cost the method its order).
+    """
     s0 = s1 = s2 = s3 = 1.0
     x0 = x1 = x2 = x3 = 0.0
     r0 = r1 = r2 = r3 = 1.0
     for e in range(events.shape[1]):
-        if events[i, e, EV_T_ON] <= t < events[i, e, EV_T_OFF]:
+        if events[i, e, EV_T_ON] <= t_act < events[i, e, EV_T_OFF]:
             tgt = int(events[i, e, EV_TARGET])
             s = _sigma(events, i, e, t)
             xi = events[i, e, EV_XI]
@@ -183,13 +201,13 @@ def _faults(events, i, t):
 
 
 @njit(cache=True, inline="always")
-def _exogenous(w, events, dist_off, dist_sin, i, t, p):
-    """Faulty inputs reaching the airframe and the disturbance at time ``t``.
+def _inputs(w, events, i, t, t_act, p):
+    """Faulty inputs reaching the airframe at time ``t`` (windows decided at ``t_act``).
 
     ``u_act = M (sigma_rotor * w)`` (per-rotor loss of effectiveness), then eq. (4) on each virtual
-    channel: ``u_f = sigma * u_act + xi``. Returns (u_f, d, sigma, xi, sigma_rotor).
+    channel: ``u_f = sigma * u_act + xi``. Returns (u_f, sigma, xi, sigma_rotor).
     """
-    sig, xi, sr = _faults(events, i, t)
+    sig, xi, sr = _faults(events, i, t, t_act)
     ua = _mix(sr[0] * w[0], sr[1] * w[1], sr[2] * w[2], sr[3] * w[3], p)
     uf = (
         sig[0] * ua[0] + xi[0],
@@ -197,13 +215,18 @@ def _exogenous(w, events, dist_off, dist_sin, i, t, p):
         sig[2] * ua[2] + xi[2],
         sig[3] * ua[3] + xi[3],
     )
-    d = (
+    return uf, sig, xi, sr
+
+
+@njit(cache=True, inline="always")
+def _disturbance(dist_off, dist_sin, i, t):
+    """External disturbance (4-tuple) at time ``t``."""
+    return (
         _sum_sines(dist_off, dist_sin, i, 0, t),
         _sum_sines(dist_off, dist_sin, i, 1, t),
         _sum_sines(dist_off, dist_sin, i, 2, t),
         _sum_sines(dist_off, dist_sin, i, 3, t),
     )
-    return uf, d, sig, xi, sr
 
 
 @njit(cache=True, inline="always")
@@ -385,8 +408,8 @@ def exogenous(w, events, dist_off, dist_sin, t, p):
     ev = events.reshape((1,) + events.shape)
     off = dist_off.reshape((1, 4))
     sn = dist_sin.reshape((1,) + dist_sin.shape)
-    uf, d, _, _, _ = _exogenous(wt, ev, off, sn, 0, t, _ptuple(p))
-    return np.array(uf), np.array(d)
+    uf, _, _, _ = _inputs(wt, ev, 0, t, t, _ptuple(p))
+    return np.array(uf), np.array(_disturbance(off, sn, 0, t))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -461,11 +484,17 @@ def _step_one(
     om2 = math.copysign(math.sqrt(abs(w[2])), w[2])
     om3 = math.copysign(math.sqrt(abs(w[3])), w[3])
     omega_t = -om0 + om1 - om2 + om3
+    # An action so large that the inputs overflow (ideal actuators apply any finite action):
+    # nothing finite can be integrated, so the episode ends here with the state as it was.
+    inputs_finite = math.isfinite(omega_t) and math.isfinite(ucmd[0] + ucmd[1] + ucmd[2] + ucmd[3])
+    if not inputs_finite:
+        omega_t = float(obs[i, O_OMEGA_T])
 
     xs = (x[i, 0], x[i, 1], x[i, 2], x[i, 3], x[i, 4], x[i, 5], x[i, 6], x[i, 7])
     t_start = steps[i] * dt
     h = dt / nsub
-    u0, d0, sig, xi, sr = _exogenous(w, events, dist_off, dist_sin, i, t_start, p)
+    u0, sig, xi, sr = _inputs(w, events, i, t_start, t_start + 0.5 * h, p)
+    d0 = _disturbance(dist_off, dist_sin, i, t_start)
     # What the step applied, reported at its start.
     for k in range(4):
         info[i, I_SIGMA + k] = sig[k]
@@ -481,12 +510,17 @@ def _step_one(
     info[i, I_SAT] = sat
     info[i, I_T] = t_start
 
-    r = R_NONE
-    t_end = t_start + dt
-    for j in range(nsub):
+    r = R_NONE if inputs_finite else R_NONFINITE
+    t_end = t_start + dt if inputs_finite else t_start
+    for j in range(nsub if inputs_finite else 0):
         t0 = t_start + j * h
-        um, dm, _, _, _ = _exogenous(w, events, dist_off, dist_sin, i, t0 + 0.5 * h, p)
-        u1, d1, _, _, _ = _exogenous(w, events, dist_off, dist_sin, i, t0 + h, p)
+        tm = t0 + 0.5 * h
+        if j > 0:
+            u0, _, _, _ = _inputs(w, events, i, t0, tm, p)
+        um, _, _, _ = _inputs(w, events, i, tm, tm, p)
+        u1, _, _, _ = _inputs(w, events, i, t0 + h, tm, p)
+        dm = _disturbance(dist_off, dist_sin, i, tm)
+        d1 = _disturbance(dist_off, dist_sin, i, t0 + h)
         xn = _rk4(xs, h, u0, d0, um, dm, u1, d1, omega_t, p)
         finite = True
         for k in range(8):
@@ -498,7 +532,6 @@ def _step_one(
             t_end = t0
             break
         xs = xn
-        u0 = u1
         d0 = d1
 
     for k in range(8):
@@ -514,6 +547,7 @@ def _step_one(
                     r = R_RATE
     reason[i] = r
     steps[i] += 1
+    info[i, I_T_OBS] = t_end
 
     _observe(x, i, t_end, ref_off, ref_sin, ref_step, omega_t, obs, ebuf)
     track = 0.0

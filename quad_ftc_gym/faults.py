@@ -294,7 +294,7 @@ class RandomFaults:
             t_on = float(rng.uniform(*self.onset))
             dur = float(rng.uniform(*self.duration))
             sig = float(rng.uniform(*self.sigma))
-            room = min(sig - 1e-3, 1.0 - sig)
+            room = max(0.0, min(sig - 1e-3, 1.0 - sig))
             amp = float(rng.uniform(0.0, min(self.max_amplitude, room)))
             om = float(rng.uniform(*self.omega))
             phase = float(rng.uniform(0.0, 2.0 * math.pi))

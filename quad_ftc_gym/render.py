@@ -63,7 +63,7 @@ def _disc(img: np.ndarray, c: np.ndarray, r: float, color: tuple[int, int, int])
 
 
 def draw_frame(x: np.ndarray, obs: np.ndarray, info: np.ndarray) -> np.ndarray:
-    """An (256, 256, 3) uint8 frame of state ``x`` (8,), observation (30,) and info row (30,)."""
+    """An (256, 256, 3) uint8 frame of state ``x`` (8,), observation (30,) and info row (31,)."""
     img = np.empty((SIZE, SIZE, 3), dtype=np.uint8)
     img[:] = _BG
     rot = _rotation(float(x[1]), float(x[2]), float(x[3]))

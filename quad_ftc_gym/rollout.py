@@ -27,7 +27,7 @@ __all__ = ["Trajectory", "simulate"]
 
 @dataclass
 class Trajectory:
-    """Recorded episodes: ``obs`` (N, R, 30), ``info`` (N, R, 30) on times ``t`` (R,).
+    """Recorded episodes: ``obs`` (N, R, 30), ``info`` (N, R, 31) on times ``t`` (R,).
 
     ``info[:, 0]`` (the reset row) is zero. ``end_step`` (N,) is the number of control steps each
     episode ran, ``reason`` (N,) its termination reason ("" for the time limit). Samples after an

@@ -45,7 +45,18 @@ class QuadAttitudeFaultVectorEnv(VectorEnv):
         parallel: bool | None = None,
         max_episode_steps: int | None = None,
     ) -> None:
-        mode = AutoresetMode(autoreset_mode) if not isinstance(autoreset_mode, AutoresetMode) else autoreset_mode
+        aliases = {"next_step": AutoresetMode.NEXT_STEP, "same_step": AutoresetMode.SAME_STEP}
+        if isinstance(autoreset_mode, AutoresetMode):
+            mode = autoreset_mode
+        elif autoreset_mode in aliases:
+            mode = aliases[autoreset_mode]
+        else:
+            try:
+                mode = AutoresetMode(autoreset_mode)
+            except ValueError:
+                raise ValueError(
+                    f"unknown autoreset_mode {autoreset_mode!r}; valid: 'next_step', 'same_step' or AutoresetMode"
+                ) from None
         if mode not in (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP):
             raise ValueError(f"autoreset_mode {mode} is not supported; use NEXT_STEP or SAME_STEP")
         self.metadata = {**self.metadata, "autoreset_mode": mode}
@@ -89,21 +100,36 @@ class QuadAttitudeFaultVectorEnv(VectorEnv):
             seeds = list(seed)
             if len(seeds) != self.num_envs:
                 raise ValueError(f"got {len(seeds)} seeds for {self.num_envs} envs")
-        infos: list[dict[str, Any]] = []
+        info: dict[str, Any] = {}
         for i in np.flatnonzero(mask):
             if seeds[i] is not None or not self._started:
                 self._rngs[i] = seeding.np_random(seeds[i])[0]
-            infos.append(self._sim.reset_one(int(i), self._rngs[i], opts))
+            self._add_reset_info(info, int(i), self._sim.reset_one(int(i), self._rngs[i], opts))
         self._started = True
         self._autoreset[mask] = False
-        info = {"reset_info": infos, "_reset_info": mask.copy()}
         return self._sim.obs.copy(), info
+
+    def _add_reset_info(self, infos: dict[str, Any], i: int, info: dict[str, Any]) -> None:
+        """Merge sub-env ``i``'s reset info in Gymnasium's batched form (value arrays + ``_key`` masks)."""
+        for key, value in info.items():
+            if key not in infos:
+                if isinstance(value, np.ndarray):
+                    infos[key] = np.zeros((self.num_envs, *value.shape), dtype=value.dtype)
+                elif isinstance(value, float):
+                    infos[key] = np.zeros(self.num_envs)
+                else:
+                    infos[key] = np.full(self.num_envs, None, dtype=object)
+                infos["_" + key] = np.zeros(self.num_envs, dtype=np.bool_)
+            else:
+                infos["_" + key] = infos["_" + key].copy()  # step masks are shared arrays
+            infos[key][i] = value
+            infos["_" + key][i] = True
 
     def _step_infos(self, rew: np.ndarray, reasons: np.ndarray) -> dict[str, Any]:
         inf = self._sim.info
         n = self.num_envs
         out: dict[str, Any] = {
-            "t": inf[:, D.I_T] + self._sim.dt,
+            "t": inf[:, D.I_T_OBS].copy(),
             "fault_sigma": inf[:, D.I_SIGMA : D.I_SIGMA + 4].copy(),
             "fault_xi": inf[:, D.I_XI : D.I_XI + 4].copy(),
             "rotor_sigma": inf[:, D.I_ROTOR_SIGMA : D.I_ROTOR_SIGMA + 4].copy(),
@@ -145,17 +171,18 @@ class QuadAttitudeFaultVectorEnv(VectorEnv):
         ended = terminated | truncated
         if self.autoreset_mode == AutoresetMode.NEXT_STEP:
             for i in np.flatnonzero(resetting):
-                sim.reset_one(int(i), self._rngs[i])
+                self._add_reset_info(infos, int(i), sim.reset_one(int(i), self._rngs[i]))
             self._autoreset = ended
         elif ended.any():
             infos["final_obs"] = sim.obs.copy()
             infos["_final_obs"] = ended.copy()
-            final = {k: v for k, v in infos.items() if not k.startswith("_") and k != "final_obs"}
+            # Copies: the resets below write the new episodes' values into `infos`.
+            final = {k: np.copy(v) for k, v in infos.items() if not k.startswith("_") and k != "final_obs"}
             final.update({"_" + k: ended.copy() for k in list(final)})
             infos["final_info"] = final
             infos["_final_info"] = ended.copy()
             for i in np.flatnonzero(ended):
-                sim.reset_one(int(i), self._rngs[i])
+                self._add_reset_info(infos, int(i), sim.reset_one(int(i), self._rngs[i]))
         return sim.obs.copy(), reward, terminated, truncated, infos
 
     def call(self, name: str, *args: Any, **kwargs: Any) -> tuple[Any, ...]:

@@ -1,0 +1,303 @@
+"""The native vector env: step-for-step equal to single envs (serial and multi-core kernels),
+autoreset modes, bad actions, reset masks and seeds, make_vec."""
+
+from __future__ import annotations
+
+import math
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.vector import AutoresetMode
+
+import quad_ftc_gym  # noqa: F401  (registers the env)
+from quad_ftc_gym.envs import QuadAttitudeFaultEnv, QuadAttitudeFaultVectorEnv
+from quad_ftc_gym.faults import RandomFaults
+from quad_ftc_gym.scenarios import make_scenario
+
+N = 3
+INFO_KEYS = ("fault_sigma", "fault_xi", "rotor_sigma", "disturbance", "u_cmd", "u_applied", "rotor_speed")
+
+#: Training scenario with faults early enough to be active within a short test run.
+EARLY_FAULTS = make_scenario("random-faults").replace(
+    faults=RandomFaults(
+        onset=(0.0, 0.1), duration=(0.05, 0.2), targets=("z", "phi", "theta", "psi", "rotor1", "rotor3")
+    )
+)
+SHORT = make_scenario("nominal").replace(horizon=0.05)
+
+
+def actions_for(step: int, rng: np.random.Generator, scale: float = 0.4) -> np.ndarray:
+    a = rng.uniform(-scale, scale, (N, 4))
+    if step % 50 == 0:
+        a[step // 50 % N] = 1.0  # now and then a saturating command
+    return a.astype(np.float32)
+
+
+def compare_with_single_envs(vec: QuadAttitudeFaultVectorEnv, scenario, n_steps: int, seed: int = 10) -> int:
+    """Step ``vec`` and N single envs side by side; returns how many episodes ended."""
+    singles = [QuadAttitudeFaultEnv(scenario=scenario) for _ in range(N)]
+    vobs, vinfo = vec.reset(seed=seed)
+    for i, env in enumerate(singles):
+        obs, info = env.reset(seed=seed + i)
+        assert np.array_equal(vobs[i], obs)
+        # Reset info in Gymnasium's batched form: one entry per sub-env plus a "_key" mask.
+        assert vinfo["_fault_schedule"][i]
+        assert vinfo["fault_schedule"][i] == info["fault_schedule"]
+        assert np.array_equal(vinfo["initial_state"][i], info["initial_state"])
+    rng = np.random.default_rng(0)
+    pending = [False] * N
+    ended = 0
+    for step in range(n_steps):
+        actions = actions_for(step, rng)
+        vobs, vrew, vterm, vtrunc, vinfo = vec.step(actions)
+        for i, env in enumerate(singles):
+            if pending[i]:  # NEXT_STEP: the vector env resets this sub-env now
+                obs, info = env.reset()
+                assert np.array_equal(vobs[i], obs)
+                assert vrew[i] == 0.0
+                assert not (vterm[i] or vtrunc[i])
+                assert not vinfo["_u_cmd"][i]
+                assert vinfo["_fault_schedule"][i]
+                assert vinfo["fault_schedule"][i] == info["fault_schedule"]
+                pending[i] = False
+                continue
+            obs, rew, term, trunc, info = env.step(actions[i])
+            assert np.array_equal(vobs[i], obs), (step, i)
+            assert vrew[i] == rew
+            assert (vterm[i], vtrunc[i]) == (term, trunc)
+            assert vinfo["_u_cmd"][i]
+            assert not vinfo.get("_fault_schedule", np.zeros(N, bool))[i]
+            assert vinfo["termination_reason"][i] == info["termination_reason"]
+            assert vinfo["t"][i] == info["t"]
+            for key in INFO_KEYS:
+                assert np.array_equal(vinfo[key][i], info[key]), key
+            if term or trunc:
+                pending[i] = True
+                ended += 1
+    return ended
+
+
+@pytest.mark.parametrize("parallel", [False, True], ids=["serial", "parallel"])
+def test_vector_env_equals_single_envs_on_random_faults(parallel):
+    vec = QuadAttitudeFaultVectorEnv(num_envs=N, scenario="random-faults", parallel=parallel)
+    assert vec.sim.parallel is parallel
+    compare_with_single_envs(vec, "random-faults", 300)
+
+
+@pytest.mark.parametrize("parallel", [False, True], ids=["serial", "parallel"])
+def test_vector_env_equals_single_envs_with_active_faults_and_resets(parallel):
+    vec = QuadAttitudeFaultVectorEnv(num_envs=N, scenario=EARLY_FAULTS, parallel=parallel)
+    compare_with_single_envs(vec, EARLY_FAULTS, 300)
+    assert any(s.events for s in vec.sim.schedules)
+    short = QuadAttitudeFaultVectorEnv(num_envs=N, scenario=SHORT, parallel=parallel)
+    assert compare_with_single_envs(short, SHORT, 120) == 2 * N
+
+
+def test_parallel_kernel_equals_the_serial_one_on_a_large_batch():
+    n = 70
+    serial = QuadAttitudeFaultVectorEnv(num_envs=n, scenario=EARLY_FAULTS, parallel=False)
+    parallel = QuadAttitudeFaultVectorEnv(num_envs=n, scenario=EARLY_FAULTS)
+    assert parallel.sim.parallel  # 70 >= the threshold: the multi-core kernel by default
+    a, b = serial.reset(seed=0)[0], parallel.reset(seed=0)[0]
+    assert np.array_equal(a, b)
+    rng = np.random.default_rng(1)
+    for _ in range(200):
+        act = rng.uniform(-1, 1, (n, 4))
+        out_s, out_p = serial.step(act), parallel.step(act)
+        for x, y in zip(out_s[:4], out_p[:4]):
+            assert np.array_equal(x, y)
+    assert np.array_equal(serial.sim.x, parallel.sim.x)
+
+
+# ---------------------------------------------------------------------------------------------
+# Autoreset
+# ---------------------------------------------------------------------------------------------
+def test_next_step_autoreset():
+    vec = QuadAttitudeFaultVectorEnv(num_envs=2, scenario=SHORT)
+    assert vec.metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP
+    first, _ = vec.reset(seed=0)
+    zero = np.zeros((2, 4), dtype=np.float32)
+    for _ in range(SHORT.max_steps - 1):
+        _, _, term, trunc, _ = vec.step(zero)
+        assert not (term.any() or trunc.any())
+    last, reward, term, trunc, _ = vec.step(zero)
+    assert trunc.all()
+    assert not term.any()
+    assert not np.array_equal(last, first)
+    obs, reward, term, trunc, info = vec.step(np.full((2, 4), 0.5, dtype=np.float32))
+    assert np.array_equal(obs, first)  # the fixed initial state of the scenario, at t = 0
+    np.testing.assert_array_equal(reward, 0.0)
+    assert not (term.any() or trunc.any())
+    assert not info["_u_cmd"].any()
+    assert np.array_equal(vec.sim.steps, [0, 0])
+    # And the new episode runs normally.
+    obs, reward, *_ = vec.step(zero)
+    assert (reward != 0).all()
+    assert obs[0, -1] == pytest.approx(vec.dt)
+
+
+def test_same_step_autoreset():
+    vec = QuadAttitudeFaultVectorEnv(num_envs=2, scenario=SHORT, autoreset_mode=AutoresetMode.SAME_STEP)
+    single = QuadAttitudeFaultEnv(scenario=SHORT)
+    first, _ = vec.reset(seed=0)
+    single.reset(seed=0)
+    zero = np.zeros((2, 4), dtype=np.float32)
+    for _ in range(SHORT.max_steps - 1):
+        _, _, _, _, info = vec.step(zero)
+        single.step(zero[0])
+        assert "final_obs" not in info
+    obs, reward, term, trunc, info = vec.step(zero)
+    assert not term.any()
+    last, last_reward, _, last_trunc, last_info = single.step(zero[0])
+    assert last_trunc
+    assert trunc.all()
+    assert info["_final_obs"].all()
+    assert np.array_equal(info["final_obs"][0], last)
+    assert not np.array_equal(info["final_obs"][0], first[0])
+    assert np.array_equal(obs, first)  # already reset within the step
+    assert reward[0] == last_reward  # the reward of the last step, not of the reset
+    assert info["final_info"]["t"][0] == pytest.approx(last_info["t"])
+    assert info["final_info"]["_t"].all()
+    obs, *_ = vec.step(zero)
+    assert obs[0, -1] == pytest.approx(vec.dt)
+
+
+def test_only_the_ended_sub_env_resets():
+    vec = QuadAttitudeFaultVectorEnv(num_envs=2, scenario=SHORT, autoreset_mode=AutoresetMode.SAME_STEP)
+    vec.reset(seed=0, options={"initial_state": np.zeros(8)})
+    vec.reset(seed=0, options={"initial_state": [-1.5, 0, 0, 0], "reset_mask": np.array([True, False])})
+    obs, _, term, trunc, info = vec.step(np.zeros((2, 4), dtype=np.float32))
+    assert term.tolist() == [True, False]
+    assert not trunc.any()
+    assert info["termination_reason"][0] == "ground"
+    assert info["_final_obs"].tolist() == [True, False]
+    assert info["final_obs"][0][0] < -1.0
+    assert obs[1, -1] == pytest.approx(vec.dt)  # env 1 just stepped
+    assert obs[0, -1] == 0.0  # env 0 restarted from the scenario's own initial state
+
+
+@pytest.mark.parametrize(
+    ("name", "mode"),
+    [
+        ("NextStep", AutoresetMode.NEXT_STEP),
+        ("SameStep", AutoresetMode.SAME_STEP),
+        ("next_step", AutoresetMode.NEXT_STEP),
+        ("same_step", AutoresetMode.SAME_STEP),
+    ],
+)
+def test_autoreset_mode_strings(name, mode):
+    """The class docstring documents ``"next_step"`` and ``"same_step"``.
+
+    The snake-case spellings fail while ``QuadAttitudeFaultVectorEnv.__init__`` converts the string
+    with ``AutoresetMode(value)``, whose values are "NextStep" / "SameStep" / "Disabled".
+    """
+    vec = QuadAttitudeFaultVectorEnv(num_envs=1, autoreset_mode=name)
+    assert vec.autoreset_mode == mode
+    assert vec.metadata["autoreset_mode"] == mode
+
+
+def test_unsupported_autoreset_mode():
+    with pytest.raises(ValueError, match="not supported"):
+        QuadAttitudeFaultVectorEnv(num_envs=2, autoreset_mode=AutoresetMode.DISABLED)
+
+
+def test_max_episode_steps_truncates_earlier():
+    vec = QuadAttitudeFaultVectorEnv(num_envs=2, scenario="nominal", max_episode_steps=7)
+    vec.reset(seed=0)
+    for k in range(1, 8):
+        _, _, term, trunc, _ = vec.step(np.zeros((2, 4)))
+        assert trunc.all() == (k == 7)
+        assert not term.any()
+
+
+# ---------------------------------------------------------------------------------------------
+# Bad actions
+# ---------------------------------------------------------------------------------------------
+@pytest.mark.parametrize("bad", [math.nan, math.inf])
+def test_non_finite_action_raises_and_changes_nothing(bad):
+    vec, twin = (QuadAttitudeFaultVectorEnv(num_envs=N, scenario="paper-tracking") for _ in range(2))
+    for v in (vec, twin):
+        v.reset(seed=4)
+        for _ in range(5):
+            v.step(np.full((N, 4), 0.05))
+    x, steps, obs = vec.sim.x.copy(), vec.sim.steps.copy(), vec.sim.obs.copy()
+    actions = np.full((N, 4), 0.1)
+    actions[1, 2] = bad
+    with pytest.raises(ValueError, match="for env 1 is not finite"):
+        vec.step(actions)
+    assert np.array_equal(vec.sim.x, x)
+    assert np.array_equal(vec.sim.steps, steps)
+    assert np.array_equal(vec.sim.obs, obs)
+    good = np.full((N, 4), 0.02)
+    for a, b in zip(vec.step(good)[:4], twin.step(good)[:4]):
+        assert np.array_equal(a, b)
+
+
+def test_non_finite_action_in_a_batch_of_one():
+    vec = QuadAttitudeFaultVectorEnv(num_envs=1, scenario="paper-tracking")
+    vec.reset(seed=0)
+    x = vec.sim.x.copy()
+    with pytest.raises(ValueError, match="not finite"):
+        vec.step(np.array([[0.0, math.nan, 0.0, 0.0]]))
+    assert np.array_equal(vec.sim.x, x)
+
+
+def test_action_shape_is_checked():
+    vec = QuadAttitudeFaultVectorEnv(num_envs=N)
+    vec.reset(seed=0)
+    with pytest.raises(ValueError, match=r"actions must have shape \(3, 4\), got \(4,\)"):
+        vec.step(np.zeros(4))
+
+
+# ---------------------------------------------------------------------------------------------
+# Reset
+# ---------------------------------------------------------------------------------------------
+def test_seed_list_and_int_seed_agree():
+    a = QuadAttitudeFaultVectorEnv(num_envs=N, scenario="random-faults")
+    b = QuadAttitudeFaultVectorEnv(num_envs=N, scenario="random-faults")
+    assert np.array_equal(a.reset(seed=20)[0], b.reset(seed=[20, 21, 22])[0])
+    obs, _ = a.reset(seed=[5, 5, 5])
+    assert np.array_equal(obs[0], obs[1])
+    assert np.array_equal(obs[1], obs[2])
+    with pytest.raises(ValueError, match="got 2 seeds for 3 envs"):
+        a.reset(seed=[1, 2])
+
+
+def test_reset_mask_resets_only_the_chosen_sub_envs():
+    vec = QuadAttitudeFaultVectorEnv(num_envs=N, scenario="random-faults")
+    vec.reset(seed=0)
+    for _ in range(10):
+        vec.step(np.full((N, 4), 0.05))
+    x, steps = vec.sim.x.copy(), vec.sim.steps.copy()
+    obs, info = vec.reset(options={"reset_mask": np.array([False, True, False]), "initial_state": np.zeros(8)})
+    assert info["_fault_schedule"].tolist() == [False, True, False]
+    assert info["_initial_state"].tolist() == [False, True, False]
+    np.testing.assert_array_equal(info["initial_state"][1], np.zeros(8))
+    assert np.array_equal(vec.sim.x[[0, 2]], x[[0, 2]])
+    assert np.array_equal(vec.sim.steps, [steps[0], 0, steps[2]])
+    assert np.array_equal(vec.sim.x[1], np.zeros(8))
+    assert obs[1, -1] == 0.0
+    with pytest.raises(ValueError, match=r"reset_mask must have shape \(3,\)"):
+        vec.reset(options={"reset_mask": [True, False]})
+
+
+def test_reset_options_are_validated_like_the_single_env():
+    vec = QuadAttitudeFaultVectorEnv(num_envs=N)
+    with pytest.raises(ValueError, match="valid options"):
+        vec.reset(seed=0, options={"initial_sate": np.zeros(8)})
+    with pytest.raises(ValueError, match="valid scenarios"):
+        vec.reset(seed=0, options={"scenario": "hover"})
+
+
+def test_make_vec_returns_the_native_vector_env():
+    envs = gym.make_vec("QuadAttitudeFault-v0", num_envs=4, scenario="nominal")
+    assert type(envs) is QuadAttitudeFaultVectorEnv
+    assert envs.num_envs == 4
+    assert envs.scenario.name == "nominal"
+    obs, _ = envs.reset(seed=0)
+    assert obs.shape == (4, 30)
+    assert envs.observation_space.contains(obs)
+    obs, reward, *_ = envs.step(envs.action_space.sample())
+    assert reward.shape == (4,)
+    envs.close()
