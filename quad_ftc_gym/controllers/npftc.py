@@ -243,7 +243,7 @@ class NPFTC(Controller):
     """
 
     name = "npftc"
-    law = npftc_law
+    law = staticmethod(npftc_law)
 
     def __init__(self, nominal: QuadParams, dt: float, action_map: ActionMap | None = None,
                  gains: NPFTCGains | None = None, adapt: bool = True) -> None:  # fmt: skip

@@ -1,0 +1,109 @@
+"""Continuous-time reference of a closed loop: the controller inside the ODE, a stiff adaptive solver.
+
+The ideal setting of the env holds each command over one step (zero-order hold). From large
+initial errors the predefined-time laws ask for ~1e8 rad/s^2 at zero rate and relax within
+micro-seconds, so a held command overshoots and no practical fixed step stands for continuous time
+there (docs/integration.md). This module integrates ``qddot = f + b u(x, t) + d`` with the law
+evaluated at every solver stage (and its adaptive laws as ODE states) by SciPy's LSODA, restarted
+at every fault-window edge. It uses the same physics (``dynamics``) and the same compiled law as
+the env and the fixed-step rollout; it is the yardstick those are checked against.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from quad_ftc_gym import dynamics as D
+from quad_ftc_gym.envs._batch import SimBatch
+from quad_ftc_gym.scenarios import Scenario, make_scenario
+
+__all__ = ["ContinuousTrajectory", "simulate_continuous"]
+
+
+@dataclass
+class ContinuousTrajectory:
+    """States ``x`` (R, 8) and errors ``error`` (R, 4) on the grid ``t`` (R,)."""
+
+    t: np.ndarray
+    x: np.ndarray
+    error: np.ndarray
+    nfev: int
+
+
+def simulate_continuous(
+    controller: Any,
+    scenario: str | Scenario,
+    *,
+    seed: int = 0,
+    options: Mapping[str, Any] | None = None,
+    sample: float = 1e-4,
+    rtol: float = 1e-8,
+    horizon: float | None = None,
+) -> ContinuousTrajectory:
+    """Integrate ``scenario`` (ideal actuators) under ``controller``'s law in continuous time.
+
+    ``controller`` must have a compiled ``law`` (e.g. NPFTC). The episode's draws (faults,
+    disturbance, initial state) are those the env makes for ``seed`` and ``options``. Errors are
+    returned on a grid of ``sample`` seconds.
+    """
+    from scipy.integrate import solve_ivp
+
+    scen = make_scenario(scenario)
+    if scen.actuator.limited:
+        raise ValueError("simulate_continuous models ideal actuators; pass scenario.with_setting('ideal')")
+    if controller.law is None:
+        raise TypeError(f"{type(controller).__name__} has no compiled law to put inside the ODE")
+    sim = SimBatch(1, scen)
+    sim.reset_one(0, np.random.default_rng(seed), options)
+    p = sim.plant[0]
+    events, dist_off, dist_sin = sim.events[0], sim.dist_off[0], sim.dist_sin[0]
+    ref = (sim.ref_off[0], sim.ref_sin[0], sim.ref_step[0])
+    controller.reset(1)
+    a0, b0, p_nom, gains, centers = controller.law_args()
+    na, nb = a0.size, b0.size
+    obs = np.zeros((1, D.OBS_DIM))
+    u = np.zeros((1, 4))
+    s = np.zeros((1, 4))
+
+    def rhs(t: float, y: np.ndarray) -> np.ndarray:
+        x = y[:8]
+        r = D.eval_signal(ref[0], ref[1], ref[2], t)
+        obs[0, :8] = x
+        obs[0, 8:12], obs[0, 12:16], obs[0, 16:20] = r[:, 0], r[:, 1], r[:, 2]
+        obs[0, 20:24] = x[:4] - r[:, 0]
+        obs[0, 24:28] = x[4:] - r[:, 1]
+        obs[0, 29] = t
+        omega_t = 0.0
+        for _ in range(2):  # Omega_t of the command itself (it only enters through I_r, tiny)
+            obs[0, 28] = omega_t
+            a = y[8 : 8 + na].reshape(a0.shape).copy()
+            b = y[8 + na :].reshape(b0.shape).copy()
+            controller.law(obs, p_nom, gains, centers, a, b, 1.0, controller.adapt, u, s)
+            w = D.inverse_mixer(u[0], p)
+            omega_t = float(D.rotor_speeds(w)[1])
+        uf, d = D.exogenous(w, events, dist_off, dist_sin, t, p)
+        acc = D.accelerations(x, uf, d, omega_t, p)
+        da = a.ravel() - y[8 : 8 + na]
+        db = b.ravel() - y[8 + na :]
+        return np.concatenate([x[4:], acc, da, db])
+
+    t_end = scen.horizon if horizon is None else horizon
+    edges = sorted({0.0, t_end, *(e for ev in sim.schedules[0].events for e in (ev.t_on, ev.t_off) if 0 < e < t_end)})
+    grid = np.arange(0.0, t_end + 0.5 * sample, sample)
+    y = np.concatenate([sim.x[0], a0.ravel(), b0.ravel()])
+    xs = np.empty((grid.size, 8))
+    nfev = 0
+    for lo, hi in zip(edges[:-1], edges[1:]):
+        inside = (grid >= lo) & (grid <= hi)
+        sol = solve_ivp(rhs, (lo, hi), y, method="LSODA", t_eval=grid[inside], rtol=rtol, atol=rtol * 1e-3)
+        if sol.status != 0:
+            raise RuntimeError(f"continuous simulation failed on [{lo}, {hi}] s: {sol.message}")
+        xs[inside] = sol.y[:8].T
+        y = sol.y[:, -1] if sol.t[-1] == hi else solve_ivp(rhs, (sol.t[-1], hi), sol.y[:, -1], method="LSODA", rtol=rtol, atol=rtol * 1e-3).y[:, -1]
+        nfev += sol.nfev
+    r_val = np.stack([D.eval_signal(ref[0], ref[1], ref[2], t)[:, 0] for t in grid])
+    return ContinuousTrajectory(grid, xs, xs[:, :4] - r_val, nfev)

@@ -1,0 +1,26 @@
+"""The continuous-time yardstick and the ideal setting's fixed step agree where they should."""
+
+import numpy as np
+import pytest
+
+from quad_ftc_gym.continuous import simulate_continuous
+from quad_ftc_gym.controllers import NPFTC
+from quad_ftc_gym.metrics import convergence_time, itae
+from quad_ftc_gym.rollout import simulate
+from quad_ftc_gym.scenarios import make_scenario
+
+
+def test_ideal_fixed_step_matches_continuous_time_on_the_tracking_task():
+    scen = make_scenario("paper-tracking", "ideal").replace(horizon=1.0)
+    cont = simulate_continuous(NPFTC(scen.nominal, scen.control_dt), scen, sample=1e-4)
+    fixed = simulate(NPFTC(scen.nominal, scen.control_dt), scen, record_every=10)
+    e_fixed = fixed.error[0].T
+    np.testing.assert_allclose(fixed.t, cont.t, atol=1e-12)
+    np.testing.assert_allclose(convergence_time(fixed.t, e_fixed), convergence_time(cont.t, cont.error.T), atol=2e-4)
+    np.testing.assert_allclose(itae(fixed.t, e_fixed), itae(cont.t, cont.error.T), rtol=2e-3)
+
+
+def test_continuous_needs_ideal_actuators_and_a_compiled_law():
+    scen = make_scenario("paper-tracking")
+    with pytest.raises(ValueError, match="ideal actuators"):
+        simulate_continuous(NPFTC(scen.nominal, scen.control_dt), scen)
