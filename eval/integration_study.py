@@ -28,6 +28,7 @@ import numpy as np
 
 from quad_ftc_gym import dynamics as D
 from quad_ftc_gym.channels import CHANNELS
+from quad_ftc_gym.continuous import simulate_continuous
 from quad_ftc_gym.controllers import NPFTC
 from quad_ftc_gym.envs._batch import SimBatch
 from quad_ftc_gym.metrics import convergence_time, itae
@@ -72,6 +73,22 @@ def closed_loop(scen: Scenario, options: dict | None = None) -> tuple[Row, Traje
     return row, tr
 
 
+def continuous(scen: Scenario, options: dict | None = None) -> Row:
+    """The same episode in continuous time (law inside the ODE, LSODA): the yardstick."""
+    t0 = time.perf_counter()
+    tr = simulate_continuous(NPFTC(scen.nominal, scen.control_dt), scen, options=options, sample=SAMPLE)
+    onset = make_scenario(scen).faults.sample(np.random.default_rng(0)).first_onset
+    return Row(
+        step=0.0,
+        ok=True,
+        end="time limit",
+        conv=convergence_time(tr.t, tr.error.T, until=onset).tolist(),
+        itae=itae(tr.t, tr.error.T).tolist(),
+        max_rate=float(np.abs(tr.x[:, 4:]).max()),
+        wall=time.perf_counter() - t0,
+    )
+
+
 def change(a: Row, b: Row) -> str:
     if not (a.ok and b.ok):
         return "-"
@@ -80,15 +97,24 @@ def change(a: Row, b: Row) -> str:
     return f"{100 * np.max(np.abs(x - y)[both] / np.abs(y[both])):.3f} %"
 
 
-def table(rows: list[Row], label: str) -> str:
+def table(rows: list[Row], label: str, reference: Row | None = None) -> str:
     head = " | ".join(f"T {c} [s]" for c in CHANNELS) + " | " + " | ".join(f"ITAE {c}" for c in CHANNELS)
-    lines = [f"| {label} | {head} | max change vs next finer | max rate | wall [s] |", "|---" * 12 + "|"]
+    extra = " max change vs continuous |" if reference is not None else ""
+    lines = [
+        f"| {label} | {head} | max change vs next finer |{extra} max rate | wall [s] |",
+        "|---" * (12 + bool(extra)) + "|",
+    ]
     for k, r in enumerate(rows):
         note = change(r, rows[k + 1]) if k + 1 < len(rows) else "(finest)"
         if not r.ok:
             note = f"failed: {r.end}"
+        vs_ref = f" {change(r, reference)} |" if reference is not None else ""
         vals = " | ".join(f"{v:.4f}" for v in r.conv) + " | " + " | ".join(f"{v:.5f}" for v in r.itae)
-        lines.append(f"| {r.step:.2e} | {vals} | {note} | {r.max_rate:.1f} | {r.wall:.1f} |")
+        lines.append(f"| {r.step:.2e} | {vals} | {note} |{vs_ref} {r.max_rate:.1f} | {r.wall:.1f} |")
+    if reference is not None:
+        r = reference
+        vals = " | ".join(f"{v:.4f}" for v in r.conv) + " | " + " | ".join(f"{v:.5f}" for v in r.itae)
+        lines.append(f"| continuous (LSODA) | {vals} | - | - | {r.max_rate:.1f} | {r.wall:.1f} |")
     return "\n".join(lines)
 
 
@@ -113,19 +139,21 @@ def main(argv: list[str] | None = None) -> None:
 
     tracking = make_scenario("paper-tracking").replace(horizon=args.horizon)
     regulation = make_scenario("paper-regulation")
-    for name, base, opts in (
-        ("ideal / paper-tracking", tracking, None),
+    for name, base, opts, steps in (
+        ("ideal / paper-tracking", tracking, None, IDEAL_STEPS),
         (
             f"ideal / paper-regulation, initial state {REGULATION_INDEX}",
             regulation,
             {"initial_index": REGULATION_INDEX},
+            (*IDEAL_STEPS, 1.25e-6, 6.25e-7),
         ),
     ):
         ideal = base.with_setting("ideal")
-        rows = [closed_loop(ideal.replace(control_dt=h), opts)[0] for h in IDEAL_STEPS]
+        rows = [closed_loop(ideal.replace(control_dt=h), opts)[0] for h in steps]
+        ref = continuous(ideal, opts)
         print(f"\n{name}: NPFTC, step = control = physics step [s]\n")
-        print(table(rows, "step [s]"))
-        out[name] = [dataclasses.asdict(r) for r in rows]
+        print(table(rows, "step [s]", ref))
+        out[name] = [dataclasses.asdict(r) for r in [*rows, ref]]
 
     runs = [closed_loop(tracking.replace(n_substeps=n)) for n in DIGITAL_SUBSTEPS]
     rows = [r for r, _ in runs]

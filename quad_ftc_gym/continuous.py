@@ -11,6 +11,7 @@ the env and the fixed-step rollout; it is the yardstick those are checked agains
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
@@ -64,7 +65,7 @@ def simulate_continuous(
     ref = (sim.ref_off[0], sim.ref_sin[0], sim.ref_step[0])
     controller.reset(1)
     a0, b0, p_nom, gains, centers = controller.law_args()
-    na, nb = a0.size, b0.size
+    na = a0.size
     obs = np.zeros((1, D.OBS_DIM))
     u = np.zeros((1, 4))
     s = np.zeros((1, 4))
@@ -97,13 +98,16 @@ def simulate_continuous(
     y = np.concatenate([sim.x[0], a0.ravel(), b0.ravel()])
     xs = np.empty((grid.size, 8))
     nfev = 0
-    for lo, hi in zip(edges[:-1], edges[1:]):
-        inside = (grid >= lo) & (grid <= hi)
-        sol = solve_ivp(rhs, (lo, hi), y, method="LSODA", t_eval=grid[inside], rtol=rtol, atol=rtol * 1e-3)
+    for lo, hi in itertools.pairwise(edges):
+        inside = (grid >= lo) & ((grid < hi) | (hi == edges[-1]))
+        t_eval = grid[inside]
+        if t_eval.size == 0 or t_eval[-1] < hi:
+            t_eval = np.append(t_eval, hi)  # always end on the edge: the next piece starts there
+        sol = solve_ivp(rhs, (lo, hi), y, method="LSODA", t_eval=t_eval, rtol=rtol, atol=rtol * 1e-3)
         if sol.status != 0:
             raise RuntimeError(f"continuous simulation failed on [{lo}, {hi}] s: {sol.message}")
-        xs[inside] = sol.y[:8].T
-        y = sol.y[:, -1] if sol.t[-1] == hi else solve_ivp(rhs, (sol.t[-1], hi), sol.y[:, -1], method="LSODA", rtol=rtol, atol=rtol * 1e-3).y[:, -1]
+        xs[inside] = sol.y[:8, : inside.sum()].T
+        y = sol.y[:, -1]
         nfev += sol.nfev
     r_val = np.stack([D.eval_signal(ref[0], ref[1], ref[2], t)[:, 0] for t in grid])
     return ContinuousTrajectory(grid, xs, xs[:, :4] - r_val, nfev)

@@ -90,6 +90,11 @@ I_SIGMA, I_XI, I_ROTOR_SIGMA, I_DIST, I_UCMD, I_UAPP, I_ROTOR_SPEED, I_SAT, I_T,
 )
 INFO_DIM = 31
 
+# Per-env scratch ``ebuf``: tracking errors (e, edot) of the last observation, then the
+# disturbance at the end of the last step (time, 4 values), reused at the next step's start.
+E_DCACHE_T = 8
+EBUF_DIM = 13
+
 # Termination reasons returned by the kernel (index into REASONS).
 R_NONE, R_NONFINITE, R_ATTITUDE, R_GROUND, R_RATE, R_BAD_ACTION = 0, 1, 2, 3, 4, 5
 REASONS = ("", "non_finite_state", "attitude_limit", "ground", "rate_limit", "non_finite_action")
@@ -454,10 +459,7 @@ def _step_one(
         plant[i, 6], plant[i, 7], plant[i, 8], plant[i, 9], plant[i, 10],
     )  # fmt: skip
     limited = cfg[i, C_LIMITED] != 0.0
-    a0, a1, a2, a3 = actions[i, 0], actions[i, 1], actions[i, 2], actions[i, 3]
-    if not (math.isfinite(a0) and math.isfinite(a1) and math.isfinite(a2) and math.isfinite(a3)):
-        reason[i] = R_BAD_ACTION
-        return
+    a0, a1, a2, a3 = actions[i, 0], actions[i, 1], actions[i, 2], actions[i, 3]  # finite: checked by the caller
     if limited:
         a0 = min(1.0, max(-1.0, a0))
         a1 = min(1.0, max(-1.0, a1))
@@ -494,7 +496,10 @@ def _step_one(
     t_start = steps[i] * dt
     h = dt / nsub
     u0, sig, xi, sr = _inputs(w, events, i, t_start, t_start + 0.5 * h, p)
-    d0 = _disturbance(dist_off, dist_sin, i, t_start)
+    if ebuf[i, E_DCACHE_T] == t_start:  # the last step ended here (same float): reuse its value
+        d0 = (ebuf[i, E_DCACHE_T + 1], ebuf[i, E_DCACHE_T + 2], ebuf[i, E_DCACHE_T + 3], ebuf[i, E_DCACHE_T + 4])
+    else:
+        d0 = _disturbance(dist_off, dist_sin, i, t_start)
     # What the step applied, reported at its start.
     for k in range(4):
         info[i, I_SIGMA + k] = sig[k]
@@ -514,13 +519,14 @@ def _step_one(
     t_end = t_start + dt if inputs_finite else t_start
     for j in range(nsub if inputs_finite else 0):
         t0 = t_start + j * h
+        t1 = t0 + h if j + 1 < nsub else (steps[i] + 1) * dt  # the next step's t_start, bit for bit
         tm = t0 + 0.5 * h
         if j > 0:
             u0, _, _, _ = _inputs(w, events, i, t0, tm, p)
         um, _, _, _ = _inputs(w, events, i, tm, tm, p)
-        u1, _, _, _ = _inputs(w, events, i, t0 + h, tm, p)
+        u1, _, _, _ = _inputs(w, events, i, t1, tm, p)
         dm = _disturbance(dist_off, dist_sin, i, tm)
-        d1 = _disturbance(dist_off, dist_sin, i, t0 + h)
+        d1 = _disturbance(dist_off, dist_sin, i, t1)
         xn = _rk4(xs, h, u0, d0, um, dm, u1, d1, omega_t, p)
         finite = True
         for k in range(8):
@@ -533,6 +539,10 @@ def _step_one(
             break
         xs = xn
         d0 = d1
+        if j + 1 == nsub:
+            ebuf[i, E_DCACHE_T] = t1
+            for k in range(4):
+                ebuf[i, E_DCACHE_T + 1 + k] = d1[k]
 
     for k in range(8):
         x[i, k] = xs[k]
@@ -558,6 +568,7 @@ def _step_one(
     rew[i, 0] = -track
     rew[i, 1] = -cfg[i, C_W_RATE] * rate
     rew[i, 2] = -cfg[i, C_W_EFFORT] * effort
+    rew[i, 3] = rew[i, 0] + rew[i, 1] + rew[i, 2]
 
 
 def _step_batch(
@@ -567,15 +578,28 @@ def _step_batch(
     """Advance every active env of a batch by one control period ``dt`` (``nsub`` RK4 substeps).
 
     Arrays are per env along axis 0 and updated in place: ``steps`` (N,) int64, ``x`` (N, 8),
-    ``obs`` (N, 30) float32, ``rew`` (N, 3) reward terms, ``info`` (N, 30), ``reason`` (N,) int8
+    ``obs`` (N, 30) float32, ``rew`` (N, 4) reward terms and their sum, ``info`` (N, 30), ``reason`` (N,) int8
     (index into ``REASONS``). ``actions`` (N, 4) are normalised actions, mapped by ``cfg``.
+
+    Returns False, having stepped nothing, if an active env's action is not finite (its
+    ``reason`` is then ``R_BAD_ACTION``), so a bad batch leaves every env as it was.
     """
+    bad = False
+    for i in range(x.shape[0]):
+        if active[i]:
+            for k in range(4):
+                if not math.isfinite(actions[i, k]):
+                    reason[i] = R_BAD_ACTION
+                    bad = True
+    if bad:
+        return False
     for i in prange(x.shape[0]):
         if active[i]:
             _step_one(
                 i, steps, x, actions, plant, cfg, events, dist_off, dist_sin, ref_off, ref_sin,
                 ref_step, dt, nsub, obs, rew, info, reason, ebuf,
             )  # fmt: skip
+    return True
 
 
 def _renamed(func, name):

@@ -83,14 +83,15 @@ class SimBatch:
         self.ref_step[..., 1] = 1.0
         self.active = np.ones(n, dtype=np.bool_)
         self.obs = np.zeros((n, D.OBS_DIM), dtype=np.float32)
-        self.rew = np.zeros((n, 3))
+        self.rew = np.zeros((n, 4))
         self.info = np.zeros((n, D.INFO_DIM))
         self.reason = np.zeros(n, dtype=np.int8)
-        self.ebuf = np.zeros((n, 8))
+        self.ebuf = np.zeros((n, D.EBUF_DIM))
+        self.ebuf[:, D.E_DCACHE_T] = np.nan
         self.max_steps = np.full(n, scenario.max_steps, dtype=np.int64)
         self.schedules: list[FaultSchedule] = [FaultSchedule.none()] * n
         self.disturbances: list[Disturbance] = [Disturbance.none()] * n
-        self._reset_info_template = np.zeros(D.INFO_DIM)
+        self._cache: dict[int, tuple[Any, Any]] = {}
 
     # ---------------------------------------------------------------------------------------------
     def _grow(self, name: str, axis: int, size: int, pad_inf: bool = False) -> None:
@@ -108,6 +109,37 @@ class SimBatch:
         index = tuple(slice(0, s) for s in arr.shape)
         new[index] = arr
         setattr(self, name, new)
+
+    def _cached(self, obj: Any, extra: tuple[int, ...], make: Any) -> Any:
+        """``make(obj)``, computed once per (object, array capacities): scenarios, schedules and
+        references are frozen, so a fixed one is packed once, not at every reset."""
+        key = (id(obj), *extra)
+        hit = self._cache.get(key)
+        if hit is None or hit[0] is not obj:
+            if len(self._cache) > 256:
+                self._cache.clear()
+            hit = (obj, make(obj))
+            self._cache[key] = hit
+        return hit[1]
+
+    def _pack(self, i: int, scen: Scenario, sched: FaultSchedule, dist: Disturbance) -> None:
+        """Write episode ``i``'s scenario, schedule and disturbance into the packed arrays."""
+        plant, cfg, max_steps = self._cached(scen, (), lambda s: (s.plant.pack(), config_row(s), s.max_steps))
+        self.plant[i] = plant
+        self.cfg[i] = cfg
+        self.max_steps[i] = max_steps
+        self._grow("events", 1, len(sched.events))
+        cap = self.events.shape[1]
+        self.events[i] = self._cached(sched, (cap,), lambda s: s.pack(cap))
+        self._grow("dist_sin", 2, max(len(s.sines) for s in dist.channels))
+        self.dist_off[i], self.dist_sin[i], _ = pack_signals(dist.channels, self.dist_sin.shape[2], 0)
+        ref = scen.reference
+        self._grow("ref_sin", 2, max(len(s.sines) for s in ref.channels))
+        self._grow("ref_step", 2, max(len(s.steps) for s in ref.channels))
+        k, j = self.ref_sin.shape[2], self.ref_step.shape[2]
+        self.ref_off[i], self.ref_sin[i], self.ref_step[i] = self._cached(
+            ref, (k, j), lambda r: pack_signals(r.channels, k, j)
+        )
 
     def reset_one(self, i: int, rng: np.random.Generator, options: Mapping[str, Any] | None = None) -> dict[str, Any]:
         """Start episode ``i``: draw or take its scenario, faults, disturbance and initial state."""
@@ -130,24 +162,12 @@ class SimBatch:
         self.scenarios[i] = scen
         self.schedules[i] = sched
         self.disturbances[i] = dist
-        self.plant[i] = scen.plant.pack()
-        self.cfg[i] = config_row(scen)
-        self.max_steps[i] = scen.max_steps
-        self._grow("events", 1, len(sched.events))
-        self.events[i] = sched.pack(self.events.shape[1])
-        n_dsin = max(len(s.sines) for s in dist.channels)
-        self._grow("dist_sin", 2, n_dsin)
-        self.dist_off[i], self.dist_sin[i], _ = pack_signals(dist.channels, self.dist_sin.shape[2], 0)
-        ref = scen.reference
-        self._grow("ref_sin", 2, max(len(s.sines) for s in ref.channels))
-        self._grow("ref_step", 2, max(len(s.steps) for s in ref.channels))
-        self.ref_off[i], self.ref_sin[i], self.ref_step[i] = pack_signals(
-            ref.channels, self.ref_sin.shape[2], self.ref_step.shape[2]
-        )
+        self._pack(i, scen, sched, dist)
         self.steps[i] = 0
         self.x[i] = x0
         self.reason[i] = 0
         self.rew[i] = 0.0
+        self.ebuf[i, D.E_DCACHE_T] = np.nan  # new disturbance: no cached value
         self.info[i] = 0.0
         D.observe(self.x[i : i + 1], np.zeros(1), self.ref_off[i : i + 1], self.ref_sin[i : i + 1],
                   self.ref_step[i : i + 1], np.zeros(1), self.obs[i : i + 1], self.ebuf[i : i + 1])  # fmt: skip
@@ -163,16 +183,12 @@ class SimBatch:
         """Advance the active episodes by one control period (results in obs, rew, info, reason)."""
         self.actions[:] = actions
         act = self.active if active is None else active
-        if self.n > 1 and not np.isfinite(self.actions[act]).all():
-            # Check before stepping anything, so a bad batch leaves every env as it was.
-            self.reason[act & ~np.isfinite(self.actions).all(axis=1)] = D.R_BAD_ACTION
-            self._raise_bad_action(act)
-        self._kernel(
+        ok = self._kernel(
             self.steps, self.x, self.actions, self.plant, self.cfg, self.events, self.dist_off, self.dist_sin,
             self.ref_off, self.ref_sin, self.ref_step, self.dt, self.nsub, act, self.obs, self.rew, self.info,
             self.reason, self.ebuf,
         )  # fmt: skip
-        if self.n == 1 and self.reason[0] == D.R_BAD_ACTION:
+        if not ok:  # nothing was stepped
             self._raise_bad_action(act)
 
     def _raise_bad_action(self, act: np.ndarray) -> None:

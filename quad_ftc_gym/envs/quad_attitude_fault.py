@@ -202,7 +202,7 @@ class QuadAttitudeFaultEnv(gym.Env[np.ndarray, np.ndarray]):
         self._needs_reset = terminated or truncated
         rew = sim.rew[0]
         info = step_info(sim.info[0], rew, reason, float(sim.info[0, D.I_T_OBS]))
-        return sim.obs[0].copy(), float(rew[0] + rew[1] + rew[2]), terminated, truncated, info
+        return sim.obs[0].copy(), float(rew[3]), terminated, truncated, info
 
     def render(self) -> np.ndarray | None:
         if self.render_mode is None:

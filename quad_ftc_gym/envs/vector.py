@@ -71,6 +71,11 @@ class QuadAttitudeFaultVectorEnv(VectorEnv):
         self.observation_space = spaces.Box(-np.inf, np.inf, shape=(self.num_envs, D.OBS_DIM), dtype=np.float32)
         self._rngs: list[np.random.Generator] = [seeding.np_random()[0] for _ in range(self.num_envs)]
         self._autoreset = np.zeros(self.num_envs, dtype=np.bool_)
+        self._all = np.ones(self.num_envs, dtype=np.bool_)
+        self._none = np.zeros(self.num_envs, dtype=np.bool_)
+        self._reason_names = np.array(D.REASONS, dtype=object)
+        self._no_reasons = np.full(self.num_envs, "", dtype=object)
+        self._no_reasons.flags.writeable = False
         self._started = False
 
     @property
@@ -125,49 +130,49 @@ class QuadAttitudeFaultVectorEnv(VectorEnv):
             infos[key][i] = value
             infos["_" + key][i] = True
 
-    def _step_infos(self, rew: np.ndarray, reasons: np.ndarray) -> dict[str, Any]:
-        inf = self._sim.info
-        n = self.num_envs
+    def _step_infos(self, stepping: np.ndarray, terminated: np.ndarray) -> dict[str, Any]:
+        """Gymnasium's batched info: one copy of the kernel's info rows, the arrays are views of it."""
+        inf = self._sim.info.copy()
+        rew = self._sim.rew.copy()
         out: dict[str, Any] = {
-            "t": inf[:, D.I_T_OBS].copy(),
-            "fault_sigma": inf[:, D.I_SIGMA : D.I_SIGMA + 4].copy(),
-            "fault_xi": inf[:, D.I_XI : D.I_XI + 4].copy(),
-            "rotor_sigma": inf[:, D.I_ROTOR_SIGMA : D.I_ROTOR_SIGMA + 4].copy(),
-            "disturbance": inf[:, D.I_DIST : D.I_DIST + 4].copy(),
-            "u_cmd": inf[:, D.I_UCMD : D.I_UCMD + 4].copy(),
-            "u_applied": inf[:, D.I_UAPP : D.I_UAPP + 4].copy(),
-            "rotor_speed": inf[:, D.I_ROTOR_SPEED : D.I_ROTOR_SPEED + 4].copy(),
+            "t": inf[:, D.I_T_OBS],
+            "fault_sigma": inf[:, D.I_SIGMA : D.I_SIGMA + 4],
+            "fault_xi": inf[:, D.I_XI : D.I_XI + 4],
+            "rotor_sigma": inf[:, D.I_ROTOR_SIGMA : D.I_ROTOR_SIGMA + 4],
+            "disturbance": inf[:, D.I_DIST : D.I_DIST + 4],
+            "u_cmd": inf[:, D.I_UCMD : D.I_UCMD + 4],
+            "u_applied": inf[:, D.I_UAPP : D.I_UAPP + 4],
+            "rotor_speed": inf[:, D.I_ROTOR_SPEED : D.I_ROTOR_SPEED + 4],
             "saturated": inf[:, D.I_SAT] != 0.0,
-            "reward_tracking": rew[:, 0].copy(),
-            "reward_rate": rew[:, 1].copy(),
-            "reward_effort": rew[:, 2].copy(),
-            "termination_reason": np.array(D.REASONS, dtype=object)[reasons],
+            "reward_tracking": rew[:, 0],
+            "reward_rate": rew[:, 1],
+            "reward_effort": rew[:, 2],
         }
-        ones = np.ones(n, dtype=np.bool_)
+        if terminated.any():
+            out["termination_reason"] = self._reason_names[np.where(terminated, self._sim.reason, 0)]
+        else:  # the common case: one shared read-only array of "" instead of 4096 new strings
+            out["termination_reason"] = self._no_reasons
+        mask = stepping.copy()
+        mask.flags.writeable = False  # one mask shared by every key
         for key in list(out):
-            out["_" + key] = ones
+            out["_" + key] = mask
         return out
 
     def step(self, actions: np.ndarray):
-        actions = np.asarray(actions, dtype=np.float64)
+        actions = np.asarray(actions)
         if actions.shape != (self.num_envs, 4):
             raise ValueError(f"actions must have shape ({self.num_envs}, 4), got {actions.shape}")
         sim = self._sim
-        resetting = (
-            self._autoreset.copy()
-            if self.autoreset_mode == AutoresetMode.NEXT_STEP
-            else np.zeros(self.num_envs, np.bool_)
-        )
-        stepping = ~resetting
+        resetting = self._autoreset if self.autoreset_mode == AutoresetMode.NEXT_STEP else self._none
+        any_reset = bool(resetting.any())
+        stepping = ~resetting if any_reset else self._all
         sim.step(actions, stepping)
-        reasons = np.where(stepping, sim.reason, 0).astype(np.intp)
-        terminated = stepping & (reasons != 0)
-        truncated = stepping & ~terminated & (sim.steps >= self._episode_limit())
-        rew = np.where(stepping[:, None], sim.rew, 0.0)
-        reward = rew.sum(axis=1)
-        infos = self._step_infos(rew, reasons)
-        for key in [k for k in infos if not k.startswith("_")]:
-            infos["_" + key] = stepping
+        terminated = (sim.reason != 0) & stepping
+        truncated = ~terminated & stepping & (sim.steps >= self._episode_limit())
+        reward = sim.rew[:, 3].copy()
+        if any_reset:
+            reward[resetting] = 0.0
+        infos = self._step_infos(stepping, terminated)
         ended = terminated | truncated
         if self.autoreset_mode == AutoresetMode.NEXT_STEP:
             for i in np.flatnonzero(resetting):

@@ -1,0 +1,674 @@
+"""Speed of ``QuadAttitudeFault-v0``: single env, native vector env and the bare physics kernel.
+
+Prints a Markdown table (with the issue's targets and a pass/fail column) and writes the numbers,
+the config and the machine to JSON. Run by hand, never from the test suite::
+
+    .venv/bin/python benchmarks/bench_env.py            # ~1 min on a quiet machine, at most ~2.5 min
+    .venv/bin/python benchmarks/bench_env.py --quick    # ~10 s, a smoke run
+    .venv/bin/python benchmarks/bench_env.py --out runs/benchmarks/mine.json
+
+What is timed (every loop warms up first, so numba compilation is never timed; each number is the
+best of ``--repeats`` repeats of about ``--repeat-time`` seconds, and the cases take turns, repeat
+r of every case before repeat r + 1, so that differences between cases are fair):
+
+* ``env``: one env through ``gym.make`` (with the wrappers it adds), constant zero float32
+  actions, ``reset()`` whenever an episode ends. Pendulum-v1 and CartPole-v1 go through the same
+  loop as a yardstick (CartPole's zero action, "push left", ends an episode every ~10 steps).
+* ``vector``: ``gym.make_vec(..., num_envs=N)`` (Gymnasium's next-step autoreset), zero actions.
+* ``kernel``: ``dynamics.step_batch`` / ``step_batch_parallel`` called directly on a
+  :class:`~quad_ftc_gym.envs._batch.SimBatch`'s arrays; the state is restored every
+  ``RESTART_EVERY`` calls so it never leaves the flight envelope (zero actions hit the ground at
+  step 2191). ``simbatch`` is the same through ``SimBatch.step``.
+* ``dispatch``: the kernel with every env inactive: the cost of calling it at all.
+* ``reset``: ``reset(seed=...)`` of the vector env (one ``SimBatch.reset_one`` per sub-env).
+
+The machine is shared, so each repeat also measures the cores other processes kept busy
+(``/proc/stat``, column "other load"); a disturbed repeat is redone while
+``--max-retry-time`` lasts (once the machine is quiet again), and the run warns about any
+that remain.
+
+Rates: ``env-steps/s = N * calls/s``; ``RK4 substeps/s = env-steps/s * n_substeps``.
+docs/benchmarks.md has the numbers of one run and where the time goes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import datetime as dt
+import json
+import os
+import platform
+import statistics
+import subprocess
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numba
+import numpy as np
+
+import quad_ftc_gym
+from quad_ftc_gym import dynamics as D
+from quad_ftc_gym.envs._batch import PARALLEL_THRESHOLD, SimBatch
+from quad_ftc_gym.scenarios import DIGITAL_SUBSTEPS
+
+ENV_ID = "QuadAttitudeFault-v0"
+REPO = Path(__file__).resolve().parents[1]
+#: Kernel loops put the initial state back after this many calls (zero actions crash at step 2191).
+RESTART_EVERY = 500
+
+#: Cores kept busy by other processes during a repeat above which the repeat is redone (or warned about).
+NOISY_LOAD = 0.25
+#: Shortest repeat [s] whose load is estimated (/proc/stat counts 10 ms ticks).
+MIN_LOAD_WINDOW = 0.15
+#: How often to look whether the machine is quiet again before redoing a disturbed repeat [s].
+QUIET_POLL = 0.5
+#: Disturbed repeats redone per case, at most (then the case keeps what it got and is flagged).
+MAX_REDO = 10
+#: A loop that makes ``calls`` calls and returns (elapsed seconds, episodes ended or None if not counted).
+Runner = Callable[[int], tuple[float, int | None]]
+
+
+@dataclass(frozen=True)
+class Config:
+    """What to run and for how long."""
+
+    scenario: str = "paper-tracking"
+    """Scenario of every QuadAttitudeFault case (the default setting: 10 RK4 substeps, 1 kHz)."""
+    substeps: tuple[int, ...] = (10, 1)
+    """Physics substeps per env step to benchmark (10 is the default setting)."""
+    vec_sizes: tuple[int, ...] = (1, 64, 1024, 4096)
+    """Numbers of envs of the vector-env cases."""
+    kernel_sizes: tuple[int, ...] = (1, 64, 4096)
+    """Batch sizes of the bare-kernel cases (serial and parallel kernel each)."""
+    overhead_substeps: tuple[int, ...] = (1, 10, 100)
+    """Substeps of the N=1 serial-kernel cases that separate per-call from per-substep cost."""
+    yardsticks: tuple[str, ...] = ("Pendulum-v1", "CartPole-v1")
+    """Gymnasium envs timed with the same single-env loop."""
+    repeats: int = 5
+    """Timed repeats per case; the best is reported (the median goes to the JSON too)."""
+    repeat_time: float = 0.3
+    """Target duration of one timed repeat [s]; the number of calls is calibrated to it."""
+    seed: int = 0
+    """Seed of every reset."""
+    max_retry_time: float = 90.0
+    """Seconds the run may spend redoing repeats other processes disturbed (0: never redo)."""
+    target_single: float = 50_000.0
+    """Issue target: single env steps/s with 10 RK4 substeps per step."""
+    target_vector: float = 5_000_000.0
+    """Issue target: vector env env-steps/s at 4096 envs with one substep."""
+    target_vector_envs: int = 4096
+    """Number of envs of the vector target."""
+    out: str | None = None
+    """JSON output path; default ``runs/benchmarks/<timestamp>.json`` in the repository."""
+
+    @classmethod
+    def quick(cls, **changes: Any) -> Config:
+        """A short smoke run: two repeats of 0.05 s, the same cases, nothing redone."""
+        return dataclasses.replace(cls(repeats=2, repeat_time=0.05, max_retry_time=0.0), **changes)
+
+
+@dataclass
+class Result:
+    """Timing of one case."""
+
+    group: str
+    case: str
+    n_envs: int
+    n_substeps: int | None
+    calls: int
+    """Calls per timed repeat."""
+    times: list[float] = field(default_factory=list)
+    """Seconds of each timed repeat."""
+    episode_ends: int | None = None
+    """Episodes ended (and reset) in the best repeat; kernel cases: envs out of the envelope; None: not counted."""
+    target: float | None = None
+    """Required env-steps/s, if the issue sets one for this case."""
+    other_load: list[float | None] = field(default_factory=list)
+    """Cores kept busy by other processes during each kept repeat (0 on a quiet machine)."""
+    redone: int = 0
+    """Repeats thrown away and redone because other processes disturbed them."""
+    case_load: float | None = None
+    """Cores kept busy by other processes over all timed repeats of the run."""
+
+    @property
+    def calls_per_s(self) -> float:
+        return self.calls / min(self.times)
+
+    @property
+    def env_steps_per_s(self) -> float:
+        return self.calls_per_s * self.n_envs
+
+    @property
+    def substeps_per_s(self) -> float | None:
+        return None if self.n_substeps is None else self.env_steps_per_s * self.n_substeps
+
+    @property
+    def us_per_call(self) -> float:
+        return 1e6 / self.calls_per_s
+
+    @property
+    def max_other_load(self) -> float | None:
+        """The worst kept repeat, or the whole run when the repeats are too short to tell."""
+        loads = [v for v in self.other_load if v is not None]
+        return max(loads) if loads else self.case_load
+
+    @property
+    def passed(self) -> bool | None:
+        return None if self.target is None else self.env_steps_per_s >= self.target
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            **dataclasses.asdict(self),
+            "median_time": statistics.median(self.times),
+            "calls_per_s": self.calls_per_s,
+            "env_steps_per_s": self.env_steps_per_s,
+            "rk4_substeps_per_s": self.substeps_per_s,
+            "us_per_call": self.us_per_call,
+            "passed": self.passed,
+        }
+
+
+# ---------------------------------------------------------------------------------------------
+# Timing
+# ---------------------------------------------------------------------------------------------
+def cpu_seconds() -> tuple[float, float] | None:
+    """(busy CPU seconds of the whole machine, CPU seconds of this process), or None off Linux.
+
+    Busy is user + nice + system + irq + softirq + steal of ``/proc/stat``, in clock ticks (10 ms).
+    """
+    try:
+        with open("/proc/stat") as fh:
+            f = [int(v) for v in fh.readline().split()[1:9]]
+    except OSError:
+        return None
+    t = os.times()
+    return (f[0] + f[1] + f[2] + f[5] + f[6] + f[7]) / os.sysconf("SC_CLK_TCK"), t.user + t.system
+
+
+def timed(run: Runner, calls: int) -> tuple[float, int | None, float | None]:
+    """``run(calls)`` and the cores other processes kept busy meanwhile (the measurement's noise).
+
+    The load is None off Linux and for runs shorter than ``MIN_LOAD_WINDOW`` (too few clock ticks).
+    """
+    before = cpu_seconds()
+    elapsed, ends = run(calls)
+    after = cpu_seconds()
+    if before is None or after is None or elapsed < MIN_LOAD_WINDOW:
+        return elapsed, ends, None
+    other = (after[0] - before[0]) - (after[1] - before[1])
+    return elapsed, ends, max(0.0, other / elapsed)
+
+
+@dataclass
+class RetryBudget:
+    """Seconds the whole run may still spend redoing repeats that other processes disturbed."""
+
+    seconds: float
+    used: float = 0.0
+
+    @property
+    def left(self) -> float:
+        return self.seconds - self.used
+
+
+def wait_for_quiet(budget: RetryBudget) -> None:
+    """Sleep until other processes use at most ``NOISY_LOAD`` cores (or the budget is spent)."""
+    while budget.left > 0:
+        before = cpu_seconds()
+        time.sleep(QUIET_POLL)
+        after = cpu_seconds()
+        budget.used += QUIET_POLL
+        if before is None or after is None:
+            return
+        if (after[0] - before[0]) - (after[1] - before[1]) <= NOISY_LOAD * QUIET_POLL:
+            return
+
+
+@dataclass
+class Case:
+    """One timed loop and how the table names it."""
+
+    group: str
+    case: str
+    n_envs: int
+    n_substeps: int | None
+    run: Runner
+    target: float | None = None
+
+
+def calibrate(run: Runner, repeat_time: float) -> int:
+    """Warm ``run`` up (numba compiles or loads its cache here, untimed); calls that last ``repeat_time``."""
+    run(2)
+    calls = 4
+    while True:
+        elapsed, _ = run(calls)
+        if elapsed >= repeat_time / 5:
+            break
+        calls *= 4
+    return max(1, round(calls * repeat_time / elapsed))
+
+
+def measure(cases: list[Case], cfg: Config, budget: RetryBudget) -> list[Result]:
+    """Calibrate every case, then time them in turns: repeat r of every case before repeat r + 1.
+
+    Taking turns means that a slow spell of the machine hits all cases alike, so differences
+    between cases (the layer costs) are not skewed by when each case ran. A repeat during which
+    other processes kept more than ``NOISY_LOAD`` cores busy is redone (at most ``MAX_REDO``
+    times per case) once the machine is quiet again, while ``budget`` lasts.
+    """
+    results = []
+    for i, c in enumerate(cases):
+        calls = calibrate(c.run, cfg.repeat_time)
+        results.append(Result(c.group, c.case, c.n_envs, c.n_substeps, calls, target=c.target))
+        print(f"  calibrated {i + 1:2d}/{len(cases)}: {c.group} {c.case} N={c.n_envs} substeps={c.n_substeps}")
+    ends: list[list[int | None]] = [[] for _ in cases]
+    before, t0 = cpu_seconds(), time.perf_counter()
+    for rep in range(cfg.repeats):
+        for c, res, n_ends in zip(cases, results, ends):
+            while True:
+                elapsed, n_end, busy = timed(c.run, res.calls)
+                if busy is not None and busy > NOISY_LOAD and res.redone < MAX_REDO and budget.left > 0:
+                    res.redone += 1
+                    budget.used += elapsed
+                    wait_for_quiet(budget)
+                    continue
+                res.times.append(elapsed)
+                res.other_load.append(busy)
+                n_ends.append(n_end)
+                break
+        print(f"  repeat {rep + 1}/{cfg.repeats} done")
+    after, wall = cpu_seconds(), time.perf_counter() - t0
+    load = None
+    if before is not None and after is not None:
+        load = max(0.0, ((after[0] - before[0]) - (after[1] - before[1])) / wall)
+    for res, n_ends in zip(results, ends):
+        res.episode_ends = n_ends[res.times.index(min(res.times))]
+        res.case_load = load
+    return results
+
+
+def zero_action(space: gym.Space) -> Any:
+    """A constant action: zeros of the Box's dtype, or 0 of a Discrete space."""
+    if isinstance(space, gym.spaces.Discrete):
+        return int(space.start)
+    assert isinstance(space, gym.spaces.Box), f"no zero action for {space}"
+    return np.zeros(space.shape, dtype=space.dtype)
+
+
+def single_env_runner(env: gym.Env, seed: int) -> Runner:
+    """Step ``env`` with a constant zero action, resetting when an episode ends."""
+    action = zero_action(env.action_space)
+    env.reset(seed=seed)
+
+    def run(calls: int) -> tuple[float, int | None]:
+        ends = 0
+        t0 = time.perf_counter()
+        for _ in range(calls):
+            _, _, terminated, truncated, _ = env.step(action)
+            if terminated or truncated:
+                env.reset()
+                ends += 1
+        return time.perf_counter() - t0, ends
+
+    return run
+
+
+def vector_env_runner(envs: gym.vector.VectorEnv, seed: int) -> Runner:
+    """Step a vector env with zero actions (it resets ended sub-envs itself; ends are not counted)."""
+    actions = np.zeros(envs.action_space.shape, dtype=np.float32)
+    envs.reset(seed=seed)
+
+    def run(calls: int) -> tuple[float, int | None]:
+        t0 = time.perf_counter()
+        for _ in range(calls):
+            envs.step(actions)
+        return time.perf_counter() - t0, None
+
+    return run
+
+
+def scenario(cfg: Config, n_substeps: int) -> quad_ftc_gym.Scenario:
+    """The benchmark scenario with ``n_substeps`` physics substeps per env step."""
+    return quad_ftc_gym.make_scenario(cfg.scenario).replace(n_substeps=n_substeps)
+
+
+def make_sim(cfg: Config, n_envs: int, n_substeps: int, parallel: bool | None) -> SimBatch:
+    """A batch of ``n_envs`` episodes of the scenario with ``n_substeps``, every episode reset.
+
+    ``parallel=None`` lets ``SimBatch`` choose the kernel, as the envs do.
+    """
+    sim = SimBatch(n_envs, scenario(cfg, n_substeps), parallel=parallel)
+    rng = np.random.default_rng(cfg.seed)
+    for i in range(n_envs):
+        sim.reset_one(i, rng)
+    return sim
+
+
+def kernel_runner(sim: SimBatch, parallel: bool, active: bool = True) -> Runner:
+    """Call the compiled step kernel directly on ``sim``'s arrays (no Python around it).
+
+    ``active=False`` marks every env inactive: the kernel only dispatches and loops, which
+    isolates the cost of calling it (argument unboxing; thread start and join when parallel).
+    """
+    kernel = D.step_batch_parallel if parallel else D.step_batch
+    x0, steps0 = sim.x.copy(), sim.steps.copy()
+    mask = sim.active if active else np.zeros(sim.n, dtype=np.bool_)
+    args = (
+        sim.steps, sim.x, sim.actions, sim.plant, sim.cfg, sim.events, sim.dist_off, sim.dist_sin,
+        sim.ref_off, sim.ref_sin, sim.ref_step, sim.dt, sim.nsub, mask, sim.obs, sim.rew, sim.info,
+        sim.reason, sim.ebuf,
+    )  # fmt: skip
+
+    def run(calls: int) -> tuple[float, int | None]:
+        done, ends = 0, 0
+        t0 = time.perf_counter()
+        while done < calls:
+            block = min(RESTART_EVERY, calls - done)
+            for _ in range(block):
+                kernel(*args)
+            ends += int(np.count_nonzero(sim.reason))
+            sim.x[:] = x0
+            sim.steps[:] = steps0
+            done += block
+        return time.perf_counter() - t0, ends
+
+    return run
+
+
+def simbatch_runner(sim: SimBatch) -> Runner:
+    """``SimBatch.step`` with zero float32 actions (the layer both envs call)."""
+    actions = np.zeros((sim.n, 4), dtype=np.float32)
+    x0, steps0 = sim.x.copy(), sim.steps.copy()
+
+    def run(calls: int) -> tuple[float, int | None]:
+        done, ends = 0, 0
+        t0 = time.perf_counter()
+        while done < calls:
+            block = min(RESTART_EVERY, calls - done)
+            for _ in range(block):
+                sim.step(actions)
+            ends += int(np.count_nonzero(sim.reason))
+            sim.x[:] = x0
+            sim.steps[:] = steps0
+            done += block
+        return time.perf_counter() - t0, ends
+
+    return run
+
+
+def vector_reset_runner(envs: gym.vector.VectorEnv, seed: int) -> Runner:
+    """``reset(seed=...)`` of every sub-env."""
+
+    def run(calls: int) -> tuple[float, int | None]:
+        t0 = time.perf_counter()
+        for _ in range(calls):
+            envs.reset(seed=seed)
+        return time.perf_counter() - t0, None
+
+    return run
+
+
+# ---------------------------------------------------------------------------------------------
+# The cases
+# ---------------------------------------------------------------------------------------------
+def single_cases(cfg: Config) -> list[Case]:
+    """``gym.make`` env (and its unwrapped env) per substep setting, then the Gymnasium yardsticks."""
+    out = []
+    for nsub in cfg.substeps:
+        env = gym.make(ENV_ID, scenario=scenario(cfg, nsub))
+        target = cfg.target_single if nsub == DIGITAL_SUBSTEPS else None
+        out.append(Case("env", f"gym.make({ENV_ID})", 1, nsub, single_env_runner(env, cfg.seed), target))
+        # The same env without gym.make's wrappers (OrderEnforcing, PassiveEnvChecker).
+        out.append(Case("env", "env.unwrapped", 1, nsub, single_env_runner(env.unwrapped, cfg.seed)))
+    for env_id in cfg.yardsticks:
+        out.append(Case("env", f"gym.make({env_id})", 1, None, single_env_runner(gym.make(env_id), cfg.seed)))
+    return out
+
+
+def vector_cases(cfg: Config) -> list[Case]:
+    """``gym.make_vec`` per substep setting and size, and a full reset of the largest."""
+    out = []
+    for nsub in cfg.substeps:
+        for n in cfg.vec_sizes:
+            envs = gym.make_vec(ENV_ID, num_envs=n, scenario=scenario(cfg, nsub))
+            target = cfg.target_vector if nsub == 1 and n == cfg.target_vector_envs else None
+            out.append(Case("vector", "gym.make_vec", n, nsub, vector_env_runner(envs, cfg.seed), target))
+    n = max(cfg.vec_sizes)
+    envs = gym.make_vec(ENV_ID, num_envs=n, scenario=scenario(cfg, cfg.substeps[0]))
+    out.append(Case("reset", "vector reset(seed=...)", n, None, vector_reset_runner(envs, cfg.seed)))
+    return out
+
+
+def kernel_cases(cfg: Config) -> list[Case]:
+    """Bare kernels (serial, parallel), ``SimBatch.step``, the substep sweep and the dispatch cost."""
+    out = []
+    for nsub in cfg.substeps:
+        for n in cfg.kernel_sizes:
+            for parallel in (False, True):
+                name = "step_batch_parallel" if parallel else "step_batch"
+                out.append(Case("kernel", name, n, nsub, kernel_runner(make_sim(cfg, n, nsub, parallel), parallel)))
+            if n in (1, max(cfg.kernel_sizes)):
+                out.append(Case("simbatch", "SimBatch.step", n, nsub, simbatch_runner(make_sim(cfg, n, nsub, None))))
+    for nsub in cfg.overhead_substeps:
+        if nsub not in cfg.substeps:
+            out.append(Case("kernel", "step_batch", 1, nsub, kernel_runner(make_sim(cfg, 1, nsub, False), False)))
+    for n in (1, max(cfg.kernel_sizes)):
+        for parallel in (False, True):
+            name = f"{'step_batch_parallel' if parallel else 'step_batch'} (all inactive)"
+            sim = make_sim(cfg, n, cfg.substeps[0], parallel)
+            out.append(Case("dispatch", name, n, cfg.substeps[0], kernel_runner(sim, parallel, active=False)))
+    return out
+
+
+# ---------------------------------------------------------------------------------------------
+# Analysis and output
+# ---------------------------------------------------------------------------------------------
+def overhead_fit(results: list[Result], nsubs: tuple[int, ...]) -> dict[str, float]:
+    """Least-squares ``t_call = a + b * n_substeps`` of the N=1 serial kernel [us]."""
+    pts = {
+        r.n_substeps: r.us_per_call
+        for r in results
+        if r.group == "kernel" and r.case == "step_batch" and r.n_envs == 1 and r.n_substeps in nsubs
+    }
+    n = np.array(sorted(pts), dtype=float)
+    t = np.array([pts[k] for k in sorted(pts)])
+    b, a = np.polyfit(n, t, 1)
+    return {
+        "per_call_us": float(a),
+        "per_substep_us": float(b),
+        **{f"us_per_call_at_{int(k)}": float(v) for k, v in zip(n, t)},
+    }
+
+
+def find(results: list[Result], group: str, case: str, n_envs: int, nsub: int | None) -> Result | None:
+    for r in results:
+        if r.group == group and r.case == case and r.n_envs == n_envs and r.n_substeps == nsub:
+            return r
+    return None
+
+
+def layer_breakdown(results: list[Result], n_envs: int, nsub: int, top: tuple[str, str]) -> list[tuple[str, float]]:
+    """us per call of each layer, from the bare kernel up to the env."""
+    kern = "step_batch_parallel" if n_envs >= PARALLEL_THRESHOLD else "step_batch"
+    layers = [
+        ("kernel", kern),
+        ("simbatch", "SimBatch.step"),
+        *([("env", "env.unwrapped")] if top[0] == "env" else []),
+        top,
+    ]
+    out = []
+    for group, case in layers:
+        r = find(results, group, case, n_envs, nsub)
+        if r is not None:
+            out.append((f"{group}: {r.case}", r.us_per_call))
+    return out
+
+
+def fmt_rate(v: float | None) -> str:
+    return "" if v is None else f"{v:,.0f}"
+
+
+def markdown_table(results: list[Result]) -> str:
+    """One row per case. ``dispatch`` and ``reset`` rows step nothing: only their us/call counts."""
+    head = (
+        "| group | case | N | substeps | env-steps/s | RK4 substeps/s | us/call | ends | other load | target | pass |"
+    )
+    rows = [head, "|---|---|--:|--:|--:|--:|--:|--:|--:|--:|:-:|"]
+    for r in results:
+        steps = r.group not in ("dispatch", "reset")
+        verdict = "" if r.passed is None else ("PASS" if r.passed else "FAIL")
+        rows.append(
+            f"| {r.group} | {r.case} | {r.n_envs} | {r.n_substeps if r.n_substeps is not None else '-'} "
+            f"| {fmt_rate(r.env_steps_per_s) if steps else ''} | {fmt_rate(r.substeps_per_s) if steps else ''} "
+            f"| {r.us_per_call:,.2f} | {'' if r.episode_ends is None else r.episode_ends} "
+            f"| {'' if r.max_other_load is None else f'{r.max_other_load:.2f}'}{f' ({r.redone} redone)' if r.redone else ''} "
+            f"| {'>= ' + fmt_rate(r.target) if r.target else ''} | {verdict} |"
+        )
+    return "\n".join(rows)
+
+
+def analysis_tables(results: list[Result], fit: dict[str, float], cfg: Config) -> str:
+    """Per-call vs per-substep cost, the cost each layer adds, and the cost of a reset."""
+    lines = [
+        "| cost of one call | N | substeps | us/call |",
+        "|---|--:|--:|--:|",
+        *(
+            f"| step_batch | 1 | {k.rsplit('_', 1)[1]} | {v:.3f} |"
+            for k, v in fit.items()
+            if k.startswith("us_per_call_at")
+        ),
+        f"| fit t = a + b n_substeps: a, fixed per call | 1 | - | {fit['per_call_us']:.3f} |",
+        f"| fit t = a + b n_substeps: b, per RK4 substep | 1 | - | {fit['per_substep_us']:.4f} |",
+        *(
+            f"| {r.case} | {r.n_envs} | {r.n_substeps} | {r.us_per_call:.3f} |"
+            for r in results
+            if r.group == "dispatch"
+        ),
+        "",
+        "| layer (cumulative) | N | substeps | us/call | added by the layer |",
+        "|---|--:|--:|--:|--:|",
+    ]
+    big = max(cfg.vec_sizes)
+    cases = [(1, nsub, ("env", f"gym.make({ENV_ID})")) for nsub in cfg.substeps]
+    cases += [(n, nsub, ("vector", "gym.make_vec")) for n in (1, big) for nsub in cfg.substeps]
+    for n, nsub, top in cases:
+        prev = 0.0
+        for name, us in layer_breakdown(results, n, nsub, top):
+            lines.append(f"| {name} | {n} | {nsub} | {us:,.2f} | {us - prev:+,.2f} |")
+            prev = us
+    for r in results:
+        if r.group == "reset":
+            lines += ["", f"Vector reset: {r.us_per_call / r.n_envs:,.1f} us per sub-env (N={r.n_envs})."]
+    return "\n".join(lines)
+
+
+def machine_info() -> dict[str, Any]:
+    cpu = platform.processor()
+    try:
+        with open("/proc/cpuinfo") as fh:
+            cpu = next((ln.split(":", 1)[1].strip() for ln in fh if ln.startswith("model name")), cpu)
+    except OSError:
+        pass
+    try:
+        layer = numba.threading_layer()
+    except ValueError:
+        layer = "not initialised"
+    try:
+        commit = subprocess.run(["git", "-C", str(REPO), "rev-parse", "--short", "HEAD"], capture_output=True,
+                                text=True, check=False).stdout.strip()  # fmt: skip
+        dirty = subprocess.run(["git", "-C", str(REPO), "status", "--porcelain", "quad_ftc_gym"], capture_output=True,
+                               text=True, check=False).stdout.strip()  # fmt: skip
+    except OSError:
+        commit, dirty = "", ""
+    return {
+        "nproc": os.cpu_count(),
+        "affinity": len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else None,
+        "cpu": cpu,
+        "platform": platform.platform(),
+        "python": sys.version.split()[0],
+        "numpy": np.__version__,
+        "numba": numba.__version__,
+        "gymnasium": gym.__version__,
+        "quad_ftc_gym": quad_ftc_gym.__version__,
+        "numba_threads": numba.get_num_threads(),
+        "numba_threading_layer": layer,
+        "git_commit": commit,
+        "package_modified": bool(dirty),
+        "loadavg_after": os.getloadavg() if hasattr(os, "getloadavg") else None,
+    }
+
+
+def machine_line(m: dict[str, Any]) -> str:
+    return (
+        f"{m['cpu']}, nproc {m['nproc']}, python {m['python']}, numpy {m['numpy']}, numba {m['numba']} "
+        f"({m['numba_threads']} threads, {m['numba_threading_layer']} layer), gymnasium {m['gymnasium']}, "
+        f"quad_ftc_gym {m['quad_ftc_gym']} @ {m['git_commit']}{' (modified)' if m['package_modified'] else ''}, "
+        f"load average before/after {m['loadavg_before'][0]:.2f}/{m['loadavg_after'][0]:.2f}"
+    )
+
+
+def parse_args(argv: list[str] | None = None) -> Config:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--quick", action="store_true", help="short smoke run (2 repeats of 0.05 s)")
+    p.add_argument("--repeats", type=int, help="timed repeats per case (best is reported)")
+    p.add_argument("--repeat-time", type=float, help="seconds per timed repeat")
+    p.add_argument("--max-retry-time", type=float, help="seconds the run may spend redoing disturbed repeats")
+    p.add_argument("--out", help="JSON path (default runs/benchmarks/<timestamp>.json)")
+    a = p.parse_args(argv)
+    cfg = Config.quick() if a.quick else Config()
+    names = ("repeats", "repeat_time", "max_retry_time", "out")
+    changes = {k: getattr(a, k) for k in names if getattr(a, k) is not None}
+    return dataclasses.replace(cfg, **changes)
+
+
+def main(argv: list[str] | None = None) -> None:
+    cfg = parse_args(argv)
+    load_before = os.getloadavg() if hasattr(os, "getloadavg") else (float("nan"),) * 3
+    start = time.perf_counter()
+    print(f"bench_env: {cfg}")
+    budget = RetryBudget(cfg.max_retry_time)
+    cases = single_cases(cfg) + vector_cases(cfg) + kernel_cases(cfg)
+    results = measure(cases, cfg, budget)
+    fit = overhead_fit(results, cfg.overhead_substeps)
+    machine = {**machine_info(), "loadavg_before": load_before}
+    wall = time.perf_counter() - start
+
+    print()
+    print(f"Machine: {machine_line(machine)}")
+    print(
+        f"Best of {cfg.repeats} repeats of ~{cfg.repeat_time} s per case; total {wall:.0f} s, of which "
+        f"{budget.used:.0f} s redoing {sum(r.redone for r in results)} repeats disturbed by other processes."
+    )
+    print()
+    print(markdown_table(results))
+    print()
+    print(analysis_tables(results, fit, cfg))
+    noisy = [r for r in results if (r.max_other_load or 0.0) > NOISY_LOAD]
+    if noisy:
+        worst = max(r.max_other_load or 0.0 for r in noisy)
+        print(f"\nWARNING: other processes kept up to {worst:.2f} cores busy during {len(noisy)} of {len(results)} "
+              "cases ('other load' column); those numbers are low. Rerun on a quiet machine.")  # fmt: skip
+
+    out = Path(cfg.out) if cfg.out else REPO / "runs" / "benchmarks" / f"{dt.datetime.now():%Y%m%d-%H%M%S}.json"
+    out.parent.mkdir(parents=True, exist_ok=True)
+    record = {
+        "command": " ".join([os.path.relpath(sys.executable, REPO), *sys.argv]),
+        "config": dataclasses.asdict(cfg),
+        "machine": machine,
+        "wall_time_s": wall,
+        "results": [r.to_dict() for r in results],
+        "overhead_fit": fit,
+        "retry_seconds": budget.used,
+    }
+    out.write_text(json.dumps(record, indent=2))
+    print(f"\nwrote {out}")
+
+
+if __name__ == "__main__":
+    main()
