@@ -166,13 +166,13 @@ def main(argv: list[str] | None = None) -> None:
     u_cmd = finest.info[0, 1:, D.I_UCMD : D.I_UCMD + 4]
     amap = NPFTC(tracking.nominal, tracking.control_dt).action_map
     actions = (u_cmd - np.asarray(amap.center)) / np.asarray(amap.half)
-    ref = replay(tracking.replace(n_substeps=DIGITAL_SUBSTEPS[-1]), actions)
+    ref_states = replay(tracking.replace(n_substeps=DIGITAL_SUBSTEPS[-1]), actions)
     print("\ndigital / paper-tracking: the finest run's commands replayed open loop\n")
     print("| substeps | substep [s] | max abs error vs finest: z [m] | phi | theta | psi [rad] | rates [m/s, rad/s] |")
     print("|---|---|---|---|---|---|---|")
     replay_rows = []
     for n in DIGITAL_SUBSTEPS[:-1]:
-        err = np.abs(replay(tracking.replace(n_substeps=n), actions) - ref).max(axis=0)
+        err = np.abs(replay(tracking.replace(n_substeps=n), actions) - ref_states).max(axis=0)
         replay_rows.append({"substeps": n, "max_error": err.tolist()})
         print(
             f"| {n} | {tracking.control_dt / n:.1e} | "

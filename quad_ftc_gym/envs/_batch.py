@@ -91,7 +91,7 @@ class SimBatch:
         self.max_steps = np.full(n, scenario.max_steps, dtype=np.int64)
         self.schedules: list[FaultSchedule] = [FaultSchedule.none()] * n
         self.disturbances: list[Disturbance] = [Disturbance.none()] * n
-        self._cache: dict[int, tuple[Any, Any]] = {}
+        self._cache: dict[tuple[int, ...], tuple[Any, Any]] = {}
 
     # ---------------------------------------------------------------------------------------------
     def _grow(self, name: str, axis: int, size: int, pad_inf: bool = False) -> None:
