@@ -1,8 +1,8 @@
-"""Demo episode: the paper's tracking scenario under a simple PD law, with a printed summary.
+"""Demo episode: the paper's tracking scenario under NPFTC, stepped through the Gymnasium API.
 
-Until the evaluation command lands (issue 4) this is the README's main job. The PD law here is a
-*demo* (computed torque with hand-set gains and no fault handling), not one of the shipped
-controllers; it only shows what the env exposes.
+Until the evaluation command lands (issue 4) this is the README's main job. It runs one episode
+of ``paper-tracking`` (Section IV faults, disturbances, model uncertainty) with the paper's
+controller as a fixed policy and prints Table I's metrics for it.
 
     python -m eval.demo [--scenario paper-tracking] [--setting digital] [--seed 0]
 """
@@ -15,9 +15,12 @@ from dataclasses import dataclass
 
 import gymnasium as gym
 import numpy as np
+from tqdm.auto import tqdm
 
 import quad_ftc_gym
-from quad_ftc_gym.channels import CHANNELS
+from quad_ftc_gym.channels import CHANNELS, UNITS
+from quad_ftc_gym.controllers import NPFTC
+from quad_ftc_gym.metrics import convergence_time, itae
 
 
 @dataclass
@@ -25,72 +28,46 @@ class DemoConfig:
     scenario: str = "paper-tracking"
     """A registered scenario name (see quad_ftc_gym.scenario_names())."""
     setting: str = "digital"
-    """'digital' (1 kHz control, rotor limits) or 'ideal'."""
+    """'digital' (1 kHz control, rotor limits) or 'ideal' (10 us steps: 3.5 M steps, slow here)."""
     seed: int = 0
     """Seed of the episode."""
-
-
-@dataclass(frozen=True)
-class DemoPD:
-    """Computed-torque PD on the nominal model: u_i = b_i^-1 (rddot_i - kp_i e_i - kd_i edot_i) + hover.
-
-    Gains (natural frequency ``wn`` [rad/s], damping 1) and the nominal airframe are fixed at
-    construction; it reads only the observation.
-    """
-
-    nominal: quad_ftc_gym.QuadParams
-    action_map: quad_ftc_gym.ActionMap
-    wn: tuple[float, float, float, float] = (4.0, 8.0, 8.0, 6.0)
-
-    def __call__(self, obs: np.ndarray) -> np.ndarray:
-        p = self.nominal
-        e, ed, rdd = obs[20:24].astype(float), obs[24:28].astype(float), obs[16:20].astype(float)
-        wn = np.asarray(self.wn)
-        acc = rdd - wn**2 * e - 2.0 * wn * ed
-        tilt = max(0.2, float(np.cos(obs[1]) * np.cos(obs[2])))
-        u = np.array(
-            [
-                (acc[0] + p.g + p.kt * obs[4] / p.m) * p.m / tilt,
-                acc[1] * p.Ix,
-                acc[2] * p.Iy,
-                acc[3] * p.Iz,
-            ]
-        )
-        return self.action_map.to_action(u)
 
 
 def run(cfg: DemoConfig) -> dict[str, object]:
     env = gym.make("QuadAttitudeFault-v0", scenario=cfg.scenario, setting=cfg.setting)
     base = env.unwrapped
     assert isinstance(base, quad_ftc_gym.QuadAttitudeFaultEnv)
-    policy = DemoPD(base.scenario.nominal, base.action_map)
+    policy = NPFTC.for_env(env)
     obs, info = env.reset(seed=cfg.seed)
-    dt = base.dt
-    iae = np.zeros(4)
-    peak = np.zeros(4)
+    policy.reset(1)
+    n = base.active_scenario.max_steps
+    t = np.zeros(n + 1)
+    err = np.zeros((n + 1, 4))
+    err[0] = obs[20:24]
     saturated = 0
     steps = 0
     t0 = time.perf_counter()
-    terminated = truncated = False
-    while not (terminated or truncated):
-        obs, _, terminated, truncated, info = env.step(policy(obs))
-        err = np.abs(obs[20:24])
-        iae += err * dt
-        peak = np.maximum(peak, err)
-        saturated += info["saturated"]
-        steps += 1
-    wall = time.perf_counter() - t0
+    with tqdm(total=n, desc=base.active_scenario.id, unit="step", mininterval=0.5, leave=False) as bar:
+        terminated = truncated = False
+        while not (terminated or truncated):
+            obs, _, terminated, truncated, info = env.step(policy.act(obs))
+            steps += 1
+            t[steps], err[steps] = info["t"], obs[20:24]
+            saturated += info["saturated"]
+            bar.update()
+    t, err = t[: steps + 1], err[: steps + 1].T
     return {
         "scenario": base.active_scenario.id,
         "setting": cfg.setting,
         "faults": [f"{tgt} [{a:g}, {b:g}) s" for tgt, a, b in base.fault_schedule.windows] or ["none"],
-        "sim_time": steps * dt,
+        "sim_time": steps * base.dt,
         "steps": steps,
         "end": info["termination_reason"] or "time limit",
-        "iae": iae,
-        "peak": peak,
+        "conv": convergence_time(t, err, until=base.fault_schedule.first_onset),
+        "itae": itae(t, err),
+        "peak_after_2s": np.abs(err[:, t >= 2.0]).max(axis=1),
         "saturated_fraction": saturated / max(steps, 1),
-        "wall": wall,
+        "wall": time.perf_counter() - t0,
     }
 
 
@@ -101,16 +78,18 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--seed", type=int, default=DemoConfig.seed)
     args = parser.parse_args(argv)
     out = run(DemoConfig(args.scenario, args.setting, args.seed))
-    print(f"scenario {out['scenario']} ({out['setting']}), faults: {', '.join(out['faults'])}")  # type: ignore[arg-type]
+    print(f"NPFTC on {out['scenario']} ({out['setting']}); faults: {', '.join(out['faults'])}")  # type: ignore[arg-type]
     print(
-        f"simulated {out['sim_time']:.2f} s in {out['steps']} steps, {out['wall']:.2f} s wall; ended by: {out['end']}"
+        f"simulated {out['sim_time']:.2f} s in {out['steps']} env steps, {out['wall']:.2f} s wall; ended by: {out['end']}\n"
     )
-    print("demo PD law (not a shipped controller)")
-    print("| channel | IAE | max abs(e) |")
-    print("|---|---|---|")
+    print("| channel | convergence time [s] (abs(e) <= 0.01) | ITAE | max abs(e) after 2 s |")
+    print("|---|---|---|---|")
     for k, name in enumerate(CHANNELS):
-        print(f"| {name} | {out['iae'][k]:.4f} | {out['peak'][k]:.4f} |")  # type: ignore[index]
-    print(f"rotor saturation: {100 * out['saturated_fraction']:.1f} % of steps")  # type: ignore[operator]
+        print(
+            f"| {name} [{UNITS[name]}] | {out['conv'][k]:.4f} | {out['itae'][k]:.5f} | {out['peak_after_2s'][k]:.4f} |"
+        )  # type: ignore[index]
+    print(f"\nrotor saturation: {100 * out['saturated_fraction']:.1f} % of steps")  # type: ignore[operator]
+    print("(the evaluation command with NSMPDC, a classical baseline and the paper's Table I is issue 4)")
 
 
 if __name__ == "__main__":
