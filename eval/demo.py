@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import time
 from dataclasses import dataclass
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -33,7 +34,7 @@ class DemoConfig:
     """Seed of the episode."""
 
 
-def run(cfg: DemoConfig) -> dict[str, object]:
+def run(cfg: DemoConfig) -> dict[str, Any]:
     env = gym.make("QuadAttitudeFault-v0", scenario=cfg.scenario, setting=cfg.setting)
     base = env.unwrapped
     assert isinstance(base, quad_ftc_gym.QuadAttitudeFaultEnv)
@@ -78,7 +79,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--seed", type=int, default=DemoConfig.seed)
     args = parser.parse_args(argv)
     out = run(DemoConfig(args.scenario, args.setting, args.seed))
-    print(f"NPFTC on {out['scenario']} ({out['setting']}); faults: {', '.join(out['faults'])}")  # type: ignore[arg-type]
+    print(f"NPFTC on {out['scenario']} ({out['setting']}); faults: {', '.join(out['faults'])}")
     print(
         f"simulated {out['sim_time']:.2f} s in {out['steps']} env steps, {out['wall']:.2f} s wall; ended by: {out['end']}\n"
     )
@@ -87,8 +88,8 @@ def main(argv: list[str] | None = None) -> None:
     for k, name in enumerate(CHANNELS):
         print(
             f"| {name} [{UNITS[name]}] | {out['conv'][k]:.4f} | {out['itae'][k]:.5f} | {out['peak_after_2s'][k]:.4f} |"
-        )  # type: ignore[index]
-    print(f"\nrotor saturation: {100 * out['saturated_fraction']:.1f} % of steps")  # type: ignore[operator]
+        )
+    print(f"\nrotor saturation: {100 * out['saturated_fraction']:.1f} % of steps")
     print("(the evaluation command with NSMPDC, a classical baseline and the paper's Table I is issue 4)")
 
 

@@ -17,7 +17,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from quad_ftc_gym.channels import CHANNELS
-from quad_ftc_gym.signals import Signal, Sine
+from quad_ftc_gym.signals import ChannelSignals, Signal, Sine
 
 __all__ = ["Disturbance", "DisturbanceSource", "RandomSinusoids", "BandLimitedNoise", "make_disturbance"]
 
@@ -25,18 +25,13 @@ TWO_PI = 2.0 * math.pi
 
 
 @dataclass(frozen=True)
-class Disturbance:
+class Disturbance(ChannelSignals):
     """Per-channel disturbance signals in the order (z, phi, theta, psi)."""
 
-    channels: tuple[Signal, Signal, Signal, Signal]
-
     def __post_init__(self) -> None:
-        chans = tuple(self.channels)
-        if len(chans) != 4 or not all(isinstance(c, Signal) for c in chans):
-            raise ValueError(f"Disturbance needs 4 Signals in the order {CHANNELS}")
-        if any(c.steps for c in chans):
+        super().__post_init__()
+        if any(c.steps for c in self.channels):
             raise ValueError("Disturbance signals are constants plus sines; steps are not supported")
-        object.__setattr__(self, "channels", chans)
 
     @classmethod
     def none(cls) -> Disturbance:
@@ -68,16 +63,6 @@ class Disturbance:
     def __call__(self, t: float | np.ndarray) -> np.ndarray:
         """Values (4,) + shape(t) at ``t``."""
         return np.stack([sig(t)[0] for sig in self.channels])
-
-    def to_dict(self) -> dict[str, Any]:
-        return {name: sig.to_dict() for name, sig in zip(CHANNELS, self.channels)}
-
-    @classmethod
-    def from_dict(cls, data: Mapping[str, Any]) -> Disturbance:
-        unknown = set(data) - set(CHANNELS)
-        if unknown:
-            raise ValueError(f"Disturbance got unknown channels {sorted(unknown)}; valid: {CHANNELS}")
-        return cls(tuple(Signal.from_dict(data.get(name, 0.0)) for name in CHANNELS))  # type: ignore[arg-type]
 
 
 class DisturbanceSource(Protocol):

@@ -7,28 +7,22 @@ derivatives (which the controllers need, eq. (12)) are analytic.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
 
 from quad_ftc_gym.channels import CHANNELS
-from quad_ftc_gym.signals import Signal, Sine, SmoothStep
+from quad_ftc_gym.signals import ChannelSignals, Signal, Sine, SmoothStep
 
 __all__ = ["Reference"]
 
 
 @dataclass(frozen=True)
-class Reference:
+class Reference(ChannelSignals):
     """One C2 signal per channel, in the order (z [m], phi, theta, psi [rad])."""
 
-    channels: tuple[Signal, Signal, Signal, Signal]
-
     def __post_init__(self) -> None:
-        chans = tuple(self.channels)
-        if len(chans) != 4 or not all(isinstance(c, Signal) for c in chans):
-            raise ValueError(f"Reference needs 4 Signals in the order {CHANNELS}, got {self.channels!r}")
-        object.__setattr__(self, "channels", chans)
-        for name, sig in zip(CHANNELS[1:3], chans[1:3]):
+        super().__post_init__()
+        for name, sig in zip(CHANNELS[1:3], self.channels[1:3]):
             if sig.bound >= math.pi / 2:
                 raise ValueError(
                     f"Reference for {name} can reach {sig.bound:.3f} rad; it must stay below pi/2 "
@@ -69,13 +63,3 @@ class Reference:
                 raise ValueError(f"unknown channel {name!r}; valid channels: {CHANNELS}")
             per[CHANNELS.index(name)].append(SmoothStep(t0, dur, height))
         return cls(tuple(Signal(offset=v, steps=tuple(s)) for v, s in zip(initial, per)))  # type: ignore[arg-type]
-
-    def to_dict(self) -> dict[str, Any]:
-        return {name: sig.to_dict() for name, sig in zip(CHANNELS, self.channels)}
-
-    @classmethod
-    def from_dict(cls, data: Mapping[str, Any]) -> Reference:
-        unknown = set(data) - set(CHANNELS)
-        if unknown:
-            raise ValueError(f"Reference got unknown channels {sorted(unknown)}; valid: {CHANNELS}")
-        return cls(tuple(Signal.from_dict(data.get(name, 0.0)) for name in CHANNELS))  # type: ignore[arg-type]

@@ -13,8 +13,11 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+from typing_extensions import Self
 
-__all__ = ["Sine", "SmoothStep", "Signal", "pack_signals"]
+from quad_ftc_gym.channels import CHANNELS
+
+__all__ = ["Sine", "SmoothStep", "Signal", "ChannelSignals", "pack_signals"]
 
 
 def _finite(owner: str, name: str, value: float) -> float:
@@ -118,6 +121,30 @@ class Signal:
             sines=tuple(Sine(*row) for row in data.get("sines", ())),
             steps=tuple(SmoothStep(*row) for row in data.get("steps", ())),
         )
+
+
+@dataclass(frozen=True)
+class ChannelSignals:
+    """One :class:`Signal` per channel, in the order (z, phi, theta, psi); base of references and
+    disturbances (validation and the JSON form live here once)."""
+
+    channels: tuple[Signal, Signal, Signal, Signal]
+
+    def __post_init__(self) -> None:
+        chans = tuple(self.channels)
+        if len(chans) != 4 or not all(isinstance(c, Signal) for c in chans):
+            raise ValueError(f"{type(self).__name__} needs 4 Signals in the order {CHANNELS}, got {self.channels!r}")
+        object.__setattr__(self, "channels", chans)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {name: sig.to_dict() for name, sig in zip(CHANNELS, self.channels)}
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> Self:
+        unknown = set(data) - set(CHANNELS)
+        if unknown:
+            raise ValueError(f"{cls.__name__} got unknown channels {sorted(unknown)}; valid: {CHANNELS}")
+        return cls(tuple(Signal.from_dict(data.get(name, 0.0)) for name in CHANNELS))  # type: ignore[arg-type]
 
 
 def pack_signals(signals: Sequence[Signal], n_sines: int, n_steps: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

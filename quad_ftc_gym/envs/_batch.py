@@ -56,6 +56,25 @@ def config_row(scen: Scenario) -> np.ndarray:
     return c
 
 
+def info_fields(inf: np.ndarray, rew: np.ndarray) -> dict[str, Any]:
+    """The numeric ``info`` entries as views of kernel info rows ``inf`` (..., 31) and reward rows
+    ``rew`` (..., 4): one env's rows (1-D) or a batch's (2-D). Pass copies: the kernel reuses its."""
+    return {
+        "t": inf[..., D.I_T_OBS],
+        "fault_sigma": inf[..., D.I_SIGMA : D.I_SIGMA + 4],
+        "fault_xi": inf[..., D.I_XI : D.I_XI + 4],
+        "rotor_sigma": inf[..., D.I_ROTOR_SIGMA : D.I_ROTOR_SIGMA + 4],
+        "disturbance": inf[..., D.I_DIST : D.I_DIST + 4],
+        "u_cmd": inf[..., D.I_UCMD : D.I_UCMD + 4],
+        "u_applied": inf[..., D.I_UAPP : D.I_UAPP + 4],
+        "rotor_speed": inf[..., D.I_ROTOR_SPEED : D.I_ROTOR_SPEED + 4],
+        "saturated": inf[..., D.I_SAT] != 0.0,
+        "reward_tracking": rew[..., 0],
+        "reward_rate": rew[..., 1],
+        "reward_effort": rew[..., 2],
+    }
+
+
 class SimBatch:
     """Packed state, schedules and signals of ``n`` episodes sharing one control period."""
 

@@ -10,7 +10,7 @@ from gymnasium import spaces
 
 from quad_ftc_gym import dynamics as D
 from quad_ftc_gym.actuators import ActionMap
-from quad_ftc_gym.envs._batch import SimBatch
+from quad_ftc_gym.envs._batch import SimBatch, info_fields
 from quad_ftc_gym.scenarios import Scenario, make_scenario
 
 __all__ = ["QuadAttitudeFaultEnv", "OBS_LAYOUT", "step_info"]
@@ -29,24 +29,14 @@ OBS_LAYOUT: tuple[tuple[str, str], ...] = (
 )
 
 
-def step_info(row: np.ndarray, rew: np.ndarray, reason: int, t: float) -> dict[str, Any]:
-    """The ``info`` dict of one step from the kernel's info row (copied, never a view)."""
-    r = row.copy()
-    return {
-        "t": t,
-        "fault_sigma": r[D.I_SIGMA : D.I_SIGMA + 4],
-        "fault_xi": r[D.I_XI : D.I_XI + 4],
-        "rotor_sigma": r[D.I_ROTOR_SIGMA : D.I_ROTOR_SIGMA + 4],
-        "disturbance": r[D.I_DIST : D.I_DIST + 4],
-        "u_cmd": r[D.I_UCMD : D.I_UCMD + 4],
-        "u_applied": r[D.I_UAPP : D.I_UAPP + 4],
-        "rotor_speed": r[D.I_ROTOR_SPEED : D.I_ROTOR_SPEED + 4],
-        "saturated": bool(r[D.I_SAT]),
-        "reward_tracking": float(rew[0]),
-        "reward_rate": float(rew[1]),
-        "reward_effort": float(rew[2]),
-        "termination_reason": D.REASONS[reason],
-    }
+def step_info(row: np.ndarray, rew: np.ndarray, reason: int) -> dict[str, Any]:
+    """The ``info`` dict of one step from the kernel's info and reward rows (copied, never views)."""
+    info = info_fields(row.copy(), rew)
+    for key in ("t", "reward_tracking", "reward_rate", "reward_effort"):
+        info[key] = float(info[key])
+    info["saturated"] = bool(info["saturated"])
+    info["termination_reason"] = D.REASONS[reason]
+    return info
 
 
 class QuadAttitudeFaultEnv(gym.Env[np.ndarray, np.ndarray]):
@@ -201,7 +191,7 @@ class QuadAttitudeFaultEnv(gym.Env[np.ndarray, np.ndarray]):
         truncated = bool(not terminated and sim.steps[0] >= sim.max_steps[0])
         self._needs_reset = terminated or truncated
         rew = sim.rew[0]
-        info = step_info(sim.info[0], rew, reason, float(sim.info[0, D.I_T_OBS]))
+        info = step_info(sim.info[0], rew, reason)
         return sim.obs[0].copy(), float(rew[3]), terminated, truncated, info
 
     def render(self) -> np.ndarray | None:

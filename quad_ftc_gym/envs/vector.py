@@ -11,7 +11,7 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 
 from quad_ftc_gym import dynamics as D
-from quad_ftc_gym.envs._batch import SimBatch
+from quad_ftc_gym.envs._batch import SimBatch, info_fields
 from quad_ftc_gym.envs.quad_attitude_fault import QuadAttitudeFaultEnv
 from quad_ftc_gym.scenarios import Scenario, make_scenario
 
@@ -132,22 +132,7 @@ class QuadAttitudeFaultVectorEnv(VectorEnv):
 
     def _step_infos(self, stepping: np.ndarray, terminated: np.ndarray) -> dict[str, Any]:
         """Gymnasium's batched info: one copy of the kernel's info rows, the arrays are views of it."""
-        inf = self._sim.info.copy()
-        rew = self._sim.rew.copy()
-        out: dict[str, Any] = {
-            "t": inf[:, D.I_T_OBS],
-            "fault_sigma": inf[:, D.I_SIGMA : D.I_SIGMA + 4],
-            "fault_xi": inf[:, D.I_XI : D.I_XI + 4],
-            "rotor_sigma": inf[:, D.I_ROTOR_SIGMA : D.I_ROTOR_SIGMA + 4],
-            "disturbance": inf[:, D.I_DIST : D.I_DIST + 4],
-            "u_cmd": inf[:, D.I_UCMD : D.I_UCMD + 4],
-            "u_applied": inf[:, D.I_UAPP : D.I_UAPP + 4],
-            "rotor_speed": inf[:, D.I_ROTOR_SPEED : D.I_ROTOR_SPEED + 4],
-            "saturated": inf[:, D.I_SAT] != 0.0,
-            "reward_tracking": rew[:, 0],
-            "reward_rate": rew[:, 1],
-            "reward_effort": rew[:, 2],
-        }
+        out = info_fields(self._sim.info.copy(), self._sim.rew.copy())
         if terminated.any():
             out["termination_reason"] = self._reason_names[np.where(terminated, self._sim.reason, 0)]
         else:  # the common case: one shared read-only array of "" instead of 4096 new strings
