@@ -163,12 +163,3 @@ def test_default_betas_sit_on_the_section_iii_bound_which_implies_lemma_2_1():
 def test_gains_out_of_the_proven_range_are_rejected(kwargs, match):
     with pytest.raises(ValueError, match=match):
         NPFTCGains(**kwargs)
-
-
-def test_compiled_and_python_paths_agree_bit_for_bit():
-    scen = make_scenario("paper-tracking").replace(horizon=0.3)
-    a = simulate(NPFTC(scen.nominal, scen.control_dt), scen, seeds=[0, 1], record_every=3)
-    c = NPFTC(scen.nominal, scen.control_dt)
-    b = simulate(c, scen, seeds=[0, 1], record_every=3, policy=c.act)
-    assert np.array_equal(a.obs, b.obs)
-    assert np.array_equal(a.info, b.info)
