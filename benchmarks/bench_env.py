@@ -3,8 +3,8 @@
 Prints a Markdown table (with the issue's targets and a pass/fail column) and writes the numbers,
 the config and the machine to JSON. Run by hand, never from the test suite::
 
-    .venv/bin/python benchmarks/bench_env.py            # ~1 min on a quiet machine, at most ~2.5 min
-    .venv/bin/python benchmarks/bench_env.py --quick    # ~10 s, a smoke run
+    .venv/bin/python benchmarks/bench_env.py            # ~1.5 min on a quiet machine, at most ~3 min
+    .venv/bin/python benchmarks/bench_env.py --quick    # ~15 s, a smoke run
     .venv/bin/python benchmarks/bench_env.py --out runs/benchmarks/mine.json
 
 What is timed (every loop warms up first, so numba compilation is never timed; each number is the
@@ -14,7 +14,12 @@ r of every case before repeat r + 1, so that differences between cases are fair)
 * ``env``: one env through ``gym.make`` (with the wrappers it adds), constant zero float32
   actions, ``reset()`` whenever an episode ends. Pendulum-v1 and CartPole-v1 go through the same
   loop as a yardstick (CartPole's zero action, "push left", ends an episode every ~10 steps).
-* ``vector``: ``gym.make_vec(..., num_envs=N)`` (Gymnasium's next-step autoreset), zero actions.
+* ``vector``: ``gym.make_vec(..., num_envs=N)`` (Gymnasium's next-step autoreset), zero actions,
+  in calibrated repeats like every other case (``gym.make_vec``), and at the target size with one
+  substep also over whole episodes (``gym.make_vec, whole episodes``): each repeat is
+  ``--episode-cycles`` full zero-action cycles (2191 steps + the call that resets every sub-env:
+  4384 calls), so the reset waves count at their real frequency. The issue's vector target is
+  judged on the whole-episode case; the short repeats of the other at 4096 envs fall between waves.
 * ``kernel``: ``dynamics.step_batch`` / ``step_batch_parallel`` called directly on a
   :class:`~quad_ftc_gym.envs._batch.SimBatch`'s arrays; the state is restored every
   ``RESTART_EVERY`` calls so it never leaves the flight envelope (zero actions hit the ground at
@@ -27,7 +32,8 @@ The machine is shared, so each repeat also measures the cores other processes ke
 ``--max-retry-time`` lasts (once the machine is quiet again), and the run warns about any
 that remain.
 
-Rates: ``env-steps/s = N * calls/s``; ``RK4 substeps/s = env-steps/s * n_substeps``.
+Rates: ``env-steps/s = N * calls/s``; ``RK4 substeps/s = env-steps/s * n_substeps``. A call that
+resets sub-envs steps none of them but counts as a call of every sub-env (as in Gymnasium).
 docs/benchmarks.md has the numbers of one run and where the time goes.
 """
 
@@ -104,13 +110,16 @@ class Config:
     """Issue target: vector env env-steps/s at 4096 envs with one substep."""
     target_vector_envs: int = 4096
     """Number of envs of the vector target."""
+    episode_cycles: int = 2
+    """Zero-action episode cycles (episode + the resetting call) per repeat of the whole-episode case."""
     out: str | None = None
     """JSON output path; default ``runs/benchmarks/<timestamp>.json`` in the repository."""
 
     @classmethod
     def quick(cls, **changes: Any) -> Config:
-        """A short smoke run: two repeats of 0.05 s, the same cases, nothing redone."""
-        return dataclasses.replace(cls(repeats=2, repeat_time=0.05, max_retry_time=0.0), **changes)
+        """A short smoke run: two repeats of 0.05 s (whole-episode case: one cycle), nothing redone."""
+        quick = cls(repeats=2, repeat_time=0.05, max_retry_time=0.0, episode_cycles=1)
+        return dataclasses.replace(quick, **changes)
 
 
 @dataclass
@@ -126,7 +135,8 @@ class Result:
     times: list[float] = field(default_factory=list)
     """Seconds of each timed repeat."""
     episode_ends: int | None = None
-    """Episodes ended (and reset) in the best repeat; kernel cases: envs out of the envelope; None: not counted."""
+    """Episodes ended (and reset) in the best repeat; vector cases: sub-env autoresets done in it;
+    kernel cases: envs out of the envelope; None: not counted."""
     target: float | None = None
     """Required env-steps/s, if the issue sets one for this case."""
     other_load: list[float | None] = field(default_factory=list)
@@ -240,6 +250,8 @@ class Case:
     n_substeps: int | None
     run: Runner
     target: float | None = None
+    calls: int | None = None
+    """Fixed calls per repeat (the runner is warm already); None: calibrated to ``--repeat-time``."""
 
 
 def calibrate(run: Runner, repeat_time: float) -> int:
@@ -264,7 +276,7 @@ def measure(cases: list[Case], cfg: Config, budget: RetryBudget) -> list[Result]
     """
     results = []
     for i, c in enumerate(cases):
-        calls = calibrate(c.run, cfg.repeat_time)
+        calls = c.calls if c.calls is not None else calibrate(c.run, cfg.repeat_time)
         results.append(Result(c.group, c.case, c.n_envs, c.n_substeps, calls, target=c.target))
         print(f"  calibrated {i + 1:2d}/{len(cases)}: {c.group} {c.case} N={c.n_envs} substeps={c.n_substeps}")
     ends: list[list[int | None]] = [[] for _ in cases]
@@ -319,16 +331,43 @@ def single_env_runner(env: gym.Env, seed: int) -> Runner:
     return run
 
 
-def vector_env_runner(envs: gym.vector.VectorEnv, seed: int) -> Runner:
-    """Step a vector env with zero actions (it resets ended sub-envs itself; ends are not counted)."""
+def zero_action_cycle(cfg: Config, n_substeps: int) -> int:
+    """Calls of one zero-action episode cycle of the vector env: the episode's steps + the resetting call."""
+    envs = gym.make_vec(ENV_ID, num_envs=1, scenario=scenario(cfg, n_substeps))
+    actions = np.zeros(envs.action_space.shape, dtype=np.float32)
+    envs.reset(seed=cfg.seed)
+    steps = 1
+    while True:
+        _, _, terminated, truncated, _ = envs.step(actions)
+        if terminated[0] or truncated[0]:
+            envs.close()
+            return steps + 1
+        steps += 1
+
+
+def vector_env_runner(envs: gym.vector.VectorEnv, seed: int, cycle: int) -> Runner:
+    """Step a vector env with zero actions; it resets ended sub-envs itself (next-step autoreset).
+
+    Counts the sub-envs that reset, once per block of at most ``cycle`` calls (so nothing per
+    call): a sub-env reset in a block iff its step counter is not ``calls`` higher at the block's
+    end, which is exact while no episode is shorter than ``cycle - 1`` steps (zero actions:
+    every episode lasts ``cycle - 1``).
+    """
     actions = np.zeros(envs.action_space.shape, dtype=np.float32)
     envs.reset(seed=seed)
+    steps = envs.unwrapped._sim.steps  # SimBatch's counters, updated in place
 
     def run(calls: int) -> tuple[float, int | None]:
+        done, ends = 0, 0
         t0 = time.perf_counter()
-        for _ in range(calls):
-            envs.step(actions)
-        return time.perf_counter() - t0, None
+        while done < calls:
+            block = min(cycle, calls - done)
+            before = steps + block
+            for _ in range(block):
+                envs.step(actions)
+            ends += int(np.count_nonzero(steps != before))
+            done += block
+        return time.perf_counter() - t0, ends
 
     return run
 
@@ -432,13 +471,21 @@ def single_cases(cfg: Config) -> list[Case]:
 
 
 def vector_cases(cfg: Config) -> list[Case]:
-    """``gym.make_vec`` per substep setting and size, and a full reset of the largest."""
+    """``gym.make_vec`` per substep setting and size, the target size over whole episodes, and a
+    full reset of the largest."""
     out = []
+    cycles = {nsub: zero_action_cycle(cfg, nsub) for nsub in cfg.substeps}
     for nsub in cfg.substeps:
         for n in cfg.vec_sizes:
             envs = gym.make_vec(ENV_ID, num_envs=n, scenario=scenario(cfg, nsub))
-            target = cfg.target_vector if nsub == 1 and n == cfg.target_vector_envs else None
-            out.append(Case("vector", "gym.make_vec", n, nsub, vector_env_runner(envs, cfg.seed), target))
+            out.append(Case("vector", "gym.make_vec", n, nsub, vector_env_runner(envs, cfg.seed, cycles[nsub])))
+    # The target case: whole zero-action cycles per repeat, so its reset waves are timed at their real rate.
+    n, cycle = cfg.target_vector_envs, zero_action_cycle(cfg, 1)
+    envs = gym.make_vec(ENV_ID, num_envs=n, scenario=scenario(cfg, 1))
+    run = vector_env_runner(envs, cfg.seed, cycle)
+    run(cycle)  # warm up over one whole cycle, untimed
+    name = "gym.make_vec, whole episodes"
+    out.append(Case("vector", name, n, 1, run, cfg.target_vector, calls=cfg.episode_cycles * cycle))
     n = max(cfg.vec_sizes)
     envs = gym.make_vec(ENV_ID, num_envs=n, scenario=scenario(cfg, cfg.substeps[0]))
     out.append(Case("reset", "vector reset(seed=...)", n, None, vector_reset_runner(envs, cfg.seed)))
@@ -565,6 +612,20 @@ def analysis_tables(results: list[Result], fit: dict[str, float], cfg: Config) -
     for r in results:
         if r.group == "reset":
             lines += ["", f"Vector reset: {r.us_per_call / r.n_envs:,.1f} us per sub-env (N={r.n_envs})."]
+    for r in results:
+        short = find(results, "vector", "gym.make_vec", r.n_envs, r.n_substeps)
+        if r.case != "gym.make_vec, whole episodes" or short is None or not r.episode_ends:
+            continue
+        waves = r.episode_ends / r.n_envs
+        extra = r.us_per_call - short.us_per_call
+        lines += [
+            "",
+            f"Vector env N={r.n_envs}, {r.n_substeps} substep(s): whole episodes {r.us_per_call:,.2f} us/call "
+            f"({fmt_rate(r.env_steps_per_s)} env-steps/s) vs short repeats {short.us_per_call:,.2f} us/call "
+            f"({fmt_rate(short.env_steps_per_s)} env-steps/s, {short.episode_ends} resets in the best repeat); "
+            f"{r.episode_ends} sub-env resets in {r.calls} calls ({waves:g} waves of N): {extra:+,.2f} us per call, "
+            f"{extra * r.calls / waves / 1000:,.1f} ms per wave, {extra * r.calls / r.episode_ends:,.1f} us per reset.",
+        ]
     return "\n".join(lines)
 
 
@@ -599,6 +660,7 @@ def machine_info() -> dict[str, Any]:
         "numba_threads": numba.get_num_threads(),
         "numba_threading_layer": layer,
         "git_commit": commit,
+        "package_path": str(Path(quad_ftc_gym.__file__).parent),
         "package_modified": bool(dirty),
         "loadavg_after": os.getloadavg() if hasattr(os, "getloadavg") else None,
     }
@@ -619,10 +681,11 @@ def parse_args(argv: list[str] | None = None) -> Config:
     p.add_argument("--repeats", type=int, help="timed repeats per case (best is reported)")
     p.add_argument("--repeat-time", type=float, help="seconds per timed repeat")
     p.add_argument("--max-retry-time", type=float, help="seconds the run may spend redoing disturbed repeats")
+    p.add_argument("--episode-cycles", type=int, help="zero-action episode cycles per whole-episode repeat")
     p.add_argument("--out", help="JSON path (default runs/benchmarks/<timestamp>.json)")
     a = p.parse_args(argv)
     cfg = Config.quick() if a.quick else Config()
-    names = ("repeats", "repeat_time", "max_retry_time", "out")
+    names = ("repeats", "repeat_time", "max_retry_time", "episode_cycles", "out")
     changes = {k: getattr(a, k) for k in names if getattr(a, k) is not None}
     return dataclasses.replace(cfg, **changes)
 
