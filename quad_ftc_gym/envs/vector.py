@@ -106,29 +106,37 @@ class QuadAttitudeFaultVectorEnv(VectorEnv):
             if len(seeds) != self.num_envs:
                 raise ValueError(f"got {len(seeds)} seeds for {self.num_envs} envs")
         info: dict[str, Any] = {}
+        resets = []
         for i in np.flatnonzero(mask):
             if seeds[i] is not None or not self._started:
                 self._rngs[i] = seeding.np_random(seeds[i])[0]
-            self._add_reset_info(info, int(i), self._sim.reset_one(int(i), self._rngs[i], opts))
+            resets.append((int(i), self._sim.reset_one(int(i), self._rngs[i], opts)))
+        self._add_reset_infos(info, resets)
         self._started = True
         self._autoreset[mask] = False
         return self._sim.obs.copy(), info
 
-    def _add_reset_info(self, infos: dict[str, Any], i: int, info: dict[str, Any]) -> None:
-        """Merge sub-env ``i``'s reset info in Gymnasium's batched form (value arrays + ``_key`` masks)."""
-        for key, value in info.items():
+    def _add_reset_infos(self, infos: dict[str, Any], resets: list[tuple[int, dict[str, Any]]]) -> None:
+        """Merge sub-envs' reset infos in Gymnasium's batched form (value arrays + ``_key`` masks),
+        one pass per key: each mask is copied once however many sub-envs reset."""
+        if not resets:
+            return
+        for key, first in resets[0][1].items():
             if key not in infos:
-                if isinstance(value, np.ndarray):
-                    infos[key] = np.zeros((self.num_envs, *value.shape), dtype=value.dtype)
-                elif isinstance(value, float):
+                if isinstance(first, np.ndarray):
+                    infos[key] = np.zeros((self.num_envs, *first.shape), dtype=first.dtype)
+                elif isinstance(first, float):
                     infos[key] = np.zeros(self.num_envs)
                 else:
                     infos[key] = np.full(self.num_envs, None, dtype=object)
-                infos["_" + key] = np.zeros(self.num_envs, dtype=np.bool_)
+                mask = np.zeros(self.num_envs, dtype=np.bool_)
             else:
-                infos["_" + key] = infos["_" + key].copy()  # step masks are shared arrays
-            infos[key][i] = value
-            infos["_" + key][i] = True
+                mask = infos["_" + key].copy()  # step masks are shared, read-only arrays
+            values = infos[key]
+            for i, info in resets:
+                values[i] = info[key]
+                mask[i] = True
+            infos["_" + key] = mask
 
     def _step_infos(self, stepping: np.ndarray, terminated: np.ndarray) -> dict[str, Any]:
         """Gymnasium's batched info: one copy of the kernel's info rows, the arrays are views of it."""
@@ -160,8 +168,9 @@ class QuadAttitudeFaultVectorEnv(VectorEnv):
         infos = self._step_infos(stepping, terminated)
         ended = terminated | truncated
         if self.autoreset_mode == AutoresetMode.NEXT_STEP:
-            for i in np.flatnonzero(resetting):
-                self._add_reset_info(infos, int(i), sim.reset_one(int(i), self._rngs[i]))
+            self._add_reset_infos(
+                infos, [(int(i), sim.reset_one(int(i), self._rngs[i])) for i in np.flatnonzero(resetting)]
+            )
             self._autoreset = ended
         elif ended.any():
             infos["final_obs"] = sim.obs.copy()
@@ -171,8 +180,9 @@ class QuadAttitudeFaultVectorEnv(VectorEnv):
             final.update({"_" + k: ended.copy() for k in list(final)})
             infos["final_info"] = final
             infos["_final_info"] = ended.copy()
-            for i in np.flatnonzero(ended):
-                self._add_reset_info(infos, int(i), sim.reset_one(int(i), self._rngs[i]))
+            self._add_reset_infos(
+                infos, [(int(i), sim.reset_one(int(i), self._rngs[i])) for i in np.flatnonzero(ended)]
+            )
         return sim.obs.copy(), reward, terminated, truncated, infos
 
     def call(self, name: str, *args: Any, **kwargs: Any) -> tuple[Any, ...]:
