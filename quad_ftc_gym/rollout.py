@@ -19,6 +19,9 @@ from numba import njit
 from tqdm.auto import tqdm
 
 from quad_ftc_gym import dynamics as D
+from quad_ftc_gym.controllers.npftc import npftc_law
+from quad_ftc_gym.controllers.nsmpdc import nsmpdc_law
+from quad_ftc_gym.controllers.pid import pid_law
 from quad_ftc_gym.envs._batch import SimBatch
 from quad_ftc_gym.scenarios import Scenario, make_scenario
 
@@ -54,8 +57,24 @@ class Trajectory:
 
 
 @njit(cache=True)
+def _law(kind, obs, p_nom, gains, centers, state_a, state_b, dt, adapt, u, s):
+    """The shipped compiled laws by number. (Passing the law itself as a first-class function
+    breaks numba's on-disk cache across processes, so the loop dispatches here instead.)"""
+    if kind == 0:
+        npftc_law(obs, p_nom, gains, centers, state_a, state_b, dt, adapt, u, s)
+    elif kind == 1:
+        nsmpdc_law(obs, p_nom, gains, centers, state_a, state_b, dt, adapt, u, s)
+    else:
+        pid_law(obs, p_nom, gains, centers, state_a, state_b, dt, adapt, u, s)
+
+
+#: Compiled laws the closed loop can run, by their number in ``_law``.
+COMPILED_LAWS = {npftc_law: 0, nsmpdc_law: 1, pid_law: 2}
+
+
+@njit(cache=True)
 def _closed_loop(
-    law, n_steps, rec_every, steps, x, actions, plant, cfg, events, dist_off, dist_sin, ref_off, ref_sin,
+    kind, n_steps, rec_every, steps, x, actions, plant, cfg, events, dist_off, dist_sin, ref_off, ref_sin,
     ref_step, dt, nsub, active, obs, rew, info, reason, ebuf, p_nom, gains, centers, state_a, state_b,
     adapt, center, half, u, s, rec_obs, rec_info, end_step, end_reason,
 ):  # fmt: skip
@@ -65,7 +84,7 @@ def _closed_loop(
             rec_obs[i, 0, j] = obs[i, j]
     r = 1
     for k in range(n_steps):
-        law(obs, p_nom, gains, centers, state_a, state_b, dt, adapt, u, s)
+        _law(kind, obs, p_nom, gains, centers, state_a, state_b, dt, adapt, u, s)
         for i in range(n):
             for ch in range(4):
                 actions[i, ch] = (u[i, ch] - center[ch]) / half[ch]
@@ -107,8 +126,8 @@ def simulate(
     Parameters
     ----------
     controller
-        A :class:`~quad_ftc_gym.controllers.Controller`. Its compiled law is used when it has one
-        (``controller.law`` is not None); otherwise ``controller.act`` is called every step.
+        A :class:`~quad_ftc_gym.controllers.Controller`. The shipped controllers' compiled laws run
+        inside the compiled loop; any other controller's ``act`` is called every step.
     scenario
         A scenario or its name (``setting`` switches it to "digital" or "ideal").
     seeds
@@ -140,15 +159,15 @@ def simulate(
     end_step = np.full(n, n_steps, dtype=np.int64)
     end_reason = np.zeros(n, dtype=np.int8)
     controller.reset(n)
-    law = getattr(controller, "law", None)
-    if law is not None and policy is None:
+    kind = COMPILED_LAWS.get(getattr(controller, "law", None), -1)
+    if kind >= 0 and policy is None:
         center = np.asarray(controller.action_map.center)
         half = np.asarray(controller.action_map.half)
         u = np.zeros((n, 4))
         s = np.zeros((n, 4))
         a, b, p_nom, gains, centers = controller.law_args()
         _closed_loop(
-            law, n_steps, record_every, sim.steps, sim.x, sim.actions, sim.plant, sim.cfg, sim.events, sim.dist_off,
+            kind, n_steps, record_every, sim.steps, sim.x, sim.actions, sim.plant, sim.cfg, sim.events, sim.dist_off,
             sim.dist_sin, sim.ref_off, sim.ref_sin, sim.ref_step, sim.dt, sim.nsub, sim.active, sim.obs, sim.rew,
             sim.info, sim.reason, sim.ebuf, p_nom, gains, centers, a, b, controller.adapt, center, half, u, s,
             rec_obs, rec_info, end_step, end_reason,

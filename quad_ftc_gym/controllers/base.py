@@ -13,6 +13,7 @@ from abc import ABC, abstractmethod
 from typing import Any
 
 import numpy as np
+from typing_extensions import Self
 
 from quad_ftc_gym.actuators import ActionMap
 from quad_ftc_gym.dynamics import OBS_DIM
@@ -41,7 +42,7 @@ class Controller(ABC):
         self.n_envs = 0
 
     @classmethod
-    def for_env(cls, env: Any, **kwargs: Any) -> Controller:
+    def for_env(cls, env: Any, **kwargs: Any) -> Self:
         """Build for a (single or vector) env: its nominal airframe, control period, action map."""
         base = env.unwrapped
         return cls(base.scenario.nominal, base.dt, ActionMap.for_airframe(base.scenario.nominal), **kwargs)

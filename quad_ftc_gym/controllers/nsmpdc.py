@@ -1,0 +1,156 @@
+"""NSMPDC: the paper's baseline [19], *reconstructed* (the reference is not available; NOTES section 1).
+
+A nonsingular predefined-time sliding mode controller with a *piecewise* sliding surface, the kind
+the paper's arctan surface replaces. Per channel, with Sanchez-Torres et al.'s exponential
+predefined-time function (IMA J. Math. Control Inf. 35(1), 2018)::
+
+    Phi(e)  = exp(|e|^p1) sig(e)^(1 - p1) / (p1 Tc1)       for |e| > eps
+            = a1 e + a3 e^3                                 for |e| <= eps (C^1 patch)
+    s       = edot + Phi(e)
+    rho(s)  = exp(|s|^p2) sig(s)^(1 - p2) / (p2 Tc2) + k tanh(s / w)
+    u       = (rddot - f(x) - Phi'(e) edot - rho(s)) / b(x)
+
+so that on the nominal model ``ds/dt = -rho(s)``: s reaches 0 before Tc2 (the exponential law alone
+settles from any s0 in at most Tc2), and on s = 0, ``edot = -Phi(e)`` settles before Tc1, the same
+predefined times as NPFTC. ``Phi'`` is singular at e = 0 without the patch (|e|^-p1); the odd cubic
+matches Phi and Phi' at eps, so the law is nonsingular and Phi is C^1 (piecewise: not C^2 at eps,
+which is what the arctan surface of NPFTC avoids). The robust term ``k tanh(s / w)`` (k = 4, above
+the paper's largest disturbance 3.2 rad/s^2) is our choice: a fixed-gain stand-in for the
+reference's robustness, with no adaptation and no fault estimate. Everything here is a
+reconstruction, not the reference's controller.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+
+import numpy as np
+from numba import njit
+
+from quad_ftc_gym.actuators import ActionMap
+from quad_ftc_gym.controllers.base import Controller
+from quad_ftc_gym.dynamics import _affine
+from quad_ftc_gym.params import QuadParams
+
+__all__ = ["NSMPDC", "NSMPDCGains", "nsmpdc_law"]
+
+
+@dataclass(frozen=True)
+class NSMPDCGains:
+    """Design parameters of the NSMPDC reconstruction (same Tc1, Tc2 as NPFTC).
+
+    Attributes
+    ----------
+    p1, p2 : float
+        Exponents of the surface and reaching functions, in (0, 1].
+    Tc1, Tc2 : float
+        Predefined times of the sliding phase and the reaching phase [s].
+    eps : float
+        Half-width of the C^1 cubic patch of the surface at e = 0 (in the error's unit).
+    k : float
+        Robust gain of ``k tanh(s / w)`` [m/s^2 or rad/s^2].
+    w : float
+        Boundary layer of the robust term.
+    """
+
+    p1: float = 0.5
+    p2: float = 0.5
+    Tc1: float = 2.0
+    Tc2: float = 2.0
+    eps: float = 0.005
+    k: float = 4.0
+    w: float = 0.05
+
+    def __post_init__(self) -> None:
+        for name in ("p1", "p2"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and 0 < v <= 1):
+                raise ValueError(f"NSMPDCGains.{name} = {v!r} must be in (0, 1]")
+        for name in ("Tc1", "Tc2", "eps", "w"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise ValueError(f"NSMPDCGains.{name} = {v!r} must be a finite number > 0")
+        if not (math.isfinite(self.k) and self.k >= 0):
+            raise ValueError(f"NSMPDCGains.k = {self.k!r} must be finite and >= 0")
+
+    def pack(self) -> np.ndarray:
+        return np.array([self.p1, self.p2, self.Tc1, self.Tc2, self.eps, self.k, self.w], dtype=np.float64)
+
+    def to_dict(self) -> dict[str, float]:
+        return asdict(self)
+
+
+@njit(cache=True, inline="always")
+def _phi(e, p, tc):
+    """Phi(|e|) and Phi'(|e|) of the exponential predefined-time function, e > 0."""
+    ep = e**p
+    c = math.exp(ep) / (p * tc)
+    return c * e ** (1.0 - p), c * (p + (1.0 - p) * e ** (-p))
+
+
+@njit(cache=True, inline="always")
+def surface_function(e, p, tc, eps):
+    """Phi(e) and dPhi/de with the odd C^1 cubic patch on |e| <= eps."""
+    a = abs(e)
+    if a > eps:
+        v, dv = _phi(a, p, tc)
+        return math.copysign(v, e), dv
+    ve, dve = _phi(eps, p, tc)
+    a3 = (dve - ve / eps) / (2.0 * eps * eps)
+    a1 = ve / eps - a3 * eps * eps
+    return a1 * e + a3 * e * e * e, a1 + 3.0 * a3 * e * e
+
+
+@njit(cache=True)
+def nsmpdc_law(obs, p, g, centers, state_a, state_b, dt, adapt, u_out, s_out):
+    """Batched NSMPDC: virtual inputs (N, 4) from observations (N, 30). No internal state: the
+    arguments after ``g`` exist for the common compiled-law signature (``rollout``)."""
+    pt = (p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7], p[8], p[9], p[10])
+    p1, p2, tc1, tc2, eps, k, w = g[0], g[1], g[2], g[3], g[4], g[5], g[6]
+    for i in range(obs.shape[0]):
+        f, b = _affine(float(obs[i, 1]), float(obs[i, 2]), float(obs[i, 4]), float(obs[i, 5]),
+                       float(obs[i, 6]), float(obs[i, 7]), float(obs[i, 28]), pt)  # fmt: skip
+        for ch in range(4):
+            e = float(obs[i, 20 + ch])
+            ed = float(obs[i, 24 + ch])
+            ph, dph = surface_function(e, p1, tc1, eps)
+            s = ed + ph
+            a = abs(s)
+            rho = math.copysign(math.exp(a**p2) * a ** (1.0 - p2) / (p2 * tc2), s) if a > 0.0 else 0.0
+            rho += k * math.tanh(s / w)
+            u_out[i, ch] = (float(obs[i, 16 + ch]) - f[ch] - dph * ed - rho) / b[ch]
+            s_out[i, ch] = s
+
+
+class NSMPDC(Controller):
+    """The NSMPDC reconstruction as a fixed policy (see the module docstring)."""
+
+    name = "nsmpdc"
+    law = staticmethod(nsmpdc_law)
+
+    def __init__(self, nominal: QuadParams, dt: float, action_map: ActionMap | None = None,
+                 gains: NSMPDCGains | None = None) -> None:  # fmt: skip
+        super().__init__(nominal, dt, action_map)
+        self.gains = gains if gains is not None else NSMPDCGains()
+        self._g = self.gains.pack()
+        self._p = nominal.pack()
+        self._none = np.zeros(1)
+        self.s = np.zeros((0, 4))
+        self._a = np.zeros((0, 4, 1))
+        self._b = np.zeros((0, 4))
+
+    def _reset_state(self, mask: np.ndarray, fresh: bool) -> None:
+        if fresh:
+            self.s = np.zeros((self.n_envs, 4))
+            self._a = np.zeros((self.n_envs, 4, 1))
+            self._b = np.zeros((self.n_envs, 4))
+        self.s[mask] = 0.0
+
+    def law_args(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        return self._a, self._b, self._p, self._g, self._none
+
+    def command(self, obs: np.ndarray) -> np.ndarray:
+        u = np.empty((obs.shape[0], 4))
+        nsmpdc_law(obs, self._p, self._g, self._none, self._a, self._b, self.dt, False, u, self.s)
+        return u

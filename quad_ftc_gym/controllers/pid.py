@@ -1,0 +1,115 @@
+"""Classical baseline: per-channel PID on the nominal model (computed torque), with gravity and
+tilt compensation and a clamped integral.
+
+Per channel::
+
+    u = (rddot - f(x) - kp e - kd edot - ki int(e)) / b(x)
+
+``f`` and ``b`` (eq. (3), nominal parameters) cancel gravity, drag, the Euler and gyroscopic
+coupling and, in the z channel, the tilt of the thrust (``b1 = cos(phi) cos(theta) / m``).
+Gains come from placing all three closed-loop poles of the error dynamics at ``-omega``:
+``kp = 3 omega^2``, ``kd = 3 omega``, ``ki = omega^3``; the error then answers a disturbance d as
+``e = -d s / (s + omega)^3``. Defaults omega = (3, 8, 8, 6) rad/s for (z, phi, theta, psi), with no
+limit on the commanded error acceleration (``acc_max`` = inf): these complete ``paper-tracking`` in
+both settings. Faster poles that would keep the paper's 1 Hz disturbance inside Table I's 0.01 band
+(e.g. (10, 15, 15, 12): gain ``w_d / |j w_d + omega|^3`` with ``w_d = 2 pi``) lose the vehicle in
+the digital setting once the rotors saturate, with or without an acceleration limit; tuning the
+baseline for both is open work (issue 3). The integral is clamped to
+``|int(e)| <= i_max`` (anti-windup against saturation and during faults) and integrated by forward
+Euler at the control rate.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+
+import numpy as np
+from numba import njit
+
+from quad_ftc_gym.actuators import ActionMap
+from quad_ftc_gym.controllers.base import Controller
+from quad_ftc_gym.dynamics import _affine
+from quad_ftc_gym.params import QuadParams
+
+__all__ = ["PID", "PIDGains", "pid_law"]
+
+
+@dataclass(frozen=True)
+class PIDGains:
+    """Pole location ``omega`` [rad/s] per channel (z, phi, theta, psi) and the integral clamp."""
+
+    omega: tuple[float, float, float, float] = (3.0, 8.0, 8.0, 6.0)
+    i_max: tuple[float, float, float, float] = (0.5, 0.1, 0.1, 0.1)
+    acc_max: tuple[float, float, float, float] = (math.inf, math.inf, math.inf, math.inf)
+
+    def __post_init__(self) -> None:
+        if len(self.omega) != 4 or not all(math.isfinite(w) and w > 0 for w in self.omega):
+            raise ValueError(f"PIDGains.omega = {self.omega!r} must be 4 finite numbers > 0 [rad/s]")
+        if len(self.i_max) != 4 or not all(math.isfinite(v) and v >= 0 for v in self.i_max):
+            raise ValueError(f"PIDGains.i_max = {self.i_max!r} must be 4 finite numbers >= 0")
+        if len(self.acc_max) != 4 or not all(v > 0 for v in self.acc_max):
+            raise ValueError(f"PIDGains.acc_max = {self.acc_max!r} must be 4 numbers > 0 (inf: no limit)")
+
+    def pack(self) -> np.ndarray:
+        w = np.asarray(self.omega, dtype=float)
+        return np.concatenate(
+            [3 * w**2, 3 * w, w**3, np.asarray(self.i_max, dtype=float), np.asarray(self.acc_max, dtype=float)]
+        )
+
+    def to_dict(self) -> dict[str, object]:
+        return asdict(self)
+
+
+@njit(cache=True)
+def pid_law(obs, p, g, centers, state_a, state_b, dt, adapt, u_out, s_out):
+    """Batched PID: virtual inputs (N, 4); ``state_b`` (N, 4) holds the error integrals
+    (advanced when ``adapt``). ``g`` = (kp(4), kd(4), ki(4), i_max(4), acc_max(4))."""
+    pt = (p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7], p[8], p[9], p[10])
+    for i in range(obs.shape[0]):
+        f, b = _affine(float(obs[i, 1]), float(obs[i, 2]), float(obs[i, 4]), float(obs[i, 5]),
+                       float(obs[i, 6]), float(obs[i, 7]), float(obs[i, 28]), pt)  # fmt: skip
+        for ch in range(4):
+            e = float(obs[i, 20 + ch])
+            ed = float(obs[i, 24 + ch])
+            integral = state_b[i, ch]
+            lim_a = g[16 + ch]
+            acc = float(obs[i, 16 + ch]) + min(lim_a, max(-lim_a, -g[ch] * e - g[4 + ch] * ed - g[8 + ch] * integral))
+            u_out[i, ch] = (acc - f[ch]) / b[ch]
+            s_out[i, ch] = e
+            if adapt:
+                lim = g[12 + ch]
+                state_b[i, ch] = min(lim, max(-lim, integral + dt * e))
+
+
+class PID(Controller):
+    """The classical baseline as a fixed policy (see the module docstring)."""
+
+    name = "pid"
+    law = staticmethod(pid_law)
+
+    def __init__(self, nominal: QuadParams, dt: float, action_map: ActionMap | None = None,
+                 gains: PIDGains | None = None) -> None:  # fmt: skip
+        super().__init__(nominal, dt, action_map)
+        self.gains = gains if gains is not None else PIDGains()
+        self._g = self.gains.pack()
+        self._p = nominal.pack()
+        self._none = np.zeros(1)
+        self.integral = np.zeros((0, 4))
+        self.s = np.zeros((0, 4))
+        self._a = np.zeros((0, 4, 1))
+
+    def _reset_state(self, mask: np.ndarray, fresh: bool) -> None:
+        if fresh:
+            self.integral = np.zeros((self.n_envs, 4))
+            self.s = np.zeros((self.n_envs, 4))
+            self._a = np.zeros((self.n_envs, 4, 1))
+        self.integral[mask] = 0.0
+
+    def law_args(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        return self._a, self.integral, self._p, self._g, self._none
+
+    def command(self, obs: np.ndarray) -> np.ndarray:
+        u = np.empty((obs.shape[0], 4))
+        pid_law(obs, self._p, self._g, self._none, self._a, self.integral, self.dt, True, u, self.s)
+        return u

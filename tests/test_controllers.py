@@ -1,0 +1,49 @@
+"""The one controller interface: shapes, resets, SB3's predict and evaluate_policy."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import quad_ftc_gym
+from quad_ftc_gym.controllers import CONTROLLERS, NPFTC
+
+pytestmark = pytest.mark.filterwarnings("ignore::UserWarning")
+
+
+@pytest.mark.parametrize("name", sorted(CONTROLLERS))
+def test_act_single_and_batched_observations(name):
+    env = gym.make("QuadAttitudeFault-v0")
+    ctrl = CONTROLLERS[name].for_env(env)
+    obs, _ = env.reset(seed=0)
+    a1 = ctrl.act(obs)
+    assert a1.shape == (4,)
+    assert a1.dtype == np.float64
+    ctrl.reset(3)
+    a3 = ctrl.act(np.stack([obs, obs, obs]))
+    assert a3.shape == (3, 4)
+    np.testing.assert_allclose(a3[0], a1)  # the same state gives the same command
+    with pytest.raises(ValueError, match=r"\(30,\) or \(N, 30\)"):
+        ctrl.act(np.zeros(29))
+
+
+def test_predict_resets_the_adaptive_state_at_episode_starts():
+    env = gym.make("QuadAttitudeFault-v0")
+    ctrl = NPFTC.for_env(env)
+    obs, _ = env.reset(seed=0)
+    batch = np.stack([obs, obs])
+    ctrl.reset(2)
+    for _ in range(5):
+        ctrl.predict(batch)
+    adapted = ctrl.W.copy()
+    assert not np.allclose(adapted, ctrl.gains.W0)
+    ctrl.predict(batch, episode_start=np.array([True, False]))
+    # env 0 restarted from W0 (then adapted once), env 1 kept adapting.
+    assert np.abs(ctrl.W[0] - ctrl.gains.W0).max() < np.abs(adapted[0] - ctrl.gains.W0).max()
+
+
+def test_stable_baselines3_evaluate_policy_runs_a_controller():
+    sb3 = pytest.importorskip("stable_baselines3.common.evaluation")
+    scen = quad_ftc_gym.make_scenario("paper-tracking").replace(horizon=0.5)
+    env = gym.make("QuadAttitudeFault-v0", scenario=scen)
+    mean, _ = sb3.evaluate_policy(NPFTC.for_env(env), env, n_eval_episodes=2, warn=False)
+    assert np.isfinite(mean)
