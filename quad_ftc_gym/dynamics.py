@@ -303,6 +303,16 @@ def _ptuple(p):
     return (p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7], p[8], p[9], p[10])
 
 
+@njit(cache=True, inline="always")
+def _affine_obs(obs, i, p):
+    """``(f, b)`` of eq. (3) for observation row ``i`` (its attitude, rates and Omega_t) and packed
+    parameters ``p`` (an array): the nominal model every controller builds its law on."""
+    return _affine(
+        float(obs[i, O_Q + 1]), float(obs[i, O_Q + 2]), float(obs[i, O_QD]), float(obs[i, O_QD + 1]),
+        float(obs[i, O_QD + 2]), float(obs[i, O_QD + 3]), float(obs[i, O_OMEGA_T]), _ptuple(p),
+    )  # fmt: skip
+
+
 @njit(cache=True)
 def mixer(w, p):
     """Virtual inputs from signed squared rotor speeds, eq. (2): ``u = M w``.

@@ -19,7 +19,7 @@ from quad_ftc_gym.actuators import ActionMap
 from quad_ftc_gym.dynamics import OBS_DIM
 from quad_ftc_gym.params import QuadParams
 
-__all__ = ["Controller"]
+__all__ = ["CompiledController", "Controller"]
 
 
 class Controller(ABC):
@@ -93,3 +93,54 @@ class Controller(ABC):
     @abstractmethod
     def _reset_state(self, mask: np.ndarray, fresh: bool) -> None:
         """Reset internal state where ``mask``; ``fresh``: (re)allocate for ``self.n_envs``."""
+
+
+class CompiledController(Controller):
+    """A controller whose law is a compiled batch function with the common signature
+    ``law(obs, p_nom, gains, centers, state_a, state_b, dt, adapt, u_out, s_out)``.
+
+    Per-episode state lives in ``state_a`` (N, 4, width) and ``state_b`` (N, 4), reset to the
+    values of :meth:`_initial_state`; ``s`` (N, 4) holds the law's last sliding variables (or
+    errors). ``rollout.simulate`` runs the shipped laws inside its compiled loop with exactly
+    these arrays, so both paths share one state.
+    """
+
+    def __init__(
+        self, nominal: QuadParams, dt: float, action_map: ActionMap | None, gains: Any, adapt: bool = True
+    ) -> None:
+        super().__init__(nominal, dt, action_map)
+        self.gains = gains
+        self.adapt = adapt
+        self._g = gains.pack()
+        self._p = nominal.pack()
+        self._centers = self._law_centers()
+        self.state_a = np.zeros((0, 4, self._state_width()))
+        self.state_b = np.zeros((0, 4))
+        self.s = np.zeros((0, 4))
+
+    def _law_centers(self) -> np.ndarray:
+        return np.zeros(1)
+
+    def _state_width(self) -> int:
+        return 1
+
+    def _initial_state(self) -> tuple[float, float]:
+        return 0.0, 0.0
+
+    def _reset_state(self, mask: np.ndarray, fresh: bool) -> None:
+        if fresh:
+            self.state_a = np.zeros((self.n_envs, 4, self._state_width()))
+            self.state_b = np.zeros((self.n_envs, 4))
+            self.s = np.zeros((self.n_envs, 4))
+        a0, b0 = self._initial_state()
+        self.state_a[mask] = a0
+        self.state_b[mask] = b0
+        self.s[mask] = 0.0
+
+    def law_args(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        return self.state_a, self.state_b, self._p, self._g, self._centers
+
+    def command(self, obs: np.ndarray) -> np.ndarray:
+        u = np.empty((obs.shape[0], 4))
+        self.law(obs, self._p, self._g, self._centers, self.state_a, self.state_b, self.dt, self.adapt, u, self.s)
+        return u

@@ -30,8 +30,8 @@ import numpy as np
 from numba import njit
 
 from quad_ftc_gym.actuators import ActionMap
-from quad_ftc_gym.controllers.base import Controller
-from quad_ftc_gym.dynamics import _affine
+from quad_ftc_gym.controllers.base import CompiledController
+from quad_ftc_gym.dynamics import _affine_obs
 from quad_ftc_gym.params import QuadParams
 
 __all__ = ["NPFTC", "NPFTCGains", "beta_bound", "npftc_law", "sliding_variable", "reaching_rate"]
@@ -201,13 +201,11 @@ def npftc_law(obs, p, g, centers, W, Phi, dt, adapt, u_out, s_out):
     ``p`` is the *nominal* packed airframe; ``adapt`` False freezes both adaptive laws (their
     current values still act). ``s_out`` (N, 4) receives the sliding variables.
     """
-    pt = (p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7], p[8], p[9], p[10])
     n_rbf = centers.shape[0]
     zeta2 = g[_ZETA] * g[_ZETA]
     w = g[_W]
     for i in range(obs.shape[0]):
-        f, b = _affine(float(obs[i, 1]), float(obs[i, 2]), float(obs[i, 4]), float(obs[i, 5]),
-                       float(obs[i, 6]), float(obs[i, 7]), float(obs[i, 28]), pt)  # fmt: skip
+        f, b = _affine_obs(obs, i, p)
         for ch in range(4):
             e = float(obs[i, 20 + ch])
             ed = float(obs[i, 24 + ch])
@@ -225,7 +223,7 @@ def npftc_law(obs, p, g, centers, W, Phi, dt, adapt, u_out, s_out):
             s_out[i, ch] = s
 
 
-class NPFTC(Controller):
+class NPFTC(CompiledController):
     """The paper's controller as a fixed policy (see the module docstring for the law).
 
     Parameters
@@ -244,32 +242,27 @@ class NPFTC(Controller):
 
     name = "npftc"
     law = staticmethod(npftc_law)
+    gains: NPFTCGains
 
     def __init__(self, nominal: QuadParams, dt: float, action_map: ActionMap | None = None,
                  gains: NPFTCGains | None = None, adapt: bool = True) -> None:  # fmt: skip
-        super().__init__(nominal, dt, action_map)
-        self.gains = gains if gains is not None else NPFTCGains()
-        self.adapt = adapt
-        self._g = self.gains.pack()
-        self._p = nominal.pack()
-        self._centers = self.gains.centers
-        self.W = np.zeros((0, 4, self.gains.n))
-        self.Phi = np.zeros((0, 4))
-        self.s = np.zeros((0, 4))
+        super().__init__(nominal, dt, action_map, gains if gains is not None else NPFTCGains(), adapt)
 
-    def _reset_state(self, mask: np.ndarray, fresh: bool) -> None:
-        if fresh:
-            self.W = np.zeros((self.n_envs, 4, self.gains.n))
-            self.Phi = np.zeros((self.n_envs, 4))
-            self.s = np.zeros((self.n_envs, 4))
-        self.W[mask] = self.gains.W0
-        self.Phi[mask] = self.gains.Phi0
-        self.s[mask] = 0.0
+    def _law_centers(self) -> np.ndarray:
+        return self.gains.centers
 
-    def law_args(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        return self.W, self.Phi, self._p, self._g, self._centers
+    def _state_width(self) -> int:
+        return self.gains.n
 
-    def command(self, obs: np.ndarray) -> np.ndarray:
-        u = np.empty((obs.shape[0], 4))
-        npftc_law(obs, self._p, self._g, self._centers, self.W, self.Phi, self.dt, self.adapt, u, self.s)
-        return u
+    def _initial_state(self) -> tuple[float, float]:
+        return self.gains.W0, self.gains.Phi0
+
+    @property
+    def W(self) -> np.ndarray:
+        """RBF weights W_hat (N, 4, n), eq. (16)."""
+        return self.state_a
+
+    @property
+    def Phi(self) -> np.ndarray:
+        """Anti-fault estimates Phi_hat (N, 4), eq. (17)."""
+        return self.state_b

@@ -29,8 +29,8 @@ import numpy as np
 from numba import njit
 
 from quad_ftc_gym.actuators import ActionMap
-from quad_ftc_gym.controllers.base import Controller
-from quad_ftc_gym.dynamics import _affine
+from quad_ftc_gym.controllers.base import CompiledController
+from quad_ftc_gym.dynamics import _affine_obs
 from quad_ftc_gym.params import QuadParams
 
 __all__ = ["NSMPDC", "NSMPDCGains", "nsmpdc_law"]
@@ -106,11 +106,9 @@ def surface_function(e, p, tc, eps):
 def nsmpdc_law(obs, p, g, centers, state_a, state_b, dt, adapt, u_out, s_out):
     """Batched NSMPDC: virtual inputs (N, 4) from observations (N, 30). No internal state: the
     arguments after ``g`` exist for the common compiled-law signature (``rollout``)."""
-    pt = (p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7], p[8], p[9], p[10])
     p1, p2, tc1, tc2, eps, k, w = g[0], g[1], g[2], g[3], g[4], g[5], g[6]
     for i in range(obs.shape[0]):
-        f, b = _affine(float(obs[i, 1]), float(obs[i, 2]), float(obs[i, 4]), float(obs[i, 5]),
-                       float(obs[i, 6]), float(obs[i, 7]), float(obs[i, 28]), pt)  # fmt: skip
+        f, b = _affine_obs(obs, i, p)
         for ch in range(4):
             e = float(obs[i, 20 + ch])
             ed = float(obs[i, 24 + ch])
@@ -123,34 +121,13 @@ def nsmpdc_law(obs, p, g, centers, state_a, state_b, dt, adapt, u_out, s_out):
             s_out[i, ch] = s
 
 
-class NSMPDC(Controller):
-    """The NSMPDC reconstruction as a fixed policy (see the module docstring)."""
+class NSMPDC(CompiledController):
+    """The NSMPDC reconstruction as a fixed policy (see the module docstring); no internal state."""
 
     name = "nsmpdc"
     law = staticmethod(nsmpdc_law)
+    gains: NSMPDCGains
 
     def __init__(self, nominal: QuadParams, dt: float, action_map: ActionMap | None = None,
                  gains: NSMPDCGains | None = None) -> None:  # fmt: skip
-        super().__init__(nominal, dt, action_map)
-        self.gains = gains if gains is not None else NSMPDCGains()
-        self._g = self.gains.pack()
-        self._p = nominal.pack()
-        self._none = np.zeros(1)
-        self.s = np.zeros((0, 4))
-        self._a = np.zeros((0, 4, 1))
-        self._b = np.zeros((0, 4))
-
-    def _reset_state(self, mask: np.ndarray, fresh: bool) -> None:
-        if fresh:
-            self.s = np.zeros((self.n_envs, 4))
-            self._a = np.zeros((self.n_envs, 4, 1))
-            self._b = np.zeros((self.n_envs, 4))
-        self.s[mask] = 0.0
-
-    def law_args(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        return self._a, self._b, self._p, self._g, self._none
-
-    def command(self, obs: np.ndarray) -> np.ndarray:
-        u = np.empty((obs.shape[0], 4))
-        nsmpdc_law(obs, self._p, self._g, self._none, self._a, self._b, self.dt, False, u, self.s)
-        return u
+        super().__init__(nominal, dt, action_map, gains if gains is not None else NSMPDCGains(), adapt=False)

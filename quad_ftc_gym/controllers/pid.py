@@ -28,8 +28,8 @@ import numpy as np
 from numba import njit
 
 from quad_ftc_gym.actuators import ActionMap
-from quad_ftc_gym.controllers.base import Controller
-from quad_ftc_gym.dynamics import _affine
+from quad_ftc_gym.controllers.base import CompiledController
+from quad_ftc_gym.dynamics import _affine_obs
 from quad_ftc_gym.params import QuadParams
 
 __all__ = ["PID", "PIDGains", "pid_law"]
@@ -65,10 +65,8 @@ class PIDGains:
 def pid_law(obs, p, g, centers, state_a, state_b, dt, adapt, u_out, s_out):
     """Batched PID: virtual inputs (N, 4); ``state_b`` (N, 4) holds the error integrals
     (advanced when ``adapt``). ``g`` = (kp(4), kd(4), ki(4), i_max(4), acc_max(4))."""
-    pt = (p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7], p[8], p[9], p[10])
     for i in range(obs.shape[0]):
-        f, b = _affine(float(obs[i, 1]), float(obs[i, 2]), float(obs[i, 4]), float(obs[i, 5]),
-                       float(obs[i, 6]), float(obs[i, 7]), float(obs[i, 28]), pt)  # fmt: skip
+        f, b = _affine_obs(obs, i, p)
         for ch in range(4):
             e = float(obs[i, 20 + ch])
             ed = float(obs[i, 24 + ch])
@@ -82,34 +80,18 @@ def pid_law(obs, p, g, centers, state_a, state_b, dt, adapt, u_out, s_out):
                 state_b[i, ch] = min(lim, max(-lim, integral + dt * e))
 
 
-class PID(Controller):
+class PID(CompiledController):
     """The classical baseline as a fixed policy (see the module docstring)."""
 
     name = "pid"
     law = staticmethod(pid_law)
+    gains: PIDGains
 
     def __init__(self, nominal: QuadParams, dt: float, action_map: ActionMap | None = None,
                  gains: PIDGains | None = None) -> None:  # fmt: skip
-        super().__init__(nominal, dt, action_map)
-        self.gains = gains if gains is not None else PIDGains()
-        self._g = self.gains.pack()
-        self._p = nominal.pack()
-        self._none = np.zeros(1)
-        self.integral = np.zeros((0, 4))
-        self.s = np.zeros((0, 4))
-        self._a = np.zeros((0, 4, 1))
+        super().__init__(nominal, dt, action_map, gains if gains is not None else PIDGains(), adapt=True)
 
-    def _reset_state(self, mask: np.ndarray, fresh: bool) -> None:
-        if fresh:
-            self.integral = np.zeros((self.n_envs, 4))
-            self.s = np.zeros((self.n_envs, 4))
-            self._a = np.zeros((self.n_envs, 4, 1))
-        self.integral[mask] = 0.0
-
-    def law_args(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        return self._a, self.integral, self._p, self._g, self._none
-
-    def command(self, obs: np.ndarray) -> np.ndarray:
-        u = np.empty((obs.shape[0], 4))
-        pid_law(obs, self._p, self._g, self._none, self._a, self.integral, self.dt, True, u, self.s)
-        return u
+    @property
+    def integral(self) -> np.ndarray:
+        """Error integrals (N, 4)."""
+        return self.state_b
