@@ -24,6 +24,11 @@ from quad_ftc_gym.scenarios import Scenario, make_scenario
 
 __all__ = ["ContinuousTrajectory", "simulate_continuous"]
 
+#: The adaptive laws' derivatives are read off one Euler step of this length [s] of the compiled
+#: law: short enough that a projection bound only acts when the state is on it, long enough that
+#: the difference keeps ~1e-9 relative precision.
+PROBE = 1e-3
+
 
 @dataclass
 class ContinuousTrajectory:
@@ -83,13 +88,13 @@ def simulate_continuous(
             obs[0, 28] = omega_t
             a = y[8 : 8 + na].reshape(a0.shape).copy()
             b = y[8 + na :].reshape(b0.shape).copy()
-            controller.law(obs, p_nom, gains, centers, a, b, 1.0, controller.adapt, u, s)
+            controller.law(obs, p_nom, gains, centers, a, b, PROBE, controller.adapt, u, s)
             w = D.inverse_mixer(u[0], p)
             omega_t = float(D.rotor_speeds(w)[1])
         uf, d = D.exogenous(w, events, dist_off, dist_sin, t, p)
         acc = D.accelerations(x, uf, d, omega_t, p)
-        da = a.ravel() - y[8 : 8 + na]
-        db = b.ravel() - y[8 + na :]
+        da = (a.ravel() - y[8 : 8 + na]) / PROBE
+        db = (b.ravel() - y[8 + na :]) / PROBE
         return np.concatenate([x[4:], acc, da, db])
 
     t_end = scen.horizon if horizon is None else horizon

@@ -76,7 +76,7 @@ COMPILED_LAWS = {npftc_law: 0, nsmpdc_law: 1, pid_law: 2}
 def _closed_loop(
     kind, n_steps, rec_every, steps, x, actions, plant, cfg, events, dist_off, dist_sin, ref_off, ref_sin,
     ref_step, dt, nsub, active, obs, rew, info, reason, ebuf, p_nom, gains, centers, state_a, state_b,
-    adapt, center, half, u, s, rec_obs, rec_info, end_step, end_reason,
+    adapt, center, half, u, s, rec_obs, rec_info, end_step, end_reason, parallel,
 ):  # fmt: skip
     n = x.shape[0]
     for i in range(n):
@@ -88,8 +88,12 @@ def _closed_loop(
         for i in range(n):
             for ch in range(4):
                 actions[i, ch] = (u[i, ch] - center[ch]) / half[ch]
-        D.step_batch(steps, x, actions, plant, cfg, events, dist_off, dist_sin, ref_off, ref_sin, ref_step,
-                     dt, nsub, active, obs, rew, info, reason, ebuf)  # fmt: skip
+        if parallel:
+            D.step_batch_parallel(steps, x, actions, plant, cfg, events, dist_off, dist_sin, ref_off, ref_sin,
+                                  ref_step, dt, nsub, active, obs, rew, info, reason, ebuf)  # fmt: skip
+        else:
+            D.step_batch(steps, x, actions, plant, cfg, events, dist_off, dist_sin, ref_off, ref_sin, ref_step,
+                         dt, nsub, active, obs, rew, info, reason, ebuf)  # fmt: skip
         for i in range(n):
             if active[i] and reason[i] != 0:
                 active[i] = False
@@ -149,7 +153,7 @@ def simulate(
         raise ValueError(f"got {len(opts_list)} option sets for {n} seeds")
     if record_every < 1:
         raise ValueError(f"record_every must be >= 1, got {record_every}")
-    sim = SimBatch(n, scen, parallel=False)
+    sim = SimBatch(n, scen)  # multi-core kernel from 64 episodes
     for i, (sd, op) in enumerate(zip(seed_list, opts_list)):
         sim.reset_one(i, np.random.default_rng(sd), op)
     n_steps = int(sim.max_steps.max())
@@ -170,7 +174,7 @@ def simulate(
             kind, n_steps, record_every, sim.steps, sim.x, sim.actions, sim.plant, sim.cfg, sim.events, sim.dist_off,
             sim.dist_sin, sim.ref_off, sim.ref_sin, sim.ref_step, sim.dt, sim.nsub, sim.active, sim.obs, sim.rew,
             sim.info, sim.reason, sim.ebuf, p_nom, gains, centers, a, b, controller.adapt, center, half, u, s,
-            rec_obs, rec_info, end_step, end_reason,
+            rec_obs, rec_info, end_step, end_reason, sim.parallel,
         )  # fmt: skip
     else:
         act = policy if policy is not None else controller.act

@@ -73,6 +73,8 @@ class NPFTCGains:
     c_max: float = 1.5
     W0: float = 0.1
     Phi0: float = 0.02
+    W_max: float = 10.0
+    Phi_max: float = 20.0
 
     def __post_init__(self) -> None:
         def bad(name: str, why: str) -> ValueError:
@@ -97,6 +99,10 @@ class NPFTCGains:
         for name in ("W0", "Phi0"):
             if not math.isfinite(getattr(self, name)):
                 raise bad(name, "must be finite")
+        if not (self.W_max > 0 and self.Phi_max > 0):
+            raise bad("W_max" if not self.W_max > 0 else "Phi_max", "must be > 0 (inf: no projection)")
+        if abs(self.W0) > self.W_max or not (0 <= self.Phi0 <= self.Phi_max):
+            raise bad("W0", f"and Phi0 = {self.Phi0!r} must lie inside the projection bounds")
 
     @property
     def centers(self) -> np.ndarray:
@@ -107,7 +113,7 @@ class NPFTCGains:
         """The float64 vector the compiled law reads (order: see ``_G_*`` in this module)."""
         return np.array(
             [self.g1, self.g2, self.eta1, self.eta2, self.beta1, self.beta2, self.Tc1, self.Tc2,
-             self.upsilon1, self.upsilon2, self.kappa, self.w, self.rho, self.zeta],
+             self.upsilon1, self.upsilon2, self.kappa, self.w, self.rho, self.zeta, self.W_max, self.Phi_max],
             dtype=np.float64,
         )  # fmt: skip
 
@@ -115,7 +121,7 @@ class NPFTCGains:
         return asdict(self)
 
 
-(_G1, _G2, _ETA1, _ETA2, _BETA1, _BETA2, _TC1, _TC2, _UPS1, _UPS2, _KAPPA, _W, _RHO, _ZETA) = range(14)
+(_G1, _G2, _ETA1, _ETA2, _BETA1, _BETA2, _TC1, _TC2, _UPS1, _UPS2, _KAPPA, _W, _RHO, _ZETA, _WMAX, _PHIMAX) = range(16)
 
 
 @njit(cache=True, inline="always")
@@ -214,12 +220,12 @@ def npftc_law(obs, p, g, centers, W, Phi, dt, adapt, u_out, s_out):
             for j in range(n_rbf):
                 h = math.exp(-((e - centers[j]) ** 2 + (ed - centers[j]) ** 2) / zeta2)
                 wh += W[i, ch, j] * h
-                if adapt:
-                    W[i, ch, j] += dt * g[_UPS1] * h * s
+                if adapt:  # eq. (16), projected onto |W_j| <= W_max
+                    W[i, ch, j] = min(g[_WMAX], max(-g[_WMAX], W[i, ch, j] + dt * g[_UPS1] * h * s))
             th = math.tanh(s / w)
             u_out[i, ch] = (float(obs[i, 16 + ch]) - f[ch] - Phi[i, ch] * th - wh + acc) / b[ch]
-            if adapt:
-                Phi[i, ch] += dt * (g[_UPS2] * s * th - g[_KAPPA] * Phi[i, ch])
+            if adapt:  # eq. (17), projected onto [0, Phi_max]
+                Phi[i, ch] = min(g[_PHIMAX], max(0.0, Phi[i, ch] + dt * (g[_UPS2] * s * th - g[_KAPPA] * Phi[i, ch])))
             s_out[i, ch] = s
 
 
