@@ -9,12 +9,12 @@ Per channel::
 coupling and, in the z channel, the tilt of the thrust (``b1 = cos(phi) cos(theta) / m``).
 Gains come from placing all three closed-loop poles of the error dynamics at ``-omega``:
 ``kp = 3 omega^2``, ``kd = 3 omega``, ``ki = omega^3``; the error then answers a disturbance d as
-``e = -d s / (s + omega)^3``. Defaults omega = (3, 8, 8, 6) rad/s for (z, phi, theta, psi), with no
-limit on the commanded error acceleration (``acc_max`` = inf): these complete ``paper-tracking`` in
-both settings. Faster poles that would keep the paper's 1 Hz disturbance inside Table I's 0.01 band
-(e.g. (10, 15, 15, 12): gain ``w_d / |j w_d + omega|^3`` with ``w_d = 2 pi``) lose the vehicle in
-the digital setting once the rotors saturate, with or without an acceleration limit; tuning the
-baseline for both is open work (issue 3). The integral is clamped to
+``e = -d s / (s + omega)^3``. Defaults omega = (5, 12, 12, 10) rad/s for (z, phi, theta, psi),
+chosen on the digital setting (1 kHz, rotor limits): faster poles reject the paper's 1 Hz
+disturbance better (``w_d / |j w_d + omega|^3``, ``w_d = 2 pi``), but at 15 rad/s on roll and
+pitch the loop loses the vehicle once the rotors saturate (checked on ``paper-tracking`` and 20
+held-out schedules; 14 still holds), so 12 keeps a margin. No limit on the commanded error
+acceleration by default (``acc_max`` = inf). The integral is clamped to
 ``|int(e)| <= i_max`` (anti-windup against saturation and during faults) and integrated by forward
 Euler at the control rate.
 """
@@ -39,7 +39,7 @@ __all__ = ["PID", "PIDGains", "pid_law"]
 class PIDGains:
     """Pole location ``omega`` [rad/s] per channel (z, phi, theta, psi) and the integral clamp."""
 
-    omega: tuple[float, float, float, float] = (3.0, 8.0, 8.0, 6.0)
+    omega: tuple[float, float, float, float] = (5.0, 12.0, 12.0, 10.0)
     i_max: tuple[float, float, float, float] = (0.5, 0.1, 0.1, 0.1)
     acc_max: tuple[float, float, float, float] = (math.inf, math.inf, math.inf, math.inf)
 
