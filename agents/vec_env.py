@@ -39,6 +39,7 @@ class Sb3VecEnv(VecEnv):
     def reset(self) -> np.ndarray:
         obs, _ = self.venv.reset(seed=self._seed, options=self._options or None)
         self._seed = None
+        self._options = {}  # as SB3's VecEnv: options apply to the next reset only
         return obs
 
     def seed(self, seed: int | None = None) -> Sequence[int | None]:

@@ -97,7 +97,10 @@ def simulate_continuous(
         db = (b.ravel() - y[8 + na :]) / PROBE
         return np.concatenate([x[4:], acc, da, db])
 
-    t_end = scen.horizon if horizon is None else horizon
+    episode = sim.scenarios[0]  # reset options may have switched the scenario
+    if episode.actuator.limited:
+        raise ValueError("simulate_continuous models ideal actuators; the episode's scenario has limited ones")
+    t_end = episode.horizon if horizon is None else horizon
     edges = sorted({0.0, t_end, *(e for ev in sim.schedules[0].events for e in (ev.t_on, ev.t_off) if 0 < e < t_end)})
     grid = np.arange(0.0, t_end + 0.5 * sample, sample)
     y = np.concatenate([sim.x[0], a0.ravel(), b0.ravel()])

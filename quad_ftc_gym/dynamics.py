@@ -453,7 +453,7 @@ def _observe(x, i, t, ref_off, ref_sin, ref_step, omega_t, obs, e):
 def observe(x, t, ref_off, ref_sin, ref_step, omega_t, obs, ebuf):
     """Observations (N, 30) of a batch at times ``t`` (N,) (reset uses it; a step does the same).
 
-    ``ebuf`` (N, 8) receives the tracking errors (e, edot).
+    ``ebuf`` (N, 13): its first 8 columns receive the tracking errors (e, edot).
     """
     for i in range(x.shape[0]):
         _observe(x, i, t[i], ref_off, ref_sin, ref_step, omega_t[i], obs, ebuf)
@@ -588,7 +588,7 @@ def _step_batch(
     """Advance every active env of a batch by one control period ``dt`` (``nsub`` RK4 substeps).
 
     Arrays are per env along axis 0 and updated in place: ``steps`` (N,) int64, ``x`` (N, 8),
-    ``obs`` (N, 30) float32, ``rew`` (N, 4) reward terms and their sum, ``info`` (N, 30), ``reason`` (N,) int8
+    ``obs`` (N, 30) float32, ``rew`` (N, 4) reward terms and their sum, ``info`` (N, 31), ``reason`` (N,) int8
     (index into ``REASONS``). ``actions`` (N, 4) are normalised actions, mapped by ``cfg``.
 
     Returns False, having stepped nothing, if an active env's action is not finite (its

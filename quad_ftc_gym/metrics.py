@@ -33,6 +33,8 @@ def convergence_time(t: np.ndarray, e: np.ndarray, band: float = BAND, until: fl
     """
     t, e = _check(t, e)
     keep = t < until
+    if not keep.any():
+        raise ValueError(f"no samples before until={until} (t starts at {t[0]}): nothing to measure")
     tt, ee = t[keep], np.abs(e[..., keep])
     outside = ee > band
     # Index of the last sample outside the band (-1 if none).

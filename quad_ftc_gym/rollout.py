@@ -33,8 +33,9 @@ class Trajectory:
     """Recorded episodes: ``obs`` (N, R, 30), ``info`` (N, R, 31) on times ``t`` (R,).
 
     ``info[:, 0]`` (the reset row) is zero. ``end_step`` (N,) is the number of control steps each
-    episode ran, ``reason`` (N,) its termination reason ("" for the time limit). Samples after an
-    episode's end repeat its last observation.
+    episode ran (up to its own scenario's horizon; ``scenarios`` lists each episode's, ``scenario``
+    is the batch's base), ``reason`` (N,) its termination reason ("" for the time limit). Samples
+    after an episode's end repeat its last observation.
     """
 
     t: np.ndarray
@@ -45,6 +46,7 @@ class Trajectory:
     scenario: Scenario
     schedules: list[Any]
     dt: float
+    scenarios: list[Scenario]
 
     @property
     def error(self) -> np.ndarray:
@@ -76,7 +78,7 @@ COMPILED_LAWS = {npftc_law: 0, nsmpdc_law: 1, pid_law: 2}
 def _closed_loop(
     kind, n_steps, rec_every, steps, x, actions, plant, cfg, events, dist_off, dist_sin, ref_off, ref_sin,
     ref_step, dt, nsub, active, obs, rew, info, reason, ebuf, p_nom, gains, centers, state_a, state_b,
-    adapt, center, half, u, s, rec_obs, rec_info, end_step, end_reason, parallel,
+    adapt, center, half, u, s, rec_obs, rec_info, end_step, end_reason, parallel, max_steps,
 ):  # fmt: skip
     n = x.shape[0]
     for i in range(n):
@@ -95,8 +97,8 @@ def _closed_loop(
             D.step_batch(steps, x, actions, plant, cfg, events, dist_off, dist_sin, ref_off, ref_sin, ref_step,
                          dt, nsub, active, obs, rew, info, reason, ebuf)  # fmt: skip
         for i in range(n):
-            if active[i] and reason[i] != 0:
-                active[i] = False
+            if active[i] and (reason[i] != 0 or steps[i] >= max_steps[i]):
+                active[i] = False  # terminated, or its own horizon reached
                 end_step[i] = k + 1
                 end_reason[i] = reason[i]
         if (k + 1) % rec_every == 0:
@@ -174,7 +176,7 @@ def simulate(
             kind, n_steps, record_every, sim.steps, sim.x, sim.actions, sim.plant, sim.cfg, sim.events, sim.dist_off,
             sim.dist_sin, sim.ref_off, sim.ref_sin, sim.ref_step, sim.dt, sim.nsub, sim.active, sim.obs, sim.rew,
             sim.info, sim.reason, sim.ebuf, p_nom, gains, centers, a, b, controller.adapt, center, half, u, s,
-            rec_obs, rec_info, end_step, end_reason, sim.parallel,
+            rec_obs, rec_info, end_step, end_reason, sim.parallel, sim.max_steps,
         )  # fmt: skip
     else:
         act = policy if policy is not None else controller.act
@@ -182,7 +184,7 @@ def simulate(
         r = 1
         for k in tqdm(range(n_steps), disable=not progress, desc=f"{scen.id}", unit="step", mininterval=0.5):
             sim.step(act(sim.obs))
-            ended = sim.active & (sim.reason != 0)
+            ended = sim.active & ((sim.reason != 0) | (sim.steps >= sim.max_steps))
             if ended.any():
                 end_step[ended] = k + 1
                 end_reason[ended] = sim.reason[ended]
@@ -196,5 +198,6 @@ def simulate(
                 break
     t = np.arange(n_rec) * record_every * sim.dt
     return Trajectory(
-        t, rec_obs, rec_info, end_step, [D.REASONS[int(c)] for c in end_reason], scen, list(sim.schedules), sim.dt
-    )
+        t, rec_obs, rec_info, end_step, [D.REASONS[int(c)] for c in end_reason], scen, list(sim.schedules), sim.dt,
+        list(sim.scenarios),
+    )  # fmt: skip

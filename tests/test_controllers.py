@@ -37,8 +37,9 @@ def test_predict_resets_the_adaptive_state_at_episode_starts():
     adapted = ctrl.W.copy()
     assert not np.allclose(adapted, ctrl.gains.W0)
     ctrl.predict(batch, episode_start=np.array([True, False]))
-    # env 0 restarted from W0 (then adapted once), env 1 kept adapting.
+    # env 0 restarted from W0 (then adapted once), env 1 kept adapting from where it was.
     assert np.abs(ctrl.W[0] - ctrl.gains.W0).max() < np.abs(adapted[0] - ctrl.gains.W0).max()
+    assert np.abs(ctrl.W[1] - ctrl.gains.W0).max() > np.abs(adapted[1] - ctrl.gains.W0).max()
 
 
 def test_stable_baselines3_evaluate_policy_runs_a_controller():

@@ -43,3 +43,13 @@ def test_an_episode_that_ends_early_is_recorded_with_its_reason():
     assert tr.end_step[1] == scen.max_steps
     k = int(tr.end_step[0])
     assert np.all(tr.obs[0, k:] == tr.obs[0, k])  # the last observation is held after the end
+
+
+def test_each_episode_stops_at_its_own_scenarios_horizon():
+    base = make_scenario("nominal").replace(horizon=0.5)
+    short = base.replace(name="nominal-short", horizon=0.1)
+    tr = simulate(NPFTC(base.nominal, base.control_dt), base, seeds=[0, 0], options=[{"scenario": short}, {}])
+    assert list(tr.end_step) == [100, 500]
+    assert tr.reason == ["", ""]
+    assert [s.horizon for s in tr.scenarios] == [0.1, 0.5]
+    assert tr.obs[0, -1, D.O_T] == np.float32(0.1)  # held after its end

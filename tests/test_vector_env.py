@@ -301,3 +301,18 @@ def test_make_vec_returns_the_native_vector_env():
     obs, reward, *_ = envs.step(envs.action_space.sample())
     assert reward.shape == (4,)
     envs.close()
+
+
+def test_same_step_top_level_info_of_an_ended_env_is_its_reset_info_only():
+    from quad_ftc_gym import QuadAttitudeFaultVectorEnv, make_scenario
+
+    scen = make_scenario("nominal").replace(horizon=1.0)
+    envs = QuadAttitudeFaultVectorEnv(2, scenario=scen, autoreset_mode="same_step")
+    envs.reset(seed=0, options={"initial_state": [scen.z_floor - 0.5, 0, 0, 0, 0, 0, 0, 0]})
+    envs.reset(seed=0, options={"reset_mask": np.array([False, True])})  # env 1 starts normally
+    _, _, terminated, _, info = envs.step(np.zeros((2, 4)))
+    assert list(terminated) == [True, False]
+    assert not info["_termination_reason"][0] and info["_termination_reason"][1]
+    assert info["final_info"]["termination_reason"][0] == "ground"
+    assert info["_fault_schedule"][0]  # the new episode's reset info
+    assert info["t"][0] == 0.0 and info["_t"][0]

@@ -9,7 +9,7 @@ Per channel::
 coupling and, in the z channel, the tilt of the thrust (``b1 = cos(phi) cos(theta) / m``).
 Gains come from placing all three closed-loop poles of the error dynamics at ``-omega``:
 ``kp = 3 omega^2``, ``kd = 3 omega``, ``ki = omega^3``; the error then answers a disturbance d as
-``e = -d s / (s + omega)^3``. Defaults omega = (5, 12, 12, 10) rad/s for (z, phi, theta, psi),
+``e = d s / (s + omega)^3``. Defaults omega = (5, 12, 12, 10) rad/s for (z, phi, theta, psi),
 chosen on the digital setting (1 kHz, rotor limits): faster poles reject the paper's 1 Hz
 disturbance better (``w_d / |j w_d + omega|^3``, ``w_d = 2 pi``), but at 15 rad/s on roll and
 pitch the loop loses the vehicle once the rotors saturate (checked on ``paper-tracking`` and 20

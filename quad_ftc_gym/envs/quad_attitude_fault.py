@@ -109,7 +109,7 @@ class QuadAttitudeFaultEnv(gym.Env[np.ndarray, np.ndarray]):
 
     *Terminated* on physical failure, with ``info["termination_reason"]``: ``"attitude_limit"``
     (abs(phi) or abs(theta) above 80 degrees), ``"ground"`` (z below ``z_floor``, -1 m),
-    ``"rate_limit"`` (a rate above 50), ``"non_finite_state"`` (the integration blew up; the last
+    ``"rate_limit"`` (a rate above 50 rad/s or m/s; 1e4, a blow-up detector, in the ideal setting), ``"non_finite_state"`` (the integration blew up; the last
     finite state is returned). *Truncated* at the scenario's horizon (``max_steps`` control
     steps): the horizon is part of the scenario and ``reset`` may switch scenario, so the env
     counts steps itself and the registration sets no ``max_episode_steps``.

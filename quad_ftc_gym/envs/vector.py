@@ -173,6 +173,12 @@ class QuadAttitudeFaultVectorEnv(VectorEnv):
             )
             self._autoreset = ended
         elif ended.any():
+            # The returned observation of an ended env starts its next episode: its step info moves
+            # to final_info and its top-level entries carry only the reset info (as SyncVectorEnv).
+            live = stepping & ~ended
+            live.flags.writeable = False
+            for key in [k for k in infos if not k.startswith("_")]:
+                infos["_" + key] = live
             infos["final_obs"] = sim.obs.copy()
             infos["_final_obs"] = ended.copy()
             # Copies: the resets below write the new episodes' values into `infos`.
