@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["BAND", "convergence_time", "itae", "iae"]
+__all__ = ["BAND", "control_energy", "convergence_time", "iae", "itae", "max_abs_within", "recovery_time", "rmse"]
 
 #: Error band of Table I: abs(e) <= 0.01.
 BAND = 0.01
@@ -55,3 +55,40 @@ def iae(t: np.ndarray, e: np.ndarray) -> np.ndarray:
     """Integral of ``abs(e)`` over the grid, trapezoid rule."""
     t, e = _check(t, e)
     return np.trapezoid(np.abs(e), t, axis=-1)
+
+
+def rmse(t: np.ndarray, e: np.ndarray) -> np.ndarray:
+    """Root mean square of ``e`` over the grid (time-weighted, trapezoid rule)."""
+    t, e = _check(t, e)
+    span = t[-1] - t[0]
+    if span <= 0:
+        raise ValueError("rmse needs at least two distinct times")
+    return np.sqrt(np.trapezoid(e**2, t, axis=-1) / span)
+
+
+def max_abs_within(t: np.ndarray, e: np.ndarray, windows: list[tuple[float, float]]) -> np.ndarray:
+    """Largest ``abs(e)`` on samples inside any of the ``[t_on, t_off)`` windows (nan if none)."""
+    t, e = _check(t, e)
+    inside = np.zeros(t.size, dtype=bool)
+    for t_on, t_off in windows:
+        inside |= (t >= t_on) & (t < t_off)
+    if not inside.any():
+        return np.full(e.shape[:-1], np.nan)
+    return np.abs(e[..., inside]).max(axis=-1)
+
+
+def recovery_time(t: np.ndarray, e: np.ndarray, onset: float, until: float = np.inf, band: float = BAND) -> np.ndarray:
+    """Time from a fault ``onset`` until ``abs(e)`` is back in the band for good (up to ``until``,
+    e.g. the next onset): ``convergence_time`` of the stretch [onset, until) minus the onset.
+    0 if the error never leaves the band; nan if it has not recovered by ``until``."""
+    t, e = _check(t, e)
+    keep = (t >= onset) & (t < until)
+    if not keep.any():
+        raise ValueError(f"no samples in [{onset}, {until})")
+    return convergence_time(t[keep], e[..., keep], band) - t[keep][0]
+
+
+def control_energy(t: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """Integral of ``u^2`` over the grid, trapezoid rule (u in its physical unit)."""
+    t, u = _check(t, u)
+    return np.trapezoid(u**2, t, axis=-1)

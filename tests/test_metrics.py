@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from quad_ftc_gym.metrics import convergence_time, iae, itae
+from quad_ftc_gym.metrics import control_energy, convergence_time, iae, itae, max_abs_within, recovery_time, rmse
 
 
 def test_itae_of_exponential_decay_matches_closed_form():
@@ -42,3 +42,19 @@ def test_convergence_time_edge_cases():
         convergence_time(t[::-1], np.zeros(11))
     with pytest.raises(ValueError, match=r"\(\.\.\., R\)"):
         itae(t, np.zeros(5))
+
+
+def test_rmse_energy_windows_and_recovery_against_closed_forms():
+    t = np.linspace(0.0, 2 * np.pi, 200001)
+    e = np.sin(t)
+    assert rmse(t, e) == pytest.approx(1 / np.sqrt(2), rel=1e-8)
+    assert control_energy(t, 3 * e) == pytest.approx(9 * np.pi, rel=1e-8)
+    assert max_abs_within(t, e, [(0.0, 1.0), (3.0, 3.2)]) == pytest.approx(np.sin(1.0), abs=1e-4)
+    assert np.isnan(max_abs_within(t, e, [(10.0, 11.0)]))
+    # A fault at t = 5 kicks the error to 0.5 and it decays as exp(-(t - 5)): back in 0.01 after ln(50).
+    t = np.linspace(0.0, 10.0, 100001)
+    err = np.where(t < 5.0, 0.0, 0.5 * np.exp(-(t - 5.0)))
+    assert recovery_time(t, err, onset=5.0) == pytest.approx(np.log(50.0), abs=2e-4)
+    assert recovery_time(t, err, onset=5.0, until=6.0) != recovery_time(t, err, onset=5.0)  # not recovered by 6 s
+    assert np.isnan(recovery_time(t, err, onset=5.0, until=6.0))
+    assert recovery_time(t, np.zeros_like(t), onset=5.0) == 0.0

@@ -1,0 +1,304 @@
+"""Evaluate fixed controllers on scenarios: tidy metrics, the paper's Table I, figures.
+
+    python -m eval                       # the paper evaluation: NPFTC, NSMPDC, PID; ideal and digital
+    python -m eval --policies npftc --scenarios heldout-faults --settings digital --seeds 0 1 2
+
+Every run writes a new folder ``<out>/<UTC time>[-<tag>]/`` with ``config.json``, ``results.csv``
+and ``results.json`` (one row per policy x scenario x setting x episode x channel), ``table.md``
+(Table I's layout, the paper's numbers beside ours) and the figures. The folder is assembled under
+a hidden temporary name and renamed when complete, so an interrupted run never leaves a partial
+folder under a real name and never touches an earlier run.
+
+Ideal setting: ``paper-tracking`` runs the env's fixed 10 us step (within 0.001 % of continuous
+time there, docs/integration.md); ``paper-regulation`` (Fig. 2, initial errors up to 1 rad and
+1.5 m) runs the continuous-time yardstick, since no fixed step stands for continuous time from
+errors that large.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+import os
+import shutil
+import sys
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from tqdm.auto import tqdm
+
+from quad_ftc_gym import dynamics as D
+from quad_ftc_gym.channels import CHANNELS
+from quad_ftc_gym.continuous import simulate_continuous
+from quad_ftc_gym.controllers import CONTROLLERS
+from quad_ftc_gym.metrics import control_energy, convergence_time, iae, itae, max_abs_within, recovery_time, rmse
+from quad_ftc_gym.rollout import simulate
+from quad_ftc_gym.scenarios import make_scenario, scenario_names
+
+#: Table I of the paper (error band 0.01): (convergence time [s], ITAE) per channel and scheme.
+PAPER_TABLE_I: dict[tuple[str, str], tuple[float, float]] = {
+    ("phi", "npftc"): (1.1548, 0.07193), ("phi", "nsmpdc"): (2.8756, 0.1019),
+    ("theta", "npftc"): (1.0113, 0.08151), ("theta", "nsmpdc"): (1.8653, 0.1174),
+    ("psi", "npftc"): (0.9275, 0.03104), ("psi", "nsmpdc"): (1.4536, 0.4366),
+    ("z", "npftc"): (0.9275, 0.2169), ("z", "nsmpdc"): (1.4536, 1.1460),
+}  # fmt: skip
+
+METRICS = ("convergence_time", "itae", "iae", "rmse", "max_abs_in_faults", "recovery_time", "control_energy")
+
+
+@dataclass
+class EvalConfig:
+    policies: list[str] = field(default_factory=lambda: ["npftc", "nsmpdc", "pid"])
+    """Fixed controllers by name (quad_ftc_gym.controllers.CONTROLLERS)."""
+    scenarios: list[str] = field(default_factory=lambda: ["paper-tracking", "paper-regulation"])
+    """Registered scenario names."""
+    settings: list[str] = field(default_factory=lambda: ["ideal", "digital"])
+    """'ideal' and/or 'digital'."""
+    seeds: list[int] = field(default_factory=lambda: [0])
+    """One episode per seed (and per fixed initial state, for scenarios with a set of them)."""
+    heldout: int = 0
+    """For heldout-faults: evaluate schedules 0..heldout-1 (paired across policies); 0: one per seed."""
+    out: Path = Path("runs/eval")
+    """Parent folder of the run folder."""
+    tag: str = ""
+    """Suffix of the run folder's name."""
+    figures: bool = True
+    """Write the PNG figures (needs matplotlib: pip install -e '.[plot]')."""
+
+
+def parse_args(argv: list[str] | None = None) -> EvalConfig:
+    d = EvalConfig()
+    p = argparse.ArgumentParser(
+        prog="python -m eval", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    p.add_argument("--policies", nargs="+", default=d.policies, metavar="NAME")
+    p.add_argument("--scenarios", nargs="+", default=d.scenarios, metavar="NAME")
+    p.add_argument("--settings", nargs="+", default=d.settings, choices=["ideal", "digital"])
+    p.add_argument("--seeds", nargs="+", type=int, default=d.seeds)
+    p.add_argument("--heldout", type=int, default=d.heldout, help="number of held-out schedules (heldout-faults)")
+    p.add_argument("--out", type=Path, default=d.out)
+    p.add_argument("--tag", default=d.tag)
+    p.add_argument("--no-figures", action="store_true")
+    a = p.parse_args(argv)
+    cfg = EvalConfig(a.policies, a.scenarios, a.settings, a.seeds, a.heldout, a.out, a.tag, not a.no_figures)
+    validate(cfg, p)
+    return cfg
+
+
+def validate(cfg: EvalConfig, parser: argparse.ArgumentParser | None = None) -> None:
+    def fail(msg: str) -> None:
+        if parser is not None:
+            parser.error(msg)
+        raise ValueError(msg)
+
+    for name in cfg.policies:
+        if name not in CONTROLLERS:
+            hint = (
+                " (trained-agent checkpoints arrive with the residual agents, issue 5)"
+                if os.sep in name or name.endswith(".zip")
+                else ""
+            )
+            fail(f"unknown policy {name!r}{hint}; valid policies: {sorted(CONTROLLERS)}")
+    for name in cfg.scenarios:
+        if name not in scenario_names():
+            fail(f"unknown scenario {name!r}; valid scenarios: {scenario_names()}")
+    if cfg.heldout < 0:
+        fail(f"--heldout must be >= 0, got {cfg.heldout}")
+
+
+def episodes(scenario: str, cfg: EvalConfig) -> list[tuple[int, dict[str, Any]]]:
+    """(seed, reset options) of every episode of ``scenario``."""
+    scen = make_scenario(scenario)
+    if scenario == "heldout-faults" and cfg.heldout > 0:
+        return [(k, {"fault_index": k}) for k in range(cfg.heldout)]
+    states = getattr(scen.initial_state, "states", None)
+    if states is not None and len(states) > 1:
+        return [(s, {"initial_index": k}) for s in cfg.seeds for k in range(len(states))]
+    return [(s, {"fault_index": s} if scenario == "heldout-faults" else {}) for s in cfg.seeds]
+
+
+@dataclass
+class Run:
+    """One policy x scenario x setting: its episodes on a common grid."""
+
+    policy: str
+    scenario: str
+    setting: str
+    t: np.ndarray
+    error: np.ndarray  # (E, R, 4)
+    state: np.ndarray  # (E, R, 8)
+    reference: np.ndarray  # (E, R, 4)
+    u: np.ndarray  # (E, R, 4) applied inputs (nan where not recorded)
+    saturated: np.ndarray  # (E,) fraction of steps
+    reason: list[str]
+    end_time: np.ndarray  # (E,)
+    windows: list[list[tuple[str, float, float]]]
+    episodes: list[tuple[int, dict[str, Any]]]
+    wall: float
+
+
+def run_one(policy: str, scenario: str, setting: str, cfg: EvalConfig) -> Run:
+    scen = make_scenario(scenario, setting)
+    eps = episodes(scenario, cfg)
+    ctrl_cls = CONTROLLERS[policy]
+    t0 = time.perf_counter()
+    if setting == "ideal" and scenario == "paper-regulation":
+        trajs = [simulate_continuous(ctrl_cls(scen.nominal, scen.control_dt), scen, seed=s, options=o) for s, o in eps]
+        t = trajs[0].t
+        x = np.stack([tr.x for tr in trajs])
+        err = np.stack([tr.error for tr in trajs])
+        ref = x[:, :, :4] - err
+        u = np.full(err.shape, np.nan)
+        sat = np.zeros(len(eps))
+        reason = [""] * len(eps)
+        end_time = np.full(len(eps), t[-1])
+        sched = [make_scenario(scenario).faults.sample(np.random.default_rng(s)) for s, _ in eps]
+    else:
+        every = max(1, round(1e-4 / scen.control_dt))  # 0.1 ms grid in the ideal setting
+        tr = simulate(
+            ctrl_cls(scen.nominal, scen.control_dt),
+            scen,
+            seeds=[s for s, _ in eps],
+            options=[o for _, o in eps],
+            record_every=every,
+        )
+        t = tr.t
+        obs = tr.obs.astype(np.float64)
+        x = obs[:, :, 0:8]
+        err = obs[:, :, D.O_E : D.O_E + 4]
+        ref = obs[:, :, D.O_R : D.O_R + 4]
+        u = tr.info[:, :, D.I_UAPP : D.I_UAPP + 4].copy()
+        u[:, 0] = u[:, 1]  # the reset row has no applied input: hold the first step's
+        sat = tr.info[:, 1:, D.I_SAT].mean(axis=1)
+        reason = tr.reason
+        end_time = tr.end_step * scen.control_dt
+        sched = tr.schedules
+    return Run(policy, scenario, setting, t, err, x, ref, u, sat, reason, end_time,
+               [s.windows for s in sched], eps, time.perf_counter() - t0)  # fmt: skip
+
+
+def metric_rows(run: Run) -> list[dict[str, Any]]:
+    rows = []
+    for k, (seed, opts) in enumerate(run.episodes):
+        windows = run.windows[k]
+        onsets = sorted(w[1] for w in windows)
+        first = onsets[0] if onsets else math.inf
+        end = run.end_time[k]
+        keep = run.t <= end + 1e-12
+        t, e = run.t[keep], run.error[k, keep].T  # (4, R)
+        u = run.u[k, keep].T
+        conv = convergence_time(t, e, until=first)
+        recs = [recovery_time(t, e, on, until=nxt) for on, nxt in zip(onsets, [*onsets[1:], math.inf]) if on < t[-1]]
+        # Worst recovery over the onsets, per channel; nan if it never recovered (or no fault).
+        rec = np.array([max(r[ch] for r in recs) if recs else math.nan for ch in range(4)])
+        vals = {
+            "convergence_time": conv,
+            "itae": itae(t, e),
+            "iae": iae(t, e),
+            "rmse": rmse(t, e),
+            "max_abs_in_faults": max_abs_within(t, e, [(a, b) for _, a, b in windows]),
+            "recovery_time": rec,
+            "control_energy": control_energy(t, u) if np.isfinite(u).all() else np.full(4, np.nan),
+        }
+        for ch, name in enumerate(CHANNELS):
+            rows.append({
+                "policy": run.policy, "scenario": run.scenario, "setting": run.setting, "seed": seed,
+                "episode": k, "options": json.dumps(opts), "channel": name,
+                **{m: float(vals[m][ch]) for m in METRICS},
+                "saturated_fraction": float(run.saturated[k]), "failed": bool(run.reason[k]),
+                "reason": run.reason[k], "end_time": float(end),
+            })  # fmt: skip
+    return rows
+
+
+def table_i(rows: list[dict[str, Any]]) -> str:
+    """Table I's layout for paper-tracking: ours per setting beside the paper's numbers."""
+    pick = [r for r in rows if r["scenario"] == "paper-tracking"]
+    if not pick:
+        return "(paper-tracking not evaluated)\n"
+    settings = sorted({r["setting"] for r in pick}, key=["ideal", "digital"].index)
+    policies = list(dict.fromkeys(r["policy"] for r in pick))
+    head = (
+        "| state | scheme | " + " | ".join(f"T {s} [s] | ITAE {s}" for s in settings) + " | T paper [s] | ITAE paper |"
+    )
+    lines = [head, "|---|---|" + "---|---|" * len(settings) + "---|---|"]
+    for ch in ("phi", "theta", "psi", "z"):
+        for pol in policies:
+            cells = []
+            for s in settings:
+                sel = [r for r in pick if r["channel"] == ch and r["policy"] == pol and r["setting"] == s]
+                conv = np.mean([r["convergence_time"] for r in sel])
+                it = np.mean([r["itae"] for r in sel])
+                cells.append(f"{conv:.4f} | {it:.5f}")
+            paper = PAPER_TABLE_I.get((ch, pol))
+            ref = f"{paper[0]:.4f} | {paper[1]:.5f}" if paper else "- | -"
+            lines.append(f"| {ch} | {pol} | " + " | ".join(cells) + f" | {ref} |")
+    note = ("\nConvergence time: first time after which abs(e) <= 0.01 holds until the first fault onset; "
+            "ITAE: integral of t abs(e) over the 35 s episode (trapezoid rule). The paper's z rows repeat "
+            "its psi convergence times (NOTES section 3).\n")  # fmt: skip
+    return "\n".join(lines) + "\n" + note
+
+
+def write_csv(path: Path, rows: list[dict[str, Any]]) -> None:
+    with path.open("w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+
+
+def new_run_folder(out: Path, tag: str) -> tuple[Path, Path]:
+    """(temporary folder to fill, final name); the final name never exists yet."""
+    stamp = time.strftime("%Y%m%d-%H%M%S", time.gmtime())
+    name = stamp + (f"-{tag}" if tag else "")
+    final = out / name
+    k = 1
+    while final.exists():
+        final = out / f"{name}-{k}"
+        k += 1
+    tmp = out / f".incomplete-{final.name}-{os.getpid()}"
+    tmp.mkdir(parents=True)
+    return tmp, final
+
+
+def main(argv: list[str] | None = None) -> Path:
+    cfg = parse_args(argv)
+    if cfg.figures:
+        try:
+            import matplotlib  # noqa: F401
+        except ImportError:
+            sys.exit("figures need matplotlib: pip install -e '.[plot]' (or pass --no-figures)")
+    tmp, final = new_run_folder(cfg.out, cfg.tag)
+    try:
+        jobs = [(p, s, st) for s in cfg.scenarios for st in cfg.settings for p in cfg.policies]
+        runs: list[Run] = []
+        for p, s, st in tqdm(jobs, desc="evaluating", unit="run"):
+            runs.append(run_one(p, s, st, cfg))
+        rows = [r for run in runs for r in metric_rows(run)]
+        (tmp / "config.json").write_text(json.dumps({**asdict(cfg), "out": str(cfg.out)}, indent=1))
+        write_csv(tmp / "results.csv", rows)
+        (tmp / "results.json").write_text(json.dumps(rows, indent=1))
+        table = table_i(rows)
+        (tmp / "table.md").write_text(table)
+        if cfg.figures:
+            from eval.figures import write_figures
+
+            write_figures(runs, tmp)
+        tmp.rename(final)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    print(table)
+    failures = [r for r in rows if r["failed"] and r["channel"] == "z"]
+    for r in failures:
+        print(f"FAILED: {r['policy']} on {r['scenario']} ({r['setting']}) episode {r['episode']}: {r['reason']}")
+    print(f"wrote {final} ({sum(run.wall for run in runs):.1f} s of simulation)")
+    return final
+
+
+if __name__ == "__main__":
+    main()

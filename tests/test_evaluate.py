@@ -1,0 +1,62 @@
+"""The evaluation command: outputs, errors and the never-overwrite guarantee."""
+
+import csv
+import json
+
+import pytest
+
+from eval.evaluate import PAPER_TABLE_I, main, parse_args
+
+
+def test_a_small_evaluation_writes_a_complete_run_folder(tmp_path):
+    out = main(["--policies", "npftc", "nsmpdc", "--scenarios", "paper-tracking", "--settings", "digital",
+                "--out", str(tmp_path), "--tag", "t"])  # fmt: skip
+    assert out.parent == tmp_path and out.name.endswith("-t")
+    names = {p.name for p in out.iterdir()}
+    assert {
+        "config.json",
+        "results.csv",
+        "results.json",
+        "table.md",
+        "fig3_attitude.png",
+        "fig4_altitude.png",
+        "fig5_inputs.png",
+    } <= names
+    rows = list(csv.DictReader((out / "results.csv").open()))
+    assert len(rows) == 2 * 4  # policy x channel (one episode)
+    assert {r["channel"] for r in rows} == {"z", "phi", "theta", "psi"}
+    assert all(r["failed"] == "False" for r in rows)
+    table = (out / "table.md").read_text()
+    assert f"{PAPER_TABLE_I[('phi', 'npftc')][1]:.5f}" in table  # the paper's number beside ours
+    assert json.loads((out / "config.json").read_text())["policies"] == ["npftc", "nsmpdc"]
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".incomplete")]
+
+
+def test_an_interrupted_run_leaves_no_folder_and_keeps_earlier_runs(tmp_path, monkeypatch):
+    earlier = tmp_path / "20200101-000000"
+    earlier.mkdir()
+    (earlier / "table.md").write_text("done")
+    import eval.evaluate as ev
+
+    def boom(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(ev, "run_one", boom)
+    with pytest.raises(KeyboardInterrupt):
+        main(["--policies", "npftc", "--scenarios", "nominal", "--out", str(tmp_path), "--no-figures"])
+    assert [p.name for p in tmp_path.iterdir()] == ["20200101-000000"]
+    assert (earlier / "table.md").read_text() == "done"
+
+
+@pytest.mark.parametrize(
+    ("argv", "match"),
+    [
+        (["--policies", "lqr"], r"unknown policy 'lqr'.*valid policies: \['npftc', 'nsmpdc', 'pid'\]"),
+        (["--policies", "runs/agent.zip"], "checkpoints arrive with the residual agents"),
+        (["--scenarios", "mars"], r"unknown scenario 'mars'.*valid scenarios"),
+    ],
+)
+def test_bad_input_names_the_valid_choices(argv, match, capsys):
+    with pytest.raises(SystemExit):
+        parse_args(argv)
+    assert __import__("re").search(match, capsys.readouterr().err)
