@@ -244,6 +244,45 @@ def table_i(rows: list[dict[str, Any]]) -> str:
     return "\n".join(lines) + "\n" + note
 
 
+def monte_carlo(rows: list[dict[str, Any]]) -> str:
+    """Mean +- std and worst case over the episodes of every policy x scenario x setting with more
+    than one episode. Episodes are paired: every policy ran the same seeds and schedules."""
+    groups: dict[tuple[str, str, str], list[dict[str, Any]]] = {}
+    for r in rows:
+        groups.setdefault((r["scenario"], r["setting"], r["policy"]), []).append(r)
+    lines: list[str] = []
+    for (scen, setting, pol), rs in groups.items():
+        n = len({r["episode"] for r in rs})
+        if n < 2:
+            continue
+        if not lines:
+            lines = ["| scenario | setting | policy | channel | episodes | failed | ITAE mean +- std | ITAE worst "
+                     "| T conv mean +- std [s] | max abs(e) in faults, worst | recovery worst [s] | energy mean |",
+                     "|---|---|---|---|--:|--:|---|--:|---|--:|--:|--:|"]  # fmt: skip
+        for ch in CHANNELS:
+            sel = [r for r in rs if r["channel"] == ch]
+            ok = [r for r in sel if not r["failed"]]
+
+            def stat(key: str, pool: list[dict[str, Any]] = ok) -> np.ndarray:
+                return np.array([r[key] for r in pool], dtype=float)
+
+            it, conv = stat("itae"), stat("convergence_time")
+            worst_fault = (
+                np.nanmax(stat("max_abs_in_faults"))
+                if ok and np.isfinite(stat("max_abs_in_faults")).any()
+                else math.nan
+            )
+            rec = stat("recovery_time")
+            worst_rec = "not recovered" if np.isnan(rec).any() else f"{rec.max():.3f}" if rec.size else "-"
+            lines.append(
+                f"| {scen} | {setting} | {pol} | {ch} | {n} | {n - len(ok)} | {it.mean():.4f} +- {it.std():.4f} | {it.max():.4f} "
+                f"| {np.nanmean(conv):.3f} +- {np.nanstd(conv):.3f} | {worst_fault:.4f} | {worst_rec} | {stat('control_energy').mean():.1f} |"
+            )
+    if not lines:
+        return ""
+    return "\n".join(lines) + "\n\nFailed episodes are left out of the statistics and counted in 'failed'.\n"
+
+
 def write_csv(path: Path, rows: list[dict[str, Any]]) -> None:
     with path.open("w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=list(rows[0]))
@@ -284,6 +323,9 @@ def main(argv: list[str] | None = None) -> Path:
         (tmp / "results.json").write_text(json.dumps(rows, indent=1))
         table = table_i(rows)
         (tmp / "table.md").write_text(table)
+        mc = monte_carlo(rows)
+        if mc:
+            (tmp / "montecarlo.md").write_text(mc)
         if cfg.figures:
             from eval.figures import write_figures
 
@@ -293,6 +335,8 @@ def main(argv: list[str] | None = None) -> Path:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
     print(table)
+    if mc:
+        print(mc)
     failures = [r for r in rows if r["failed"] and r["channel"] == "z"]
     for r in failures:
         print(f"FAILED: {r['policy']} on {r['scenario']} ({r['setting']}) episode {r['episode']}: {r['reason']}")

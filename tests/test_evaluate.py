@@ -60,3 +60,18 @@ def test_bad_input_names_the_valid_choices(argv, match, capsys):
     with pytest.raises(SystemExit):
         parse_args(argv)
     assert __import__("re").search(match, capsys.readouterr().err)
+
+
+def test_monte_carlo_over_heldout_schedules_is_paired_and_aggregated(tmp_path):
+    out = main(["--policies", "npftc", "pid", "--scenarios", "heldout-faults", "--settings", "digital",
+                "--heldout", "3", "--out", str(tmp_path), "--no-figures"])  # fmt: skip
+    rows = list(csv.DictReader((out / "results.csv").open()))
+    for pol in ("npftc", "pid"):
+        assert sorted({r["options"] for r in rows if r["policy"] == pol}) == [
+            '{"fault_index": 0}',
+            '{"fault_index": 1}',
+            '{"fault_index": 2}',
+        ]  # both policies flew the same three schedules
+    mc = (out / "montecarlo.md").read_text()
+    assert mc.count("| heldout-faults | digital |") == 2 * 4
+    assert "+-" in mc
