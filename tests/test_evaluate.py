@@ -75,3 +75,18 @@ def test_monte_carlo_over_heldout_schedules_is_paired_and_aggregated(tmp_path):
     mc = (out / "montecarlo.md").read_text()
     assert mc.count("| heldout-faults | digital |") == 2 * 4
     assert "+-" in mc
+
+
+def test_results_doc_is_generated_from_run_folders(tmp_path):
+    from eval.results_doc import main as results_doc
+
+    paper = main(["--policies", "npftc", "nsmpdc", "--scenarios", "paper-tracking", "--settings", "digital",
+                  "--out", str(tmp_path / "runs"), "--tag", "paper"])  # fmt: skip
+    mc = main(["--policies", "npftc", "--scenarios", "heldout-faults", "--settings", "digital", "--heldout", "2",
+               "--out", str(tmp_path / "runs"), "--no-figures", "--tag", "mc"])  # fmt: skip
+    docs = tmp_path / "docs"
+    results_doc([str(paper), str(mc), "--docs", str(docs)])
+    text = (docs / "results.md").read_text()
+    assert (paper / "table.md").read_text() in text
+    assert (mc / "montecarlo.md").read_text() in text
+    assert (docs / "figures" / "fig3_attitude.png").is_file()
