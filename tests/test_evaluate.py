@@ -90,3 +90,11 @@ def test_results_doc_is_generated_from_run_folders(tmp_path):
     assert (paper / "table.md").read_text() in text
     assert (mc / "montecarlo.md").read_text() in text
     assert (docs / "figures" / "fig3_attitude.png").is_file()
+
+
+def test_the_same_command_gives_the_same_numbers(tmp_path):
+    argv = ["--policies", "npftc", "--scenarios", "random-faults", "--settings", "digital", "--seeds", "3", "4",
+            "--no-figures", "--out", str(tmp_path)]  # fmt: skip
+    a, b = main(argv), main(argv)
+    assert a != b  # two run folders, neither overwritten
+    assert (a / "results.csv").read_text() == (b / "results.csv").read_text()
