@@ -389,6 +389,27 @@ def make_sim(cfg: Config, n_envs: int, n_substeps: int, parallel: bool | None) -
     return sim
 
 
+def restarting_runner(sim: SimBatch, call: Callable[[], object]) -> Runner:
+    """Time ``call()`` repeatedly, restoring ``sim``'s state every RESTART_EVERY calls (so the
+    episodes never end by falling); counts the terminations seen before each restore."""
+    x0, steps0 = sim.x.copy(), sim.steps.copy()
+
+    def run(calls: int) -> tuple[float, int | None]:
+        done, ends = 0, 0
+        t0 = time.perf_counter()
+        while done < calls:
+            block = min(RESTART_EVERY, calls - done)
+            for _ in range(block):
+                call()
+            ends += int(np.count_nonzero(sim.reason))
+            sim.x[:] = x0
+            sim.steps[:] = steps0
+            done += block
+        return time.perf_counter() - t0, ends
+
+    return run
+
+
 def kernel_runner(sim: SimBatch, parallel: bool, active: bool = True) -> Runner:
     """Call the compiled step kernel directly on ``sim``'s arrays (no Python around it).
 
@@ -396,7 +417,6 @@ def kernel_runner(sim: SimBatch, parallel: bool, active: bool = True) -> Runner:
     isolates the cost of calling it (argument unboxing; thread start and join when parallel).
     """
     kernel = D.step_batch_parallel if parallel else D.step_batch
-    x0, steps0 = sim.x.copy(), sim.steps.copy()
     mask = sim.active if active else np.zeros(sim.n, dtype=np.bool_)
     args = (
         sim.steps, sim.x, sim.actions, sim.plant, sim.cfg, sim.events, sim.dist_off, sim.dist_sin,
@@ -404,41 +424,14 @@ def kernel_runner(sim: SimBatch, parallel: bool, active: bool = True) -> Runner:
         sim.reason, sim.ebuf,
     )  # fmt: skip
 
-    def run(calls: int) -> tuple[float, int | None]:
-        done, ends = 0, 0
-        t0 = time.perf_counter()
-        while done < calls:
-            block = min(RESTART_EVERY, calls - done)
-            for _ in range(block):
-                kernel(*args)
-            ends += int(np.count_nonzero(sim.reason))
-            sim.x[:] = x0
-            sim.steps[:] = steps0
-            done += block
-        return time.perf_counter() - t0, ends
-
-    return run
+    return restarting_runner(sim, lambda: kernel(*args))
 
 
 def simbatch_runner(sim: SimBatch) -> Runner:
     """``SimBatch.step`` with zero float32 actions (the layer both envs call)."""
     actions = np.zeros((sim.n, 4), dtype=np.float32)
-    x0, steps0 = sim.x.copy(), sim.steps.copy()
 
-    def run(calls: int) -> tuple[float, int | None]:
-        done, ends = 0, 0
-        t0 = time.perf_counter()
-        while done < calls:
-            block = min(RESTART_EVERY, calls - done)
-            for _ in range(block):
-                sim.step(actions)
-            ends += int(np.count_nonzero(sim.reason))
-            sim.x[:] = x0
-            sim.steps[:] = steps0
-            done += block
-        return time.perf_counter() - t0, ends
-
-    return run
+    return restarting_runner(sim, lambda: sim.step(actions))
 
 
 def vector_reset_runner(envs: gym.vector.VectorEnv, seed: int) -> Runner:
