@@ -3,7 +3,7 @@
 SB3 trains on its own ``VecEnv`` API: same-step reset, ``infos`` as one dict per env, the last
 observation of an ended episode in ``info["terminal_observation"]`` and
 ``info["TimeLimit.truncated"]`` for time-outs. :class:`Sb3VecEnv` gives exactly that on top of
-:class:`~quad_ftc_gym.envs.QuadAttitudeFaultVectorEnv` in same-step autoreset mode, without
+:class:`~quad_ftc_gym.envs.QuadAttitudeFaultVectorEnv` (or :class:`~quad_ftc_gym.residual.ResidualVectorEnv`) in same-step autoreset mode, without
 copying the whole Gymnasium info into 4096 dicts every step (``info_keys`` opts keys in).
 """
 
@@ -25,7 +25,9 @@ __all__ = ["Sb3VecEnv", "make_sb3_vec_env"]
 class Sb3VecEnv(VecEnv):
     """A :class:`stable_baselines3.common.vec_env.VecEnv` over the native batched env."""
 
-    def __init__(self, venv: QuadAttitudeFaultVectorEnv, info_keys: Iterable[str] = ("termination_reason",)) -> None:
+    def __init__(
+        self, venv: QuadAttitudeFaultVectorEnv | Any, info_keys: Iterable[str] = ("termination_reason",)
+    ) -> None:
         if venv.autoreset_mode != AutoresetMode.SAME_STEP:
             raise ValueError("Sb3VecEnv needs a vector env built with autoreset_mode='SameStep'")
         self.venv = venv

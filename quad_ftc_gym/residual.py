@@ -1,32 +1,77 @@
 """Residual control: an agent learns a correction on top of a fixed controller.
 
-:class:`ResidualWrapper` wraps ``QuadAttitudeFault-v0``. Every control step the base controller
-computes its action from the observation; the agent's residual ``a`` (Box(-1, 1, (4,))) is held
-for ``agent_period`` control steps, and the env receives
+Every control step the base controller computes its action from the observation; the agent's
+residual ``a`` (Box(-1, 1, (4,))) is held for ``agent_period`` control steps, and the env receives
 
     a_env = clip(a_base(obs) + beta * a, -1, 1)      (digital setting; no clip with ideal actuators)
 
 with ``beta`` per channel in the env's normalised action units (default 0.05 of the full range:
 about 6.9 N of thrust, 0.78 N m of roll and pitch torque and 7.8 N m of yaw torque on the
 default airframe). A zero residual reproduces the base controller bit for bit. The agent sees the
-env's observation followed by the base controller's action (34 entries); its reward is the sum of
-the env rewards over the period; the episode ends when the env's does.
+env's observation followed by the base controller's action for it (34 entries); its reward is the
+sum of the env rewards over the period; the episode ends when the env's does.
+
+- :class:`ResidualWrapper`: the single env (``gym.Wrapper``).
+- :class:`ResidualVectorEnv`: ``num_envs`` of them in one batch on the native vector env, with
+  same-step autoreset; a sub-env whose episode ends inside a period is not stepped for the rest
+  of it and restarts at the period's end. Step for step equal to single wrapped envs.
+- :class:`ResidualPolicy`: a trained residual (any ``agent_obs -> residual`` function) and its
+  base as one policy for :func:`~quad_ftc_gym.rollout.simulate` and evaluation.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
+from gymnasium.vector import AutoresetMode, VectorEnv
 
+from quad_ftc_gym import dynamics as D
+from quad_ftc_gym.controllers import CONTROLLERS
 from quad_ftc_gym.controllers.base import Controller
-from quad_ftc_gym.dynamics import OBS_DIM
+from quad_ftc_gym.envs.vector import QuadAttitudeFaultVectorEnv
+from quad_ftc_gym.scenarios import Scenario
 
-__all__ = ["ResidualWrapper"]
+__all__ = ["DEFAULT_BETA", "ResidualPolicy", "ResidualVectorEnv", "ResidualWrapper", "make_base", "validate_beta"]
 
 DEFAULT_BETA = (0.05, 0.05, 0.05, 0.05)
+AGENT_OBS_DIM = D.OBS_DIM + 4
+
+
+def validate_beta(beta: Sequence[float]) -> np.ndarray:
+    b = np.asarray(beta, dtype=np.float64)
+    if b.shape != (4,) or not np.all(np.isfinite(b)) or np.any(b <= 0) or np.any(b > 2):
+        raise ValueError(f"beta = {beta!r} must be 4 numbers in (0, 2] (normalised action units per channel)")
+    return b
+
+
+def _validate_period(agent_period: int) -> int:
+    if not (isinstance(agent_period, (int, np.integer)) and agent_period >= 1):
+        raise ValueError(f"agent_period must be an integer >= 1 control steps, got {agent_period!r}")
+    return int(agent_period)
+
+
+def make_base(base: str | Controller, env: Any) -> Controller:
+    """``base`` itself, or the fixed controller of that name built for ``env``."""
+    if isinstance(base, Controller):
+        return base
+    name = {"baseline": "pid"}.get(base, base)
+    if name not in CONTROLLERS:
+        raise ValueError(f"unknown base controller {base!r}; valid: {sorted(CONTROLLERS)} (or 'baseline' for pid)")
+    return CONTROLLERS[name].for_env(env)
+
+
+def _residual(action: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
+    a = np.asarray(action, dtype=np.float64)
+    if a.shape != shape:
+        raise ValueError(f"residual action must have shape {shape}, got {a.shape}")
+    if not np.all(np.isfinite(a)):
+        bad = np.argwhere(~np.isfinite(a))[0].tolist()
+        raise ValueError(f"residual action at index {bad} is {a[tuple(bad)]}, not finite (check the agent's output)")
+    return np.clip(a, -1.0, 1.0)
 
 
 class ResidualWrapper(gym.Wrapper):
@@ -36,8 +81,8 @@ class ResidualWrapper(gym.Wrapper):
     ----------
     env : gym.Env
         A ``QuadAttitudeFault-v0`` env (wrappers allowed).
-    base : Controller
-        The fixed controller, built for this env (``NPFTC.for_env(env)``).
+    base : Controller or str
+        The fixed controller built for this env (``NPFTC.for_env(env)``), or its name.
     beta : 4 floats in (0, 2]
         Residual scale per channel (z, phi, theta, psi), in normalised action units.
     agent_period : int
@@ -45,20 +90,16 @@ class ResidualWrapper(gym.Wrapper):
     """
 
     def __init__(
-        self, env: gym.Env, base: Controller, beta: tuple[float, ...] = DEFAULT_BETA, agent_period: int = 1
+        self, env: gym.Env, base: str | Controller, beta: Sequence[float] = DEFAULT_BETA, agent_period: int = 1
     ) -> None:
         super().__init__(env)
-        b = np.asarray(beta, dtype=np.float64)
-        if b.shape != (4,) or not np.all(np.isfinite(b)) or np.any(b <= 0) or np.any(b > 2):
-            raise ValueError(f"beta = {beta!r} must be 4 numbers in (0, 2] (normalised action units per channel)")
-        if not (isinstance(agent_period, int) and agent_period >= 1):
-            raise ValueError(f"agent_period must be an integer >= 1 control steps, got {agent_period!r}")
-        self.base = base
-        self.beta = b
-        self.agent_period = agent_period
+        self.beta = validate_beta(beta)
+        self.agent_period = _validate_period(agent_period)
+        self.base = make_base(base, env)
         self.action_space = spaces.Box(-1.0, 1.0, shape=(4,), dtype=np.float32)
-        self.observation_space = spaces.Box(-np.inf, np.inf, shape=(OBS_DIM + 4,), dtype=np.float32)
-        self._obs = np.zeros(OBS_DIM, dtype=np.float32)
+        self.observation_space = spaces.Box(-np.inf, np.inf, shape=(AGENT_OBS_DIM,), dtype=np.float32)
+        self._obs = np.zeros(D.OBS_DIM, dtype=np.float32)
+        self._base_action = np.zeros(4)
         self._clip = bool(env.unwrapped.scenario.actuator.limited)
 
     def _agent_obs(self) -> np.ndarray:
@@ -73,12 +114,7 @@ class ResidualWrapper(gym.Wrapper):
         return self._agent_obs(), info
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
-        a = np.asarray(action, dtype=np.float64)
-        if a.shape != (4,):
-            raise ValueError(f"residual action must have shape (4,), got {a.shape}")
-        if not np.all(np.isfinite(a)):
-            raise ValueError(f"residual action {a.tolist()} is not finite (check the agent's output for NaN or inf)")
-        a = np.clip(a, -1.0, 1.0)
+        a = _residual(action, (4,))
         total = 0.0
         terminated = truncated = False
         info: dict[str, Any] = {}
@@ -88,8 +124,164 @@ class ResidualWrapper(gym.Wrapper):
                 env_action = np.clip(env_action, -1.0, 1.0)
             self._obs, reward, terminated, truncated, info = self.env.step(env_action)
             total += float(reward)
+            self._base_action = self.base.act(self._obs)  # also at the last observation
             if terminated or truncated:
                 break
-            self._base_action = self.base.act(self._obs)
         info["base_action"] = self._base_action.copy()
         return self._agent_obs(), total, terminated, truncated, info
+
+
+class ResidualVectorEnv(VectorEnv):
+    """``num_envs`` residual envs in one batch (same-step autoreset; see the module docstring).
+
+    Seeding and reset options are those of
+    :class:`~quad_ftc_gym.envs.QuadAttitudeFaultVectorEnv`: ``reset(seed=s)`` seeds sub-env ``i``
+    with ``s + i``, so sub-env ``i`` equals ``ResidualWrapper`` reset with seed ``s + i``.
+    ``info`` carries ``termination_reason``, ``t`` and ``base_action`` per sub-env; an ended
+    sub-env's last agent observation and info are in ``info["final_obs"]`` and ``info["final_info"]``.
+    """
+
+    metadata: dict[str, Any] = {"autoreset_mode": AutoresetMode.SAME_STEP, "render_modes": []}
+
+    def __init__(
+        self,
+        num_envs: int,
+        base: str | Controller,
+        scenario: str | Scenario = "random-faults",
+        setting: str | None = None,
+        beta: Sequence[float] = DEFAULT_BETA,
+        agent_period: int = 1,
+        parallel: bool | None = None,
+    ) -> None:
+        self.beta = validate_beta(beta)
+        self.agent_period = _validate_period(agent_period)
+        self.venv = QuadAttitudeFaultVectorEnv(
+            num_envs, scenario, setting, autoreset_mode=AutoresetMode.SAME_STEP, parallel=parallel
+        )
+        self.scenario = self.venv.scenario
+        self.num_envs = self.venv.num_envs
+        self.autoreset_mode = AutoresetMode.SAME_STEP
+        self.base = make_base(base, self.venv)
+        self.single_action_space = spaces.Box(-1.0, 1.0, shape=(4,), dtype=np.float32)
+        self.single_observation_space = spaces.Box(-np.inf, np.inf, shape=(AGENT_OBS_DIM,), dtype=np.float32)
+        self.action_space = spaces.Box(-1.0, 1.0, shape=(self.num_envs, 4), dtype=np.float32)
+        self.observation_space = spaces.Box(-np.inf, np.inf, shape=(self.num_envs, AGENT_OBS_DIM), dtype=np.float32)
+        self._clip = bool(self.scenario.actuator.limited)
+        self._base_action = np.zeros((self.num_envs, 4))
+        self._reasons = np.array(D.REASONS, dtype=object)
+
+    @property
+    def dt(self) -> float:
+        return self.venv.dt
+
+    def _agent_obs(self) -> np.ndarray:
+        return np.concatenate([self.venv.sim.obs, self._base_action.astype(np.float32)], axis=1)
+
+    def reset(self, *, seed: int | Sequence[int | None] | None = None, options: dict[str, Any] | None = None):
+        _, info = self.venv.reset(seed=seed, options=options)
+        mask = np.asarray((options or {}).get("reset_mask", np.ones(self.num_envs, dtype=np.bool_)), dtype=np.bool_)
+        self.base.reset(self.num_envs, None if mask.all() else mask)
+        self._base_action[mask] = self.base.act_where(self.venv.sim.obs, mask)[mask]
+        return self._agent_obs(), info
+
+    def step(self, actions: np.ndarray):
+        a = _residual(actions, (self.num_envs, 4))
+        sim = self.venv.sim
+        live = np.ones(self.num_envs, dtype=np.bool_)
+        reward = np.zeros(self.num_envs)
+        terminated = np.zeros(self.num_envs, dtype=np.bool_)
+        truncated = np.zeros(self.num_envs, dtype=np.bool_)
+        for _ in range(self.agent_period):
+            env_action = self._base_action + self.beta * a
+            if self._clip:
+                np.clip(env_action, -1.0, 1.0, out=env_action)
+            te, tr = self.venv.advance(env_action, live)
+            reward[live] += sim.rew[live, 3]
+            # Also at the last observation of episodes that just ended (they are frozen from now).
+            self._base_action[live] = self.base.act_where(sim.obs, live)[live]
+            terminated |= te
+            truncated |= tr
+            live &= ~(te | tr)
+            if not live.any():
+                break
+        info: dict[str, Any] = {
+            "t": sim.info[:, D.I_T_OBS].copy(),
+            "termination_reason": self._reasons[np.where(terminated, sim.reason, 0)],
+            "_t": np.ones(self.num_envs, dtype=np.bool_),
+            "_termination_reason": np.ones(self.num_envs, dtype=np.bool_),
+        }
+        ended = terminated | truncated
+        if ended.any():
+            info["final_obs"] = self._agent_obs()
+            info["_final_obs"] = ended.copy()
+            info["final_info"] = {
+                "t": info["t"].copy(),
+                "termination_reason": info["termination_reason"].copy(),
+                "_t": ended.copy(),
+                "_termination_reason": ended.copy(),
+            }
+            info["_final_info"] = ended.copy()
+            info = self.venv.restart(ended, info)
+            self.base.reset(self.num_envs, ended)
+            self._base_action[ended] = self.base.act_where(sim.obs, ended)[ended]
+            info["termination_reason"][ended] = ""  # the new episodes' (restart wrote t = 0)
+        info["base_action"] = self._base_action.copy()
+        info["_base_action"] = np.ones(self.num_envs, dtype=np.bool_)
+        return self._agent_obs(), reward, terminated, truncated, info
+
+    def close(self, **kwargs: Any) -> None:
+        self.venv.close()
+
+    def __repr__(self) -> str:
+        return f"ResidualVectorEnv({self.scenario.id}, base={self.base.name}, num_envs={self.num_envs})"
+
+
+class ResidualPolicy:
+    """A residual agent on top of its base controller, as one batched policy.
+
+    ``residual_fn`` maps agent observations (N, 34) float32 to residuals (N, 4); it is called at
+    the first control step of an episode and every ``agent_period`` steps after, exactly when the
+    residual envs ask the agent. ``act(obs)`` then returns the env action, so
+    ``simulate(policy, scenario, policy=policy.act)`` runs the pair. All episodes of a batch must
+    start together (``reset(n)``), as in :func:`~quad_ftc_gym.rollout.simulate`.
+    """
+
+    law = None
+
+    def __init__(
+        self,
+        residual_fn: Callable[[np.ndarray], np.ndarray],
+        base: Controller,
+        beta: Sequence[float] = DEFAULT_BETA,
+        agent_period: int = 1,
+        clip: bool = True,
+        name: str = "residual",
+    ) -> None:
+        self.residual_fn = residual_fn
+        self.base = base
+        self.beta = validate_beta(beta)
+        self.agent_period = _validate_period(agent_period)
+        self.clip = clip
+        self.name = name
+        self.action_map = base.action_map
+        self._k = 0
+        self._residual = np.zeros((0, 4))
+
+    def reset(self, n_envs: int = 1) -> None:
+        self.base.reset(n_envs)
+        self._k = 0
+        self._residual = np.zeros((n_envs, 4))
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        o = np.asarray(obs, dtype=np.float32)
+        if o.ndim != 2 or o.shape[1] != D.OBS_DIM:
+            raise ValueError(f"ResidualPolicy.act takes a batch of observations (N, 30), got {o.shape}")
+        if self._residual.shape[0] != o.shape[0]:
+            self.reset(o.shape[0])
+        base_action = self.base.act(o)
+        if self._k % self.agent_period == 0:
+            agent_obs = np.concatenate([o, base_action.astype(np.float32)], axis=1)
+            self._residual = _residual(self.residual_fn(agent_obs), (o.shape[0], 4))
+        self._k += 1
+        a = base_action + self.beta * self._residual
+        return np.clip(a, -1.0, 1.0) if self.clip else a

@@ -6,7 +6,8 @@ import pytest
 
 from quad_ftc_gym import make_scenario
 from quad_ftc_gym.controllers import NPFTC, NSMPDC
-from quad_ftc_gym.residual import ResidualWrapper
+from quad_ftc_gym.residual import ResidualPolicy, ResidualVectorEnv, ResidualWrapper
+from quad_ftc_gym.rollout import simulate
 
 pytestmark = pytest.mark.filterwarnings("ignore::UserWarning")
 
@@ -84,3 +85,85 @@ def test_nan_residual_raises():
     w.reset(seed=0)
     with pytest.raises(ValueError, match="not finite"):
         w.step(np.array([np.nan, 0, 0, 0]))
+
+
+def _linear_agent(seed: int):
+    """A deterministic, non-trivial residual: a fixed random linear map of the agent observation."""
+    w = np.random.default_rng(seed).normal(scale=0.3, size=(34, 4))
+
+    def fn(agent_obs):
+        return np.tanh(np.asarray(agent_obs, dtype=np.float64) @ w)
+
+    return fn
+
+
+@pytest.mark.parametrize("base", ["npftc", "pid"])
+def test_vector_residual_env_equals_single_wrapped_envs_across_autoresets(base):
+    # Short random-fault episodes, some end inside an agent period (horizon not a multiple of 7).
+    scen = make_scenario("random-faults").replace(horizon=0.1, n_substeps=1)
+    n, period = 3, 7
+    venv = ResidualVectorEnv(n, base, scenario=scen, agent_period=period)
+    singles = [
+        ResidualWrapper(gym.make("QuadAttitudeFault-v0", scenario=scen), base, agent_period=period) for _ in range(n)
+    ]
+    agent = _linear_agent(0)
+    obs, _ = venv.reset(seed=10)
+    s_obs = [env.reset(seed=10 + i)[0] for i, env in enumerate(singles)]
+    ends = 0
+    for _ in range(40):  # about 2.7 episodes each
+        assert np.array_equal(obs, np.array(s_obs))
+        action = agent(obs)
+        obs, reward, te, tr, info = venv.step(action)
+        for i, env in enumerate(singles):
+            o, r, ste, str_, _ = env.step(action[i])
+            assert (te[i], tr[i]) == (ste, str_)
+            assert reward[i] == r
+            if ste or str_:
+                ends += 1
+                assert np.array_equal(info["final_obs"][i], o)
+                o, _ = env.reset()
+            s_obs[i] = o
+    assert ends >= 2 * n
+
+
+def test_residual_policy_replays_the_residual_env():
+    """Evaluation's path (ResidualPolicy in rollout.simulate) takes the same actions as training's."""
+    scen = make_scenario("heldout-faults").replace(horizon=0.2)
+    period = 5
+    agent = _linear_agent(1)
+    env = ResidualWrapper(gym.make("QuadAttitudeFault-v0", scenario=scen), "nsmpdc", agent_period=period)
+    obs, _ = env.reset(seed=4, options={"fault_index": 2})
+    expected = [obs[:30]]
+    done = False
+    while not done:
+        obs, _, te, tr, _ = env.step(agent(obs[None])[0])
+        expected.append(obs[:30])
+        done = te or tr
+    base = NSMPDC(scen.nominal, scen.control_dt)
+    policy = ResidualPolicy(agent, base, agent_period=period)
+    traj = simulate(policy, scen, seeds=[4], options=[{"fault_index": 2}], policy=policy.act, record_every=period)
+    assert np.array_equal(traj.obs[0], np.array(expected))
+
+
+def test_vector_residual_env_trains_with_stable_baselines3():
+    pytest.importorskip("stable_baselines3")
+    from stable_baselines3 import PPO
+
+    from agents.vec_env import Sb3VecEnv
+
+    scen = make_scenario("random-faults").replace(horizon=0.05, n_substeps=1)
+    env = Sb3VecEnv(ResidualVectorEnv(4, "nsmpdc", scenario=scen, agent_period=5))
+    model = PPO("MlpPolicy", env, n_steps=16, batch_size=32, n_epochs=1, seed=0, device="cpu")
+    model.learn(128)
+    assert model.num_timesteps >= 128
+
+
+def test_vector_residual_env_rejects_bad_input():
+    venv = ResidualVectorEnv(2, "npftc", scenario=make_scenario("nominal").replace(horizon=0.01))
+    venv.reset(seed=0)
+    with pytest.raises(ValueError, match="not finite"):
+        venv.step(np.array([[0, 0, 0, 0], [0, np.inf, 0, 0]]))
+    with pytest.raises(ValueError, match="shape"):
+        venv.step(np.zeros(4))
+    with pytest.raises(ValueError, match="unknown base controller 'lqr'"):
+        ResidualVectorEnv(2, "lqr")

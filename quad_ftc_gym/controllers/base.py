@@ -68,6 +68,17 @@ class Controller(ABC):
         a = (u - self._center) / self._half
         return a[0] if single else a
 
+    def act_where(self, obs: np.ndarray, mask: np.ndarray) -> np.ndarray:
+        """Actions (N, 4) for a batch (N, 30) where ``mask`` is True, advancing only those
+        episodes' internal state; rows elsewhere are zero. (Batched residual envs restart some
+        episodes mid-batch and need the base command of the new ones alone.)"""
+        m = np.asarray(mask, dtype=np.bool_)
+        if m.all():
+            return self.act(obs)
+        raise NotImplementedError(
+            f"{type(self).__name__} cannot act on part of a batch; derive from CompiledController"
+        )
+
     def predict(
         self,
         observation: np.ndarray,
@@ -144,3 +155,21 @@ class CompiledController(Controller):
         u = np.empty((obs.shape[0], 4))
         self.law(obs, self._p, self._g, self._centers, self.state_a, self.state_b, self.dt, self.adapt, u, self.s)
         return u
+
+    def act_where(self, obs: np.ndarray, mask: np.ndarray) -> np.ndarray:
+        o = np.asarray(obs)
+        m = np.asarray(mask, dtype=np.bool_)
+        if o.ndim != 2 or o.shape[1] != OBS_DIM or m.shape != (o.shape[0],):
+            raise ValueError(f"act_where needs observations (N, 30) and a mask (N,), got {o.shape} and {m.shape}")
+        if self.n_envs != o.shape[0]:
+            self.reset(o.shape[0])
+        if m.all():
+            return self.act(o)
+        idx = np.flatnonzero(m)
+        a, b, s = self.state_a[idx], self.state_b[idx], self.s[idx]  # copies; the law runs on them
+        u = np.empty((idx.size, 4))
+        self.law(o[idx], self._p, self._g, self._centers, a, b, self.dt, self.adapt, u, s)
+        self.state_a[idx], self.state_b[idx], self.s[idx] = a, b, s
+        out = np.zeros((o.shape[0], 4))
+        out[idx] = (u - self._center) / self._half
+        return out

@@ -151,6 +151,24 @@ class QuadAttitudeFaultVectorEnv(VectorEnv):
             out["_" + key] = mask
         return out
 
+    def advance(self, actions: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Low level: one control period for the sub-envs where ``mask``, no autoreset, no info
+        dicts (results in ``sim.obs``, ``sim.rew``, ``sim.info``). Returns (terminated, truncated),
+        False outside ``mask``. For wrappers that step sub-envs unevenly (residual agents)."""
+        sim = self._sim
+        sim.step(actions, mask)
+        terminated = (sim.reason != 0) & mask
+        truncated = ~terminated & mask & (sim.steps >= self._episode_limit())
+        return terminated, truncated
+
+    def restart(self, mask: np.ndarray, infos: dict[str, Any] | None = None) -> dict[str, Any]:
+        """Low level: start the next episode of every sub-env where ``mask``, each from its own
+        generator (as autoreset does); their reset infos are merged, in the batched form, into
+        ``infos`` (a new dict if None), which is returned."""
+        out: dict[str, Any] = {} if infos is None else infos
+        self._add_reset_infos(out, [(int(i), self._sim.reset_one(int(i), self._rngs[i])) for i in np.flatnonzero(mask)])
+        return out
+
     def step(self, actions: np.ndarray):
         actions = np.asarray(actions)
         if actions.shape != (self.num_envs, 4):
@@ -159,18 +177,14 @@ class QuadAttitudeFaultVectorEnv(VectorEnv):
         resetting = self._autoreset if self.autoreset_mode == AutoresetMode.NEXT_STEP else self._none
         any_reset = bool(resetting.any())
         stepping = ~resetting if any_reset else self._all
-        sim.step(actions, stepping)
-        terminated = (sim.reason != 0) & stepping
-        truncated = ~terminated & stepping & (sim.steps >= self._episode_limit())
+        terminated, truncated = self.advance(actions, stepping)
         reward = sim.rew[:, 3].copy()
         if any_reset:
             reward[resetting] = 0.0
         infos = self._step_infos(stepping, terminated)
         ended = terminated | truncated
         if self.autoreset_mode == AutoresetMode.NEXT_STEP:
-            self._add_reset_infos(
-                infos, [(int(i), sim.reset_one(int(i), self._rngs[i])) for i in np.flatnonzero(resetting)]
-            )
+            self.restart(resetting, infos)
             self._autoreset = ended
         elif ended.any():
             # The returned observation of an ended env starts its next episode: its step info moves
@@ -186,9 +200,7 @@ class QuadAttitudeFaultVectorEnv(VectorEnv):
             final.update({"_" + k: ended.copy() for k in list(final)})
             infos["final_info"] = final
             infos["_final_info"] = ended.copy()
-            self._add_reset_infos(
-                infos, [(int(i), sim.reset_one(int(i), self._rngs[i])) for i in np.flatnonzero(ended)]
-            )
+            self.restart(ended, infos)
         return sim.obs.copy(), reward, terminated, truncated, infos
 
     def call(self, name: str, *args: Any, **kwargs: Any) -> tuple[Any, ...]:
