@@ -1,0 +1,316 @@
+"""Residual PPO and SAC: builders, checkpoints, and trained agents as evaluation policies.
+
+- :func:`make_train_env`: the residual task as an SB3 ``VecEnv`` (native batch, episode
+  monitor, observation and reward normalisation).
+- :func:`build_agent`: PPO or :class:`ResidualSAC` from Zoo-format hyperparameters, with the
+  residual output zeroed (:func:`zero_residual_output`), so a fresh agent *is* its base controller.
+- :func:`save_checkpoint` / :func:`load_checkpoint`: a checkpoint is a folder with
+  ``checkpoint.json`` (what the agent sits on: base controller, beta, agent period, training
+  scenario, the observation normalisation, file hashes), ``model.zip`` (SB3) and
+  ``vecnormalize.pkl`` (for resuming). Folders are written under a temporary name and renamed,
+  so a crash never leaves a half-written checkpoint under a real name.
+- :class:`Checkpoint` ``.policy(scenario)``: the agent and its base as one
+  :class:`~quad_ftc_gym.residual.ResidualPolicy` for ``rollout.simulate`` and ``python -m eval``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import shutil
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from stable_baselines3 import PPO, SAC
+from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.vec_env import VecEnv, VecMonitor, VecNormalize
+
+from agents.hyperparams import ZOO_KEYS
+from agents.vec_env import Sb3VecEnv
+from quad_ftc_gym.controllers import CONTROLLERS
+from quad_ftc_gym.residual import AGENT_OBS_DIM, DEFAULT_BETA, ResidualPolicy, ResidualVectorEnv, validate_beta
+from quad_ftc_gym.scenarios import Scenario, make_scenario
+
+__all__ = [
+    "ALGOS",
+    "Checkpoint",
+    "ResidualSAC",
+    "ResidualSpec",
+    "build_agent",
+    "live_policy",
+    "load_checkpoint",
+    "make_train_env",
+    "residual_policy",
+    "save_checkpoint",
+    "zero_residual_output",
+]
+
+CHECKPOINT_FORMAT = "quad-ftc-gym residual checkpoint"
+CHECKPOINT_VERSION = 1
+CHECKPOINT_HINT = (
+    "a checkpoint is a folder with checkpoint.json and model.zip written by `python -m train` "
+    "(for example runs/train/<run>/best, or checkpoints/ in the repository)"
+)
+
+
+class ResidualSAC(SAC):
+    """SAC whose warm-up steps (``learning_starts``) act with the policy, not uniform noise.
+
+    Uniform actions over Box(-1, 1) would fill the replay buffer with full-scale residuals that
+    the zero-initialised policy never takes; acting with the policy fills it with the base
+    controller plus the small initial exploration instead.
+    """
+
+    def _sample_action(self, learning_starts: int, action_noise: Any = None, n_envs: int = 1):
+        return super()._sample_action(0, action_noise, n_envs)
+
+
+ALGOS: dict[str, type[BaseAlgorithm]] = {"ppo": PPO, "sac": ResidualSAC}
+
+
+@dataclass(frozen=True)
+class ResidualSpec:
+    """What a residual agent sits on; everything evaluation needs besides the weights."""
+
+    algo: str
+    base: str
+    beta: tuple[float, ...] = DEFAULT_BETA
+    agent_period: int = 20
+    scenario: str = "random-faults"
+    setting: str = "digital"
+    n_substeps: int = 1
+
+    def __post_init__(self) -> None:
+        if self.algo not in ALGOS:
+            raise ValueError(f"unknown algorithm {self.algo!r}; valid: {sorted(ALGOS)}")
+        if self.base not in CONTROLLERS:
+            raise ValueError(f"unknown base controller {self.base!r}; valid: {sorted(CONTROLLERS)}")
+        validate_beta(self.beta)
+        object.__setattr__(self, "beta", tuple(float(b) for b in self.beta))
+
+    def train_scenario(self) -> Scenario:
+        return make_scenario(self.scenario, self.setting).replace(n_substeps=self.n_substeps)
+
+    @property
+    def label(self) -> str:
+        return f"{self.algo}+{self.base}"
+
+
+def make_train_env(
+    spec: ResidualSpec, n_envs: int, normalize: dict[str, Any] | None = None, scenario: Scenario | None = None
+) -> VecNormalize:
+    """The residual task of ``spec`` as a normalised, monitored SB3 VecEnv of ``n_envs`` sub-envs."""
+    venv = ResidualVectorEnv(
+        n_envs, spec.base, scenario=scenario or spec.train_scenario(), beta=spec.beta, agent_period=spec.agent_period
+    )
+    return VecNormalize(VecMonitor(Sb3VecEnv(venv)), **(normalize or {}))
+
+
+def zero_residual_output(model: BaseAlgorithm) -> None:
+    """Zero the layer that outputs the residual's mean, so the deterministic residual is 0 and
+    the agent starts as its base controller; SAC's log-std head starts at ``log_std_init``."""
+    with torch.no_grad():
+        if isinstance(model, SAC):
+            actor = model.actor
+            actor.mu.weight.zero_()
+            actor.mu.bias.zero_()
+            if isinstance(actor.log_std, torch.nn.Linear):
+                actor.log_std.weight.zero_()
+                actor.log_std.bias.fill_(float(actor.log_std_init))
+        elif isinstance(model, PPO):
+            model.policy.action_net.weight.zero_()
+            model.policy.action_net.bias.zero_()
+        else:
+            raise TypeError(f"no residual output known for {type(model).__name__}")
+
+
+def build_agent(
+    algo: str,
+    env: VecEnv,
+    hyperparams: dict[str, Any],
+    seed: int | None = None,
+    tensorboard_log: str | None = None,
+    verbose: int = 0,
+) -> BaseAlgorithm:
+    """A fresh residual agent (``algo`` in ``ALGOS``) on ``env`` with Zoo-format ``hyperparams``."""
+    if algo not in ALGOS:
+        raise ValueError(f"unknown algorithm {algo!r}; valid: {sorted(ALGOS)}")
+    kwargs = {k: v for k, v in hyperparams.items() if k not in ZOO_KEYS}
+    model = ALGOS[algo](
+        hyperparams.get("policy", "MlpPolicy"),
+        env,
+        seed=seed,
+        device="cpu",
+        tensorboard_log=tensorboard_log,
+        verbose=verbose,
+        **kwargs,
+    )
+    zero_residual_output(model)
+    return model
+
+
+# ------------------------------------------------------------------------------------------------
+# Checkpoints
+# ------------------------------------------------------------------------------------------------
+def _sha256(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def _replace_dir(tmp: Path, final: Path) -> None:
+    """Move the complete folder ``tmp`` to ``final``, replacing an older one only at the end."""
+    old = final.with_name(f".old-{final.name}-{os.getpid()}")
+    if final.exists():
+        final.rename(old)
+    tmp.rename(final)
+    shutil.rmtree(old, ignore_errors=True)
+
+
+def save_checkpoint(
+    path: str | Path,
+    model: BaseAlgorithm,
+    vecnorm: VecNormalize,
+    spec: ResidualSpec,
+    replay_buffer: bool = False,
+    extra: dict[str, Any] | None = None,
+) -> Path:
+    """Write a checkpoint folder at ``path`` (replacing an older one atomically)."""
+    final = Path(path)
+    final.parent.mkdir(parents=True, exist_ok=True)
+    tmp = final.with_name(f".incomplete-{final.name}-{os.getpid()}")
+    shutil.rmtree(tmp, ignore_errors=True)
+    tmp.mkdir()
+    try:
+        model.save(tmp / "model.zip")
+        vecnorm.save(str(tmp / "vecnormalize.pkl"))
+        files = ["model.zip", "vecnormalize.pkl"]
+        if replay_buffer and isinstance(model, SAC):
+            model.save_replay_buffer(tmp / "replay_buffer.pkl")
+            files.append("replay_buffer.pkl")
+        rms = vecnorm.obs_rms
+        meta = {
+            "format": CHECKPOINT_FORMAT,
+            "version": CHECKPOINT_VERSION,
+            "spec": asdict(spec),
+            "num_timesteps": int(model.num_timesteps),
+            "obs_norm": {
+                "enabled": bool(vecnorm.norm_obs),
+                "mean": np.asarray(rms.mean).tolist(),
+                "var": np.asarray(rms.var).tolist(),
+                "clip_obs": float(vecnorm.clip_obs),
+                "epsilon": float(vecnorm.epsilon),
+            },
+            "sha256": {name: _sha256(tmp / name) for name in files},
+            **(extra or {}),
+        }
+        (tmp / "checkpoint.json").write_text(json.dumps(meta, indent=1))
+        _replace_dir(tmp, final)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return final
+
+
+@dataclass
+class Checkpoint:
+    """A loaded checkpoint: ``model`` (SB3, on CPU), its ``spec`` and observation normalisation."""
+
+    path: Path
+    spec: ResidualSpec
+    model: BaseAlgorithm
+    meta: dict[str, Any] = field(repr=False)
+
+    @property
+    def num_timesteps(self) -> int:
+        return int(self.meta["num_timesteps"])
+
+    def normalize(self, agent_obs: np.ndarray) -> np.ndarray:
+        """VecNormalize's observation map with the saved (frozen) statistics."""
+        norm = self.meta["obs_norm"]
+        if not norm["enabled"]:
+            return np.asarray(agent_obs, dtype=np.float32)
+        mean, var = np.asarray(norm["mean"]), np.asarray(norm["var"])
+        z = (np.asarray(agent_obs) - mean) / np.sqrt(var + norm["epsilon"])
+        return np.clip(z, -norm["clip_obs"], norm["clip_obs"]).astype(np.float32)
+
+    def residual(self, agent_obs: np.ndarray) -> np.ndarray:
+        """Deterministic residuals (N, 4) for agent observations (N, 34)."""
+        action, _ = self.model.predict(self.normalize(agent_obs), deterministic=True)
+        return np.asarray(action, dtype=np.float64)
+
+    def policy(self, scenario: Scenario | str, name: str | None = None) -> ResidualPolicy:
+        """The agent on its base controller, built for ``scenario`` (its nominal model and rate)."""
+        return residual_policy(self.residual, self.spec, scenario, name or self.spec.label, where=str(self.path))
+
+
+def residual_policy(
+    residual_fn: Any, spec: ResidualSpec, scenario: Scenario | str, name: str, where: str = "the agent"
+) -> ResidualPolicy:
+    """``residual_fn`` (agent observations -> residuals) on ``spec``'s base, built for ``scenario``."""
+    scen = make_scenario(scenario)
+    train = spec.train_scenario()
+    if scen.control_dt != train.control_dt:
+        raise ValueError(
+            f"{where} was trained at control_dt={train.control_dt} s ({spec.setting} setting); scenario "
+            f"{scen.id} ({scen.setting}) runs at {scen.control_dt} s. Evaluate it in the {spec.setting} setting"
+        )
+    base = CONTROLLERS[spec.base](scen.nominal, scen.control_dt)
+    return ResidualPolicy(residual_fn, base, spec.beta, spec.agent_period, clip=scen.actuator.limited, name=name)
+
+
+def live_policy(
+    model: BaseAlgorithm, vecnorm: VecNormalize, spec: ResidualSpec, scenario: Scenario | str
+) -> ResidualPolicy:
+    """The agent being trained (current weights and normalisation statistics) as a policy."""
+
+    def residual(agent_obs: np.ndarray) -> np.ndarray:
+        action, _ = model.predict(vecnorm.normalize_obs(agent_obs), deterministic=True)
+        return np.asarray(action, dtype=np.float64)
+
+    return residual_policy(residual, spec, scenario, spec.label)
+
+
+def load_checkpoint(path: str | Path) -> Checkpoint:
+    """Load a checkpoint folder (or its ``checkpoint.json``); clear errors if missing or corrupt."""
+    folder = Path(path)
+    if folder.name == "checkpoint.json":
+        folder = folder.parent
+    if not folder.exists():
+        raise FileNotFoundError(f"no checkpoint at {str(path)!r}: {CHECKPOINT_HINT}")
+    meta_file = folder / "checkpoint.json"
+    if not meta_file.is_file():
+        raise FileNotFoundError(f"{str(path)!r} has no checkpoint.json: {CHECKPOINT_HINT}")
+    try:
+        meta = json.loads(meta_file.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as e:
+        raise ValueError(f"corrupt checkpoint {folder}: checkpoint.json is not valid JSON ({e}); retrain it") from None
+    if not isinstance(meta, dict) or meta.get("format") != CHECKPOINT_FORMAT:
+        raise ValueError(f"{meta_file} is not a {CHECKPOINT_FORMAT!r} file: {CHECKPOINT_HINT}")
+    if meta.get("version") != CHECKPOINT_VERSION:
+        raise ValueError(f"checkpoint {folder} has version {meta.get('version')!r}; this package reads version 1")
+    try:
+        spec = ResidualSpec(**{**meta["spec"], "beta": tuple(meta["spec"]["beta"])})
+        norm = meta["obs_norm"]
+        if not (len(norm["mean"]) == len(norm["var"]) == AGENT_OBS_DIM):
+            raise ValueError(f"observation statistics of length {len(norm['mean'])}, expected {AGENT_OBS_DIM}")
+    except (KeyError, TypeError, ValueError) as e:
+        raise ValueError(f"corrupt checkpoint {folder}: checkpoint.json is incomplete or invalid ({e})") from None
+    for name, digest in meta.get("sha256", {}).items():
+        file = folder / name
+        if name == "replay_buffer.pkl" and not file.exists():
+            continue  # optional (resume only)
+        if not file.is_file():
+            raise FileNotFoundError(f"checkpoint {folder} is missing {name}: {CHECKPOINT_HINT}")
+        if _sha256(file) != digest:
+            raise ValueError(
+                f"corrupt checkpoint {folder}: {name} does not match the sha256 recorded in checkpoint.json "
+                "(truncated or changed after saving); retrain it or restore the file"
+            )
+    try:
+        model = ALGOS[spec.algo].load(folder / "model.zip", device="cpu")
+    except Exception as e:
+        raise ValueError(f"corrupt checkpoint {folder}: stable-baselines3 cannot load model.zip ({e})") from e
+    return Checkpoint(folder, spec, model, meta)

@@ -1,0 +1,361 @@
+"""Train a residual PPO or SAC agent on top of a fixed controller.
+
+    python -m train --algo sac --base npftc --timesteps 100000 --seed 0
+    python -m train --resume runs/train/sac-npftc-seed0-20261213-230000          # continue a run
+
+Each run gets a folder ``<out>/<algo>-<base>-seed<seed>-<UTC time>/`` with
+
+- ``config.json``: every setting, the hyperparameters used and the package version;
+- ``hyperparams.yml``: the hyperparameter entry in RL Baselines3 Zoo's format;
+- ``checkpoints/latest`` (with SAC's replay buffer, for ``--resume``) and ``checkpoints/step_<n>``;
+- ``best``: the checkpoint with the best validation score (below), ``final``: the last one;
+- ``evaluations.csv``: one row per validation, with training throughput;
+- ``tb/``: tensorboard logs (``tensorboard --logdir runs/train``).
+
+Validation runs the deterministic agent every ``--eval-freq`` agent steps on held-out fault
+schedules ``VALIDATION_SCHEDULES`` (indices 900+ of ``heldout-faults``; evaluation uses 0-99,
+so model selection never sees the test schedules), in the training setting. The score is the
+mean over channels of ITAE / (the base controller's ITAE) on the same schedules; a candidate
+qualifies for ``best`` only without failures and with no channel's control energy more than
+``--energy-margin`` (10 %) above the base controller's. The first validation (step 0) is the
+base controller itself, since the residual starts at zero, so ``best`` is never worse than the
+base on the validation schedules.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+import shutil
+import sys
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from tqdm.auto import tqdm
+
+__all__ = ["TrainConfig", "main", "parse_args", "train", "validation_metrics"]
+
+VALIDATION_START = 900
+ENERGY_MARGIN = 0.10
+
+
+@dataclass
+class TrainConfig:
+    algo: str = "sac"
+    base: str = "npftc"
+    scenario: str = "random-faults"
+    setting: str = "digital"
+    timesteps: int | None = None
+    """Agent steps in total (default: the hyperparameter file's n_timesteps)."""
+    seed: int = 0
+    n_envs: int | None = None
+    """Sub-envs (default: the hyperparameter file's n_envs)."""
+    agent_period: int = 20
+    beta: tuple[float, ...] = (0.05, 0.05, 0.05, 0.05)
+    n_substeps: int = 1
+    """RK4 substeps per control step while training (1 is accurate to ~4e-9 m, docs/integration.md)."""
+    hyperparams: str | None = None
+    eval_freq: int = 20_000
+    eval_episodes: int = 8
+    checkpoint_freq: int = 50_000
+    energy_margin: float = ENERGY_MARGIN
+    threads: int = 1
+    out: str = "runs/train"
+    name: str | None = None
+    progress: bool = True
+
+    def validate(self) -> None:
+        from agents.residual import ALGOS
+        from quad_ftc_gym.controllers import CONTROLLERS
+        from quad_ftc_gym.scenarios import scenario_names
+
+        if self.algo not in ALGOS:
+            raise ValueError(f"unknown algorithm {self.algo!r}; valid: {sorted(ALGOS)}")
+        if self.base == "baseline":
+            self.base = "pid"
+        if self.base not in CONTROLLERS:
+            raise ValueError(f"unknown base controller {self.base!r}; valid: {sorted(CONTROLLERS)} or 'baseline'")
+        if self.scenario not in scenario_names():
+            raise ValueError(f"unknown scenario {self.scenario!r}; valid scenarios: {scenario_names()}")
+        for key in ("eval_freq", "eval_episodes", "checkpoint_freq", "threads", "agent_period", "n_substeps"):
+            if getattr(self, key) < 1:
+                raise ValueError(f"--{key.replace('_', '-')} must be >= 1, got {getattr(self, key)}")
+        if self.timesteps is not None and self.timesteps < 1:
+            raise ValueError(f"--timesteps must be >= 1, got {self.timesteps}")
+        if self.n_envs is not None and self.n_envs < 1:
+            raise ValueError(f"--n-envs must be >= 1, got {self.n_envs}")
+        if not (0 <= self.energy_margin < math.inf):
+            raise ValueError(f"--energy-margin must be >= 0, got {self.energy_margin}")
+
+
+def parse_args(argv: list[str] | None = None) -> tuple[TrainConfig, Path | None]:
+    d = TrainConfig()
+    p = argparse.ArgumentParser(
+        prog="python -m train", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    p.add_argument("--algo", choices=["ppo", "sac"], default=d.algo)
+    p.add_argument("--base", default=d.base, help="npftc, nsmpdc, pid (or 'baseline')")
+    p.add_argument("--scenario", default=d.scenario, help="training scenario (default random-faults)")
+    p.add_argument("--setting", choices=["digital", "ideal"], default=d.setting)
+    p.add_argument("--timesteps", type=int, default=None, help="agent steps (default: from the hyperparameters)")
+    p.add_argument("--seed", type=int, default=d.seed)
+    p.add_argument("--n-envs", type=int, default=None)
+    p.add_argument("--agent-period", type=int, default=d.agent_period, help="control steps per agent decision")
+    p.add_argument("--beta", type=float, nargs=4, default=list(d.beta), metavar=("Z", "PHI", "THETA", "PSI"))
+    p.add_argument("--n-substeps", type=int, default=d.n_substeps)
+    p.add_argument("--hyperparams", default=None, help="Zoo-format YAML file (default agents/hyperparams/<algo>.yml)")
+    p.add_argument("--eval-freq", type=int, default=d.eval_freq, help="agent steps between validations")
+    p.add_argument("--eval-episodes", type=int, default=d.eval_episodes)
+    p.add_argument("--checkpoint-freq", type=int, default=d.checkpoint_freq)
+    p.add_argument("--energy-margin", type=float, default=d.energy_margin)
+    p.add_argument("--threads", type=int, default=d.threads, help="torch CPU threads (1: fastest for small MLPs)")
+    p.add_argument("--out", default=d.out)
+    p.add_argument("--name", default=None, help="run folder name (default <algo>-<base>-seed<seed>-<time>)")
+    p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--resume", type=Path, default=None, metavar="RUN_DIR", help="continue the run in RUN_DIR")
+    a = p.parse_args(argv)
+    if a.resume is not None:
+        return TrainConfig(), a.resume
+    cfg = TrainConfig(
+        a.algo, a.base, a.scenario, a.setting, a.timesteps, a.seed, a.n_envs, a.agent_period, tuple(a.beta),
+        a.n_substeps, a.hyperparams, a.eval_freq, a.eval_episodes, a.checkpoint_freq, a.energy_margin, a.threads,
+        a.out, a.name, not a.no_progress,
+    )  # fmt: skip
+    try:
+        cfg.validate()
+    except ValueError as e:
+        p.error(str(e))
+    return cfg, None
+
+
+# ------------------------------------------------------------------------------------------------
+def validation_metrics(policy: Any, scenario: Any, indices: list[int]) -> dict[str, Any]:
+    """ITAE and control energy per channel (means over episodes) and failures of ``policy`` on
+    held-out schedules ``indices`` (seed k and schedule k for index k)."""
+    from quad_ftc_gym.metrics import control_energy, itae
+    from quad_ftc_gym.rollout import simulate
+
+    tr = simulate(policy, scenario, seeds=indices, options=[{"fault_index": k} for k in indices], policy=policy.act)
+    it, en = [], []
+    for i in range(len(indices)):
+        n = int(tr.end_step[i]) + 1
+        t, e = tr.t[:n], tr.error[i, :n].T
+        u = tr.u_applied[i, 1:n].T
+        it.append(itae(t, e))
+        en.append(control_energy(t[1:], u))
+    return {
+        "itae": np.mean(it, axis=0),
+        "energy": np.mean(en, axis=0),
+        "failures": sum(bool(r) for r in tr.reason),
+    }
+
+
+def _json_ready(obj: Any) -> Any:
+    if isinstance(obj, dict):
+        return {k: _json_ready(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_json_ready(v) for v in obj]
+    if isinstance(obj, type):
+        return f"{obj.__module__}.{obj.__qualname__}"
+    return obj
+
+
+def _callback(run: Path, cfg: TrainConfig, spec: Any, state: dict[str, Any], total: int) -> Any:
+    """Validation, checkpoints, best model, throughput and the progress bar, as one SB3 callback."""
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    from agents.residual import live_policy, save_checkpoint
+    from quad_ftc_gym.scenarios import make_scenario
+
+    val_scen = make_scenario("heldout-faults", spec.setting).replace(n_substeps=spec.n_substeps)
+    indices = list(range(VALIDATION_START, VALIDATION_START + cfg.eval_episodes))
+    csv_path = run / "evaluations.csv"
+
+    class TrainCallback(BaseCallback):
+        def _on_training_start(self) -> None:
+            self.bar = tqdm(total=total, initial=self.num_timesteps, unit="step", desc=run.name,
+                            disable=not cfg.progress, mininterval=1.0, smoothing=0.05)  # fmt: skip
+            self.t_start = time.perf_counter()
+            self.steps_start = self.num_timesteps
+            self.last_eval = state.get("last_eval", -1)
+            self.last_ckpt = self.num_timesteps
+            self.validation_time = 0.0
+            if self.last_eval < 0:
+                self._validate()
+
+        def _on_step(self) -> bool:
+            self.bar.update(self.num_timesteps - self.bar.n)
+            if self.num_timesteps - self.last_eval >= cfg.eval_freq:
+                self._validate()
+            if self.num_timesteps - self.last_ckpt >= cfg.checkpoint_freq:
+                self.save_latest()
+                save_checkpoint(run / "checkpoints" / f"step_{self.num_timesteps}", self.model, self._vecnorm(), spec)
+                self.last_ckpt = self.num_timesteps
+            return True
+
+        def _on_training_end(self) -> None:
+            self.bar.n = self.num_timesteps
+            self.bar.close()
+
+        def _vecnorm(self) -> Any:
+            return self.model.get_vec_normalize_env()
+
+        def throughput(self) -> float:
+            """Agent steps per second of training (rollouts and updates, validation excluded)."""
+            wall = time.perf_counter() - self.t_start - self.validation_time
+            return (self.num_timesteps - self.steps_start) / wall if wall > 0 else math.nan
+
+        def save_latest(self) -> None:
+            save_checkpoint(run / "checkpoints" / "latest", self.model, self._vecnorm(), spec, replay_buffer=True,
+                            extra={"train_state": {**state, "wall_time": state["wall_time"] + self.elapsed()}})  # fmt: skip
+
+        def elapsed(self) -> float:
+            return time.perf_counter() - self.t_start
+
+        def _validate(self) -> None:
+            t0 = time.perf_counter()
+            m = validation_metrics(live_policy(self.model, self._vecnorm(), spec, val_scen), val_scen, indices)
+            if "base_itae" not in state:  # step 0: the zero residual is the base controller
+                state["base_itae"] = m["itae"].tolist()
+                state["base_energy"] = m["energy"].tolist()
+            ratio = m["itae"] / np.asarray(state["base_itae"])
+            energy_ratio = m["energy"] / np.asarray(state["base_energy"])
+            score = float(ratio.mean())
+            ok = m["failures"] == 0 and bool(np.all(energy_ratio <= 1.0 + cfg.energy_margin))
+            best = ok and score < state.get("best_score", math.inf)
+            if best:
+                state["best_score"] = score
+                state["best_step"] = int(self.num_timesteps)
+                save_checkpoint(run / "best", self.model, self._vecnorm(), spec,
+                                extra={"validation": {"score": score, "itae_ratio": ratio.tolist()}})  # fmt: skip
+            fps = self.throughput()
+            row = {
+                "step": int(self.num_timesteps),
+                "wall_time": round(state["wall_time"] + self.elapsed(), 2),
+                "score": score,
+                **{f"itae_{c}": float(v) for c, v in zip(("z", "phi", "theta", "psi"), m["itae"])},
+                **{f"energy_ratio_{c}": float(v) for c, v in zip(("z", "phi", "theta", "psi"), energy_ratio)},
+                "failures": int(m["failures"]),
+                "qualifies": ok,
+                "best": best,
+                "agent_steps_per_s": round(fps, 1),
+                "control_steps_per_s": round(fps * spec.agent_period, 1),
+                "validation_s": round(time.perf_counter() - t0, 2),
+            }
+            self.validation_time += row["validation_s"]
+            new = not csv_path.exists()
+            with csv_path.open("a", newline="") as f:
+                w = csv.DictWriter(f, fieldnames=list(row))
+                if new:
+                    w.writeheader()
+                w.writerow(row)
+            for key in ("score", "failures", "agent_steps_per_s"):
+                self.logger.record(f"validation/{key}", row[key])
+            self.last_eval = state["last_eval"] = int(self.num_timesteps)
+            self.bar.set_postfix(score=f"{score:.3f}", best=f"{state.get('best_score', math.nan):.3f}")
+
+    return TrainCallback()
+
+
+def _make_run_folder(cfg: TrainConfig) -> Path:
+    stamp = time.strftime("%Y%m%d-%H%M%S", time.gmtime())
+    run = Path(cfg.out) / (cfg.name or f"{cfg.algo}-{cfg.base}-seed{cfg.seed}-{stamp}")
+    if run.exists():
+        raise FileExistsError(f"run folder {run} exists; continue it with --resume {run} or pick another --name")
+    run.mkdir(parents=True)
+    return run
+
+
+def train(cfg: TrainConfig, resume: Path | None = None) -> Path:
+    """Train (or continue) a run; returns its folder."""
+    import torch
+
+    import quad_ftc_gym
+    from agents.hyperparams import load_hyperparams
+    from agents.residual import ALGOS, ResidualSpec, build_agent, make_train_env, save_checkpoint
+
+    if resume is not None:
+        config_file = resume / "config.json"
+        if not config_file.is_file():
+            raise FileNotFoundError(f"{resume} is not a training run folder (no config.json)")
+        saved = json.loads(config_file.read_text())
+        cfg = TrainConfig(**{**saved["config"], "beta": tuple(saved["config"]["beta"]), "progress": cfg.progress})
+        hp = load_hyperparams(cfg.algo, resume / "hyperparams.yml")
+        run = resume
+    else:
+        cfg.validate()
+        hp = load_hyperparams(cfg.algo, cfg.hyperparams)
+        run = _make_run_folder(cfg)
+    torch.set_num_threads(cfg.threads)
+    n_envs = int(cfg.n_envs or hp.get("n_envs", 8))
+    total = int(cfg.timesteps or hp.get("n_timesteps", 100_000))
+    spec = ResidualSpec(cfg.algo, cfg.base, cfg.beta, cfg.agent_period, cfg.scenario, cfg.setting, cfg.n_substeps)
+    env = make_train_env(spec, n_envs, hp.get("normalize") or None)
+
+    if resume is None:
+        cfg.n_envs, cfg.timesteps = n_envs, total
+        (run / "config.json").write_text(json.dumps(
+            {"config": asdict(cfg), "hyperparams": _json_ready(hp), "package_version": quad_ftc_gym.__version__,
+             "torch": torch.__version__, "started": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}, indent=1))  # fmt: skip
+        src = (
+            Path(cfg.hyperparams)
+            if cfg.hyperparams
+            else Path(__file__).parents[1] / "agents" / "hyperparams" / f"{cfg.algo}.yml"
+        )
+        shutil.copyfile(src, run / "hyperparams.yml")
+        model = build_agent(cfg.algo, env, hp, seed=cfg.seed, tensorboard_log=str(run / "tb"))
+        state: dict[str, Any] = {"wall_time": 0.0}
+    else:
+        from stable_baselines3.common.vec_env import VecNormalize
+
+        latest = run / "checkpoints" / "latest"
+        if not (latest / "model.zip").is_file():
+            raise FileNotFoundError(f"{run} has no checkpoints/latest to resume from")
+        meta = json.loads((latest / "checkpoint.json").read_text())
+        env = VecNormalize.load(str(latest / "vecnormalize.pkl"), env.venv)
+        model = ALGOS[cfg.algo].load(latest / "model.zip", env=env, device="cpu", tensorboard_log=str(run / "tb"))
+        if (latest / "replay_buffer.pkl").is_file() and hasattr(model, "load_replay_buffer"):
+            model.load_replay_buffer(latest / "replay_buffer.pkl")
+        state = dict(meta.get("train_state", {"wall_time": 0.0}))
+        print(f"resuming {run} at step {model.num_timesteps} of {total}")
+    callback = _callback(run, cfg, spec, state, total)
+    remaining = max(0, total - int(model.num_timesteps))
+    try:
+        model.learn(remaining, callback=callback, reset_num_timesteps=resume is None, tb_log_name="run")
+    except KeyboardInterrupt:
+        callback.save_latest()
+        print(f"\ninterrupted at step {model.num_timesteps}; saved. Continue with: python -m train --resume {run}")
+        raise
+    callback.save_latest()
+    fps = callback.throughput()
+    state["wall_time"] += callback.elapsed()
+    save_checkpoint(run / "final", model, env, spec)
+    summary = {
+        "timesteps": int(model.num_timesteps),
+        "wall_time_s": round(state["wall_time"], 1),
+        "agent_steps_per_s": round(fps, 1),
+        "control_steps_per_s": round(fps * spec.agent_period, 1),
+        "best_step": state.get("best_step"),
+        "best_score": state.get("best_score"),
+    }
+    (run / "summary.json").write_text(json.dumps(summary, indent=1))
+    print(f"wrote {run}: best validation score {summary['best_score']} at step {summary['best_step']} "
+          f"(1.0 = the base controller), {summary['agent_steps_per_s']} agent steps/s")  # fmt: skip
+    return run
+
+
+def main(argv: list[str] | None = None) -> Path:
+    cfg, resume = parse_args(argv)
+    try:
+        return train(cfg, resume)
+    except (FileExistsError, FileNotFoundError, ValueError) as e:
+        sys.exit(f"error: {e}")
+
+
+if __name__ == "__main__":
+    main()
