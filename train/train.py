@@ -117,10 +117,11 @@ def parse_args(argv: list[str] | None = None) -> tuple[TrainConfig, Path | None]
     p.add_argument("--out", default=d.out)
     p.add_argument("--name", default=None, help="run folder name (default <algo>-<base>-seed<seed>-<time>)")
     p.add_argument("--no-progress", action="store_true")
-    p.add_argument("--resume", type=Path, default=None, metavar="RUN_DIR", help="continue the run in RUN_DIR")
+    p.add_argument("--resume", type=Path, default=None, metavar="RUN_DIR",
+                   help="continue the run in RUN_DIR from checkpoints/latest (with --timesteps: a new total)")  # fmt: skip
     a = p.parse_args(argv)
-    if a.resume is not None:
-        return TrainConfig(), a.resume
+    if a.resume is not None:  # the run's own config; --timesteps may raise the total
+        return TrainConfig(timesteps=a.timesteps, progress=not a.no_progress), a.resume
     cfg = TrainConfig(
         a.algo, a.base, a.scenario, a.setting, a.timesteps, a.seed, a.n_envs, a.agent_period, tuple(a.beta),
         a.n_substeps, a.hyperparams, a.eval_freq, a.eval_episodes, a.checkpoint_freq, a.energy_margin, a.threads,
@@ -284,7 +285,8 @@ def train(cfg: TrainConfig, resume: Path | None = None) -> Path:
         if not config_file.is_file():
             raise FileNotFoundError(f"{resume} is not a training run folder (no config.json)")
         saved = json.loads(config_file.read_text())
-        cfg = TrainConfig(**{**saved["config"], "beta": tuple(saved["config"]["beta"]), "progress": cfg.progress})
+        override = {"progress": cfg.progress, **({"timesteps": cfg.timesteps} if cfg.timesteps else {})}
+        cfg = TrainConfig(**{**saved["config"], "beta": tuple(saved["config"]["beta"]), **override})
         hp = load_hyperparams(cfg.algo, resume / "hyperparams.yml")
         run = resume
     else:

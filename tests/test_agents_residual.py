@@ -1,0 +1,157 @@
+"""Residual PPO and SAC: zero start, training, checkpoints that restore the same actions, bad input."""
+
+import json
+
+import numpy as np
+import pytest
+
+pytest.importorskip("stable_baselines3")
+
+from agents.hyperparams import load_hyperparams, parse_expression
+from agents.residual import (
+    ResidualSpec,
+    build_agent,
+    live_policy,
+    load_checkpoint,
+    make_train_env,
+    save_checkpoint,
+)
+from quad_ftc_gym import make_scenario
+from quad_ftc_gym.controllers import CONTROLLERS
+from quad_ftc_gym.rollout import simulate
+
+SHORT = make_scenario("random-faults").replace(horizon=0.3, n_substeps=1)
+
+
+def small_hyperparams(algo):
+    hp = load_hyperparams(algo)
+    if algo == "ppo":
+        hp.update(n_steps=32, batch_size=64, n_epochs=2)
+    else:
+        hp.update(learning_starts=50, batch_size=32, buffer_size=2000)
+    return hp
+
+
+def trained(algo, base="nsmpdc", steps=256):
+    spec = ResidualSpec(algo, base, agent_period=5)
+    hp = small_hyperparams(algo)
+    env = make_train_env(spec, 4, hp["normalize"], scenario=SHORT)
+    model = build_agent(algo, env, hp, seed=0)
+    model.learn(steps)
+    return spec, model, env
+
+
+@pytest.mark.parametrize("algo", ["ppo", "sac"])
+def test_a_fresh_agent_is_its_base_controller(algo):
+    spec = ResidualSpec(algo, "npftc", agent_period=5)
+    hp = load_hyperparams(algo)
+    env = make_train_env(spec, 2, hp["normalize"], scenario=SHORT)
+    model = build_agent(algo, env, hp, seed=1)
+    scen = make_scenario("paper-tracking").replace(horizon=0.2)
+    policy = live_policy(model, env, spec, scen)
+    got = simulate(policy, scen, seeds=[0, 1], policy=policy.act)
+    base = simulate(CONTROLLERS["npftc"](scen.nominal, scen.control_dt), scen, seeds=[0, 1])
+    assert np.array_equal(got.obs, base.obs)
+
+
+@pytest.mark.parametrize("algo", ["ppo", "sac"])
+def test_train_save_load_gives_identical_actions(algo, tmp_path):
+    spec, model, env = trained(algo)
+    assert model.num_timesteps >= 256
+    path = save_checkpoint(tmp_path / "ckpt", model, env, spec)
+    ckpt = load_checkpoint(path)
+    assert ckpt.spec == spec and ckpt.num_timesteps == model.num_timesteps
+    scen = make_scenario("heldout-faults").replace(horizon=0.3)
+    live = live_policy(model, env, spec, scen)
+    loaded = ckpt.policy(scen)
+    a = simulate(live, scen, seeds=[3, 4], options=[{"fault_index": 3}, {"fault_index": 4}], policy=live.act)
+    b = simulate(loaded, scen, seeds=[3, 4], options=[{"fault_index": 3}, {"fault_index": 4}], policy=loaded.act)
+    assert np.array_equal(a.obs, b.obs)
+    # The agent learnt something: its residual is no longer identically zero.
+    obs = env.get_original_obs()
+    assert np.abs(ckpt.residual(obs)).max() > 0
+
+
+def test_a_checkpoint_refuses_another_control_rate(tmp_path):
+    spec, model, env = trained("ppo", steps=64)
+    ckpt = load_checkpoint(save_checkpoint(tmp_path / "c", model, env, spec))
+    with pytest.raises(ValueError, match="Evaluate it in the digital setting"):
+        ckpt.policy(make_scenario("paper-tracking", "ideal"))
+
+
+@pytest.fixture(scope="module")
+def checkpoint(tmp_path_factory):
+    spec, model, env = trained("ppo", steps=64)
+    return save_checkpoint(tmp_path_factory.mktemp("ck") / "good", model, env, spec)
+
+
+def copy(src, dst):
+    import shutil
+
+    shutil.copytree(src, dst)
+    return dst
+
+
+def test_missing_checkpoints_get_clear_errors(tmp_path, checkpoint):
+    with pytest.raises(FileNotFoundError, match=r"no checkpoint at .*python -m train"):
+        load_checkpoint(tmp_path / "nowhere")
+    with pytest.raises(FileNotFoundError, match=r"has no checkpoint\.json"):
+        load_checkpoint(tmp_path)
+    c = copy(checkpoint, tmp_path / "c")
+    (c / "model.zip").unlink()
+    with pytest.raises(FileNotFoundError, match=r"missing model\.zip"):
+        load_checkpoint(c)
+
+
+@pytest.mark.parametrize("damage", ["truncate-model", "json", "format", "spec"])
+def test_corrupt_checkpoints_get_clear_errors(tmp_path, checkpoint, damage):
+    c = copy(checkpoint, tmp_path / "c")
+    meta = json.loads((c / "checkpoint.json").read_text())
+    if damage == "truncate-model":
+        data = (c / "model.zip").read_bytes()
+        (c / "model.zip").write_bytes(data[: len(data) // 2])
+        match = "corrupt checkpoint .*model.zip does not match the sha256"
+    elif damage == "json":
+        (c / "checkpoint.json").write_text('{"format": ')
+        match = "checkpoint.json is not valid JSON"
+    elif damage == "format":
+        (c / "checkpoint.json").write_text(json.dumps({"something": "else"}))
+        match = "is not a 'quad-ftc-gym residual checkpoint' file"
+    else:
+        meta["spec"]["base"] = "lqr"
+        (c / "checkpoint.json").write_text(json.dumps(meta))
+        match = "unknown base controller 'lqr'"
+    with pytest.raises((ValueError, FileNotFoundError), match=match):
+        load_checkpoint(c)
+
+
+def test_saving_over_a_checkpoint_is_atomic(tmp_path, checkpoint):
+    spec, model, env = trained("ppo", steps=64)
+    target = copy(checkpoint, tmp_path / "c")
+    before = (target / "model.zip").read_bytes()
+
+    class SaveError(RuntimeError):
+        pass
+
+    def explode(*args, **kwargs):
+        raise SaveError
+
+    env.save = explode  # fails after model.zip was written into the temporary folder
+    with pytest.raises(SaveError):
+        save_checkpoint(target, model, env, spec)
+    assert (target / "model.zip").read_bytes() == before  # the old checkpoint is untouched
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["c"]  # and no temporary folder is left
+
+
+def test_zoo_expressions_are_parsed_without_eval():
+    from torch import nn
+
+    assert parse_expression("dict(net_arch=[64, 64], activation_fn=nn.Tanh, log_std_init=-2.0)") == {
+        "net_arch": [64, 64],
+        "activation_fn": nn.Tanh,
+        "log_std_init": -2.0,
+    }
+    with pytest.raises(ValueError, match="unsupported expression"):
+        parse_expression("__import__('os').system('true')")
+    with pytest.raises(ValueError, match="has no entry"):
+        load_hyperparams("ppo", env_id="CartPole-v1")

@@ -1,0 +1,79 @@
+"""The training command: run folder, validation against the base, resume, bad input."""
+
+import csv
+import json
+
+import pytest
+
+pytest.importorskip("stable_baselines3")
+
+from agents.residual import load_checkpoint
+from train.train import main
+
+TINY = ["--n-envs", "2", "--eval-freq", "128", "--eval-episodes", "1", "--checkpoint-freq", "128", "--no-progress"]
+
+
+def rows(run):
+    with (run / "evaluations.csv").open() as f:
+        return list(csv.DictReader(f))
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("train")
+    return main(["--algo", "ppo", "--base", "nsmpdc", "--timesteps", "256", "--out", str(out), "--name", "r", *TINY,
+                 "--hyperparams", str(small_ppo(out))])  # fmt: skip
+
+
+def small_ppo(folder):
+    text = (
+        "QuadAttitudeFaultResidual-v0:\n  n_envs: 2\n  policy: 'MlpPolicy'\n  normalize: true\n"
+        "  n_steps: 64\n  batch_size: 64\n  n_epochs: 1\n"
+        '  policy_kwargs: "dict(log_std_init=-2.0, net_arch=[16, 16])"\n'
+    )
+    path = folder / "tiny.yml"
+    path.write_text(text)
+    return path
+
+
+def test_a_run_folder_has_everything_evaluation_and_resume_need(run):
+    for name in ("config.json", "hyperparams.yml", "evaluations.csv", "summary.json"):
+        assert (run / name).is_file(), name
+    for ckpt in ("best", "final", "checkpoints/latest", "checkpoints/step_128"):
+        assert load_checkpoint(run / ckpt).spec.base == "nsmpdc"
+    assert any((run / "tb").rglob("events.out.tfevents.*"))
+    evals = rows(run)
+    assert [int(r["step"]) for r in evals] == [0, 128, 256]
+    # Step 0 is the base controller itself: its own reference, so exactly 1.
+    assert float(evals[0]["score"]) == 1.0 and evals[0]["best"] == "True"
+    summary = json.loads((run / "summary.json").read_text())
+    assert summary["timesteps"] == 256 and summary["agent_steps_per_s"] > 0
+
+
+def test_resume_continues_the_step_count(run):
+    main(["--resume", str(run), "--timesteps", "512", "--no-progress"])
+    assert load_checkpoint(run / "final").num_timesteps == 512
+    steps = [int(r["step"]) for r in rows(run)]
+    assert steps[:3] == [0, 128, 256] and steps[-1] == 512 and steps == sorted(steps)
+    assert json.loads((run / "config.json").read_text())["config"]["timesteps"] == 256  # the original record
+
+
+def test_an_existing_run_folder_is_never_overwritten(run):
+    with pytest.raises(SystemExit, match="exists; continue it with --resume"):
+        main(["--algo", "ppo", "--base", "nsmpdc", "--out", str(run.parent), "--name", run.name, *TINY])
+
+
+@pytest.mark.parametrize(
+    ("args", "match"),
+    [(["--base", "lqr"], "unknown base controller 'lqr'"), (["--scenario", "mars"], "unknown scenario 'mars'"),
+     (["--eval-freq", "0"], "--eval-freq must be >= 1")],
+)  # fmt: skip
+def test_bad_arguments_name_the_value_and_the_choices(args, match, capsys):
+    with pytest.raises(SystemExit):
+        main(args)
+    assert match in capsys.readouterr().err
+
+
+def test_resume_of_a_folder_that_is_not_a_run(tmp_path):
+    with pytest.raises(SystemExit, match="not a training run folder"):
+        main(["--resume", str(tmp_path)])
