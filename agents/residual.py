@@ -79,7 +79,7 @@ class ResidualSpec:
     algo: str
     base: str
     beta: tuple[float, ...] = DEFAULT_BETA
-    agent_period: int = 20
+    agent_period: int = 10
     scenario: str = "random-faults"
     setting: str = "digital"
     n_substeps: int = 1

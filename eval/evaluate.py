@@ -1,7 +1,13 @@
-"""Evaluate fixed controllers on scenarios: tidy metrics, the paper's Table I, figures.
+"""Evaluate fixed controllers and trained residual agents: tidy metrics, Table I, figures.
 
-    python -m eval                       # the paper evaluation: NPFTC, NSMPDC, PID; ideal and digital
+    python -m eval                       # the paper evaluation: NPFTC, NSMPDC, PID and the shipped
+                                         # residual agents (checkpoints/); ideal and digital
     python -m eval --policies npftc --scenarios heldout-faults --settings digital --seeds 0 1 2
+    python -m eval --policies runs/train/<run>/best --scenarios heldout-faults --heldout 100
+
+A policy is a fixed controller's name or a checkpoint folder written by ``python -m train``. A
+residual agent runs only in the setting it was trained in (its control rate), and its base
+controller is evaluated with it on the same episodes: ``residual_vs_base.md`` compares the pairs.
 
 Every run writes a new folder ``<out>/<UTC time>[-<tag>]/`` with ``config.json``, ``results.csv``
 and ``results.json`` (one row per policy x scenario x setting x episode x channel), ``table.md``
@@ -40,6 +46,9 @@ from quad_ftc_gym.metrics import control_energy, convergence_time, iae, itae, ma
 from quad_ftc_gym.rollout import simulate
 from quad_ftc_gym.scenarios import make_scenario, scenario_names
 
+#: Residual agents shipped with the repository (python -m eval includes them by default).
+SHIPPED_CHECKPOINTS = Path(__file__).resolve().parents[1] / "checkpoints"
+
 #: Table I of the paper (error band 0.01): (convergence time [s], ITAE) per channel and scheme.
 PAPER_TABLE_I: dict[tuple[str, str], tuple[float, float]] = {
     ("phi", "npftc"): (1.1548, 0.07193), ("phi", "nsmpdc"): (2.8756, 0.1019),
@@ -51,10 +60,22 @@ PAPER_TABLE_I: dict[tuple[str, str], tuple[float, float]] = {
 METRICS = ("convergence_time", "itae", "iae", "rmse", "max_abs_in_faults", "recovery_time", "control_energy")
 
 
+def shipped_checkpoints() -> list[str]:
+    """The shipped checkpoint folders, if this is a source checkout with the RL extra installed."""
+    if not SHIPPED_CHECKPOINTS.is_dir():
+        return []
+    try:
+        import stable_baselines3  # noqa: F401
+    except ImportError:
+        print("note: the shipped residual agents need the rl extra (pip install -e '.[rl]'); skipping them")
+        return []
+    return [str(p.parent) for p in sorted(SHIPPED_CHECKPOINTS.glob("*/checkpoint.json"))]
+
+
 @dataclass
 class EvalConfig:
-    policies: list[str] = field(default_factory=lambda: ["npftc", "nsmpdc", "pid"])
-    """Fixed controllers by name (quad_ftc_gym.controllers.CONTROLLERS)."""
+    policies: list[str] = field(default_factory=lambda: ["npftc", "nsmpdc", "pid", *shipped_checkpoints()])
+    """Fixed controllers by name (quad_ftc_gym.controllers.CONTROLLERS) or checkpoint folders."""
     scenarios: list[str] = field(default_factory=lambda: ["paper-tracking", "paper-regulation"])
     """Registered scenario names."""
     settings: list[str] = field(default_factory=lambda: ["ideal", "digital"])
@@ -76,7 +97,7 @@ def parse_args(argv: list[str] | None = None) -> EvalConfig:
     p = argparse.ArgumentParser(
         prog="python -m eval", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
-    p.add_argument("--policies", nargs="+", default=d.policies, metavar="NAME")
+    p.add_argument("--policies", nargs="+", default=d.policies, metavar="NAME_OR_CHECKPOINT")
     p.add_argument("--scenarios", nargs="+", default=d.scenarios, metavar="NAME")
     p.add_argument("--settings", nargs="+", default=d.settings, choices=["ideal", "digital"])
     p.add_argument("--seeds", nargs="+", type=int, default=d.seeds)
@@ -97,18 +118,51 @@ def validate(cfg: EvalConfig, parser: argparse.ArgumentParser | None = None) -> 
         raise ValueError(msg)
 
     for name in cfg.policies:
-        if name not in CONTROLLERS:
-            hint = (
-                " (trained-agent checkpoints arrive with the residual agents, issue 5)"
-                if os.sep in name or name.endswith(".zip")
-                else ""
-            )
-            fail(f"unknown policy {name!r}{hint}; valid policies: {sorted(CONTROLLERS)}")
+        if name in CONTROLLERS:
+            continue
+        looks_like_path = os.sep in name or Path(name).exists() or name.endswith(".json")
+        if not looks_like_path:
+            fail(f"unknown policy {name!r}; valid policies: {sorted(CONTROLLERS)} or a checkpoint folder")
+        try:
+            ckpt = load_policy_checkpoint(name)
+        except (FileNotFoundError, ValueError, ImportError) as e:
+            fail(f"policy {name!r}: {e}. Fixed controllers: {sorted(CONTROLLERS)}")
+        else:
+            if ckpt.spec.base not in cfg.policies:
+                cfg.policies.append(ckpt.spec.base)  # compared pairwise with its base
     for name in cfg.scenarios:
         if name not in scenario_names():
             fail(f"unknown scenario {name!r}; valid scenarios: {scenario_names()}")
     if cfg.heldout < 0:
         fail(f"--heldout must be >= 0, got {cfg.heldout}")
+
+
+_LOADED: dict[str, Any] = {}
+
+
+def load_policy_checkpoint(path: str) -> Any:
+    """A checkpoint policy (cached per path for the run)."""
+    if path not in _LOADED:
+        try:
+            from agents.residual import load_checkpoint
+        except ImportError as e:
+            raise ImportError(f"checkpoint policies need the rl extra: pip install -e '.[rl]' ({e})") from None
+        _LOADED[path] = load_checkpoint(path)
+    return _LOADED[path]
+
+
+def policy_label(name: str) -> str:
+    """Table name of a policy: the controller's name, or the checkpoint's folder (with its run's
+    name for best/final/latest folders of a training run)."""
+    if name in CONTROLLERS:
+        return name
+    folder = Path(name)
+    folder = folder.parent if folder.name == "checkpoint.json" else folder
+    folder = folder.resolve()
+    if folder.name in ("best", "final", "latest") or folder.name.startswith("step_"):
+        parent = folder.parent.parent if folder.parent.name == "checkpoints" else folder.parent
+        return f"{parent.name}/{folder.name}"
+    return folder.name
 
 
 def episodes(scenario: str, cfg: EvalConfig) -> list[tuple[int, dict[str, Any]]]:
@@ -142,12 +196,20 @@ class Run:
     wall: float
 
 
-def run_one(policy: str, scenario: str, setting: str, cfg: EvalConfig) -> Run:
+def run_one(policy: str, scenario: str, setting: str, cfg: EvalConfig) -> Run | None:
+    """Evaluate one policy on one scenario and setting; None for a checkpoint trained in another
+    setting (it runs only at the control rate it was trained at)."""
     scen = make_scenario(scenario, setting)
     eps = episodes(scenario, cfg)
-    ctrl_cls = CONTROLLERS[policy]
     t0 = time.perf_counter()
-    if setting == "ideal" and scenario == "paper-regulation":
+    agent = None
+    if policy not in CONTROLLERS:
+        ckpt = load_policy_checkpoint(policy)
+        if ckpt.spec.setting != setting:
+            return None
+        agent = ckpt.policy(scen, name=policy_label(policy))
+    if agent is None and setting == "ideal" and scenario == "paper-regulation":
+        ctrl_cls = CONTROLLERS[policy]
         trajs = [simulate_continuous(ctrl_cls(scen.nominal, scen.control_dt), scen, seed=s, options=o) for s, o in eps]
         t = trajs[0].t
         x = np.stack([tr.x for tr in trajs])
@@ -161,11 +223,12 @@ def run_one(policy: str, scenario: str, setting: str, cfg: EvalConfig) -> Run:
     else:
         every = max(1, round(1e-4 / scen.control_dt))  # 0.1 ms grid in the ideal setting
         tr = simulate(
-            ctrl_cls(scen.nominal, scen.control_dt),
+            agent if agent is not None else CONTROLLERS[policy](scen.nominal, scen.control_dt),
             scen,
             seeds=[s for s, _ in eps],
             options=[o for _, o in eps],
             record_every=every,
+            policy=agent.act if agent is not None else None,
         )
         t = tr.t
         obs = tr.obs.astype(np.float64)
@@ -178,7 +241,7 @@ def run_one(policy: str, scenario: str, setting: str, cfg: EvalConfig) -> Run:
         reason = tr.reason
         end_time = tr.end_step * scen.control_dt
         sched = tr.schedules
-    return Run(policy, scenario, setting, t, err, x, ref, u, sat, reason, end_time,
+    return Run(policy_label(policy), scenario, setting, t, err, x, ref, u, sat, reason, end_time,
                [s.windows for s in sched], eps, time.perf_counter() - t0)  # fmt: skip
 
 
@@ -232,6 +295,9 @@ def table_i(rows: list[dict[str, Any]]) -> str:
             cells = []
             for s in settings:
                 sel = [r for r in pick if r["channel"] == ch and r["policy"] == pol and r["setting"] == s]
+                if not sel:
+                    cells.append("- | -")
+                    continue
                 conv = np.mean([r["convergence_time"] for r in sel])
                 it = np.mean([r["itae"] for r in sel])
                 cells.append(f"{conv:.4f} | {it:.5f}")
@@ -283,6 +349,43 @@ def monte_carlo(rows: list[dict[str, Any]]) -> str:
     return "\n".join(lines) + "\n\nFailed episodes are left out of the statistics and counted in 'failed'.\n"
 
 
+def residual_vs_base(rows: list[dict[str, Any]], bases: dict[str, str]) -> str:
+    """Every residual agent against its base controller on the same episodes (paired): mean ITAE
+    and control energy of both, the change, and on how many episodes the agent's ITAE is lower.
+    Episodes where either failed are left out of the means and counted."""
+    index = {(r["policy"], r["scenario"], r["setting"], r["episode"], r["channel"]): r for r in rows}
+    lines = ["| scenario | setting | agent | base | channel | episodes | failed agent / base | ITAE agent | ITAE base "
+             "| ITAE change | agent better | energy change |",
+             "|---|---|---|---|---|--:|--:|--:|--:|--:|--:|--:|"]  # fmt: skip
+    for agent, base in bases.items():
+        groups = sorted({(r["scenario"], r["setting"]) for r in rows if r["policy"] == agent})
+        for scen, setting in groups:
+            for ch in CHANNELS:
+                mine = [r for r in rows if (r["policy"], r["scenario"], r["setting"], r["channel"]) == (agent, scen, setting, ch)]  # fmt: skip
+                pairs = [(r, index[(base, scen, setting, r["episode"], ch)])
+                         for r in mine if (base, scen, setting, r["episode"], ch) in index]  # fmt: skip
+                if not pairs:
+                    continue
+                ok = [(a, b) for a, b in pairs if not a["failed"] and not b["failed"]]
+                fa, fb = sum(a["failed"] for a, _ in pairs), sum(b["failed"] for _, b in pairs)
+                ia = np.array([a["itae"] for a, _ in ok])
+                ib = np.array([b["itae"] for _, b in ok])
+                ea = np.array([a["control_energy"] for a, _ in ok])
+                eb = np.array([b["control_energy"] for _, b in ok])
+                if ok:
+                    cells = (f"{ia.mean():.4f} | {ib.mean():.4f} | {100 * (ia.mean() / ib.mean() - 1):+.1f} % "
+                             f"| {int((ia < ib).sum())}/{len(ok)} | {100 * (ea.mean() / eb.mean() - 1):+.1f} %")  # fmt: skip
+                else:
+                    cells = "- | - | - | - | -"
+                lines.append(f"| {scen} | {setting} | {agent} | {base} | {ch} | {len(pairs)} | {fa} / {fb} | {cells} |")
+    if len(lines) == 2:
+        return ""
+    return "\n".join(lines) + (
+        "\n\nITAE change: mean ITAE of the agent over the base's, minus 1, on the episodes neither failed; "
+        "'agent better': episodes with lower ITAE; energy: integral of u^2 of that channel.\n"
+    )
+
+
 def write_csv(path: Path, rows: list[dict[str, Any]]) -> None:
     with path.open("w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=list(rows[0]))
@@ -315,8 +418,14 @@ def main(argv: list[str] | None = None) -> Path:
     try:
         jobs = [(p, s, st) for s in cfg.scenarios for st in cfg.settings for p in cfg.policies]
         runs: list[Run] = []
+        skipped: list[str] = []
         for p, s, st in tqdm(jobs, desc="evaluating", unit="run"):
-            runs.append(run_one(p, s, st, cfg))
+            run = run_one(p, s, st, cfg)
+            if run is None:
+                skipped.append(f"{policy_label(p)} on {s} ({st}): trained in the other setting")
+            else:
+                runs.append(run)
+        bases = {policy_label(p): load_policy_checkpoint(p).spec.base for p in cfg.policies if p not in CONTROLLERS}
         rows = [r for run in runs for r in metric_rows(run)]
         (tmp / "config.json").write_text(json.dumps({**asdict(cfg), "out": str(cfg.out)}, indent=1))
         write_csv(tmp / "results.csv", rows)
@@ -326,6 +435,9 @@ def main(argv: list[str] | None = None) -> Path:
         mc = monte_carlo(rows)
         if mc:
             (tmp / "montecarlo.md").write_text(mc)
+        pairs = residual_vs_base(rows, bases)
+        if pairs:
+            (tmp / "residual_vs_base.md").write_text(pairs)
         if cfg.figures:
             from eval.figures import write_figures
 
@@ -337,6 +449,10 @@ def main(argv: list[str] | None = None) -> Path:
     print(table)
     if mc:
         print(mc)
+    if pairs:
+        print(pairs)
+    for note in skipped:
+        print(f"skipped: {note}")
     failures = [r for r in rows if r["failed"] and r["channel"] == "z"]
     for r in failures:
         print(f"FAILED: {r['policy']} on {r['scenario']} ({r['setting']}) episode {r['episode']}: {r['reason']}")

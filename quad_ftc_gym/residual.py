@@ -5,9 +5,9 @@ residual ``a`` (Box(-1, 1, (4,))) is held for ``agent_period`` control steps, an
 
     a_env = clip(a_base(obs) + beta * a, -1, 1)      (digital setting; no clip with ideal actuators)
 
-with ``beta`` per channel in the env's normalised action units (default 0.05 of the full range:
-about 6.9 N of thrust, 0.78 N m of roll and pitch torque and 7.8 N m of yaw torque on the
-default airframe). A zero residual reproduces the base controller bit for bit. The agent sees the
+with ``beta`` per channel in the env's normalised action units (default 0.2 of the half range:
+27 N of thrust, 3.1 N m of roll and pitch torque and 31 N m of yaw torque on the default
+airframe; docs/residual.md says why). A zero residual reproduces the base controller bit for bit. The agent sees the
 env's observation followed by the base controller's action for it (34 entries); its reward is the
 sum of the env rewards over the period; the episode ends when the env's does.
 
@@ -37,7 +37,7 @@ from quad_ftc_gym.scenarios import Scenario
 
 __all__ = ["DEFAULT_BETA", "ResidualPolicy", "ResidualVectorEnv", "ResidualWrapper", "make_base", "validate_beta"]
 
-DEFAULT_BETA = (0.05, 0.05, 0.05, 0.05)
+DEFAULT_BETA = (0.2, 0.2, 0.2, 0.2)
 AGENT_OBS_DIM = D.OBS_DIM + 4
 
 

@@ -52,7 +52,7 @@ def test_an_interrupted_run_leaves_no_folder_and_keeps_earlier_runs(tmp_path, mo
     ("argv", "match"),
     [
         (["--policies", "lqr"], r"unknown policy 'lqr'.*valid policies: \['npftc', 'nsmpdc', 'pid'\]"),
-        (["--policies", "runs/agent.zip"], "checkpoints arrive with the residual agents"),
+        (["--policies", "runs/agent.zip"], r"policy 'runs/agent.zip': no checkpoint at .*Fixed controllers"),
         (["--scenarios", "mars"], r"unknown scenario 'mars'.*valid scenarios"),
     ],
 )

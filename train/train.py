@@ -38,6 +38,8 @@ from typing import Any
 import numpy as np
 from tqdm.auto import tqdm
 
+from quad_ftc_gym.residual import DEFAULT_BETA
+
 __all__ = ["TrainConfig", "main", "parse_args", "train", "validation_metrics"]
 
 VALIDATION_START = 900
@@ -55,8 +57,8 @@ class TrainConfig:
     seed: int = 0
     n_envs: int | None = None
     """Sub-envs (default: the hyperparameter file's n_envs)."""
-    agent_period: int = 20
-    beta: tuple[float, ...] = (0.05, 0.05, 0.05, 0.05)
+    agent_period: int = 10
+    beta: tuple[float, ...] = DEFAULT_BETA
     n_substeps: int = 1
     """RK4 substeps per control step while training (1 is accurate to ~4e-9 m, docs/integration.md)."""
     hyperparams: str | None = None

@@ -1,0 +1,60 @@
+"""Trained residual agents as evaluation policies: paired with their base, clear errors."""
+
+import csv
+import json
+import shutil
+
+import pytest
+
+pytest.importorskip("stable_baselines3")
+
+from agents.hyperparams import load_hyperparams
+from agents.residual import ResidualSpec, build_agent, make_train_env, save_checkpoint
+from eval.evaluate import main
+from quad_ftc_gym import make_scenario
+
+
+@pytest.fixture(scope="module")
+def checkpoint(tmp_path_factory):
+    spec = ResidualSpec("ppo", "nsmpdc", agent_period=10)
+    hp = {**load_hyperparams("ppo"), "n_steps": 32, "batch_size": 64, "n_epochs": 1}
+    env = make_train_env(spec, 2, hp["normalize"], scenario=make_scenario("random-faults").replace(horizon=0.5))
+    model = build_agent("ppo", env, hp, seed=0)
+    model.learn(128)
+    return save_checkpoint(tmp_path_factory.mktemp("ck") / "ppo-nsmpdc", model, env, spec)
+
+
+def test_a_checkpoint_is_evaluated_beside_its_base_on_the_same_episodes(tmp_path, checkpoint):
+    out = main(["--policies", str(checkpoint), "--scenarios", "heldout-faults", "--settings", "digital",
+                "--heldout", "2", "--out", str(tmp_path), "--no-figures"])  # fmt: skip
+    with (out / "results.csv").open() as f:
+        rows = list(csv.DictReader(f))
+    policies = {r["policy"] for r in rows}
+    assert policies == {"ppo-nsmpdc", "nsmpdc"}  # the base joined the evaluation by itself
+    for pol in policies:
+        assert sorted({r["options"] for r in rows if r["policy"] == pol}) == sorted(
+            json.dumps({"fault_index": k}) for k in (0, 1)
+        )
+    pairs = (out / "residual_vs_base.md").read_text()
+    assert "| heldout-faults | digital | ppo-nsmpdc | nsmpdc | z | 2 |" in pairs
+
+
+def test_a_checkpoint_is_skipped_in_the_setting_it_was_not_trained_in(tmp_path, checkpoint, capsys):
+    out = main(["--policies", str(checkpoint), "--scenarios", "paper-tracking", "--settings", "ideal", "digital",
+                "--out", str(tmp_path), "--no-figures"])  # fmt: skip
+    table = (out / "table.md").read_text()
+    assert "| phi | ppo-nsmpdc | - | - |" in table  # no ideal-setting numbers
+    assert "skipped: ppo-nsmpdc on paper-tracking (ideal)" in capsys.readouterr().out
+
+
+def test_missing_and_corrupt_checkpoints_are_refused_before_anything_runs(tmp_path, checkpoint, capsys):
+    with pytest.raises(SystemExit):
+        main(["--policies", str(tmp_path / "nope"), "--out", str(tmp_path / "runs")])
+    err = capsys.readouterr().err
+    assert "no checkpoint at" in err and "Fixed controllers: ['npftc', 'nsmpdc', 'pid']" in err
+    bad = shutil.copytree(checkpoint, tmp_path / "bad")
+    (bad / "model.zip").write_bytes(b"PK\x03\x04 not really a zip")
+    with pytest.raises(SystemExit):
+        main(["--policies", str(bad), "--out", str(tmp_path / "runs")])
+    assert "corrupt checkpoint" in capsys.readouterr().err
+    assert not (tmp_path / "runs").exists()  # nothing was started
