@@ -32,7 +32,14 @@ from stable_baselines3.common.vec_env import VecEnv, VecMonitor, VecNormalize
 from agents.hyperparams import ZOO_KEYS
 from agents.vec_env import Sb3VecEnv
 from quad_ftc_gym.controllers import CONTROLLERS
-from quad_ftc_gym.residual import AGENT_OBS_DIM, DEFAULT_BETA, ResidualPolicy, ResidualVectorEnv, validate_beta
+from quad_ftc_gym.residual import (
+    AGENT_OBS_DIM,
+    DEFAULT_AGENT_PERIOD,
+    DEFAULT_BETA,
+    ResidualPolicy,
+    ResidualVectorEnv,
+    validate_beta,
+)
 from quad_ftc_gym.scenarios import Scenario, make_scenario
 
 __all__ = [
@@ -79,7 +86,7 @@ class ResidualSpec:
     algo: str
     base: str
     beta: tuple[float, ...] = DEFAULT_BETA
-    agent_period: int = 10
+    agent_period: int = DEFAULT_AGENT_PERIOD
     scenario: str = "random-faults"
     setting: str = "digital"
     n_substeps: int = 1

@@ -1,6 +1,7 @@
 """quad-ftc-gym: a faulty quadrotor for comparing fault-tolerant control with reinforcement learning.
 
-``import quad_ftc_gym`` registers ``QuadAttitudeFault-v0`` (single env and native vector env).
+``import quad_ftc_gym`` registers ``QuadAttitudeFault-v0`` (single env and native vector env) and
+``QuadAttitudeFaultResidual-v0`` (the residual task on a fixed controller, docs/residual.md).
 """
 
 from quad_ftc_gym import _cache
@@ -53,5 +54,14 @@ if ENV_ID not in registry:
         id=ENV_ID,
         entry_point="quad_ftc_gym.envs:QuadAttitudeFaultEnv",
         vector_entry_point="quad_ftc_gym.envs:QuadAttitudeFaultVectorEnv",
+        max_episode_steps=None,
+    )
+
+RESIDUAL_ENV_ID = "QuadAttitudeFaultResidual-v0"
+if RESIDUAL_ENV_ID not in registry:
+    register(
+        id=RESIDUAL_ENV_ID,
+        entry_point="quad_ftc_gym.residual:make_residual_env",
+        vector_entry_point="quad_ftc_gym.residual:ResidualVectorEnv",
         max_episode_steps=None,
     )

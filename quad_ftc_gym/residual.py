@@ -35,9 +35,19 @@ from quad_ftc_gym.controllers.base import Controller
 from quad_ftc_gym.envs.vector import QuadAttitudeFaultVectorEnv
 from quad_ftc_gym.scenarios import Scenario
 
-__all__ = ["DEFAULT_BETA", "ResidualPolicy", "ResidualVectorEnv", "ResidualWrapper", "make_base", "validate_beta"]
+__all__ = [
+    "DEFAULT_AGENT_PERIOD",
+    "DEFAULT_BETA",
+    "ResidualPolicy",
+    "ResidualVectorEnv",
+    "ResidualWrapper",
+    "make_base",
+    "make_residual_env",
+    "validate_beta",
+]
 
-DEFAULT_BETA = (0.2, 0.2, 0.2, 0.2)
+DEFAULT_BETA = (0.05, 0.2, 0.2, 0.05)
+DEFAULT_AGENT_PERIOD = 10
 AGENT_OBS_DIM = D.OBS_DIM + 4
 
 
@@ -90,7 +100,11 @@ class ResidualWrapper(gym.Wrapper):
     """
 
     def __init__(
-        self, env: gym.Env, base: str | Controller, beta: Sequence[float] = DEFAULT_BETA, agent_period: int = 1
+        self,
+        env: gym.Env,
+        base: str | Controller,
+        beta: Sequence[float] = DEFAULT_BETA,
+        agent_period: int = DEFAULT_AGENT_PERIOD,
     ) -> None:
         super().__init__(env)
         self.beta = validate_beta(beta)
@@ -131,6 +145,18 @@ class ResidualWrapper(gym.Wrapper):
         return self._agent_obs(), total, terminated, truncated, info
 
 
+def make_residual_env(
+    base: str = "npftc",
+    beta: Sequence[float] = DEFAULT_BETA,
+    agent_period: int = DEFAULT_AGENT_PERIOD,
+    **env_kwargs: Any,
+) -> ResidualWrapper:
+    """``QuadAttitudeFaultResidual-v0``: ``QuadAttitudeFault-v0`` (``env_kwargs``) wrapped."""
+    from quad_ftc_gym.envs import QuadAttitudeFaultEnv
+
+    return ResidualWrapper(QuadAttitudeFaultEnv(**env_kwargs), base, beta, agent_period)
+
+
 class ResidualVectorEnv(VectorEnv):
     """``num_envs`` residual envs in one batch (same-step autoreset; see the module docstring).
 
@@ -145,12 +171,12 @@ class ResidualVectorEnv(VectorEnv):
 
     def __init__(
         self,
-        num_envs: int,
-        base: str | Controller,
+        num_envs: int = 1,
+        base: str | Controller = "npftc",
         scenario: str | Scenario = "random-faults",
         setting: str | None = None,
         beta: Sequence[float] = DEFAULT_BETA,
-        agent_period: int = 1,
+        agent_period: int = DEFAULT_AGENT_PERIOD,
         parallel: bool | None = None,
     ) -> None:
         self.beta = validate_beta(beta)
@@ -253,7 +279,7 @@ class ResidualPolicy:
         residual_fn: Callable[[np.ndarray], np.ndarray],
         base: Controller,
         beta: Sequence[float] = DEFAULT_BETA,
-        agent_period: int = 1,
+        agent_period: int = DEFAULT_AGENT_PERIOD,
         clip: bool = True,
         name: str = "residual",
     ) -> None:

@@ -45,7 +45,9 @@ def test_the_residual_moves_the_command_by_beta():
     scen = make_scenario("paper-tracking").replace(horizon=0.1)
     env_plain = gym.make("QuadAttitudeFault-v0", scenario=scen)
     beta = np.array([0.1, 0.02, 0.02, 0.02])
-    env = ResidualWrapper(gym.make("QuadAttitudeFault-v0", scenario=scen), NSMPDC.for_env(env_plain), beta=tuple(beta))
+    env = ResidualWrapper(
+        gym.make("QuadAttitudeFault-v0", scenario=scen), NSMPDC.for_env(env_plain), beta=tuple(beta), agent_period=1
+    )
     obs, _ = env.reset(seed=0)
     residual = np.array([1.0, -1.0, 0.0, 0.5])
     _, _, _, _, info = env.step(residual.astype(np.float32))
@@ -167,3 +169,12 @@ def test_vector_residual_env_rejects_bad_input():
         venv.step(np.zeros(4))
     with pytest.raises(ValueError, match="unknown base controller 'lqr'"):
         ResidualVectorEnv(2, "lqr")
+
+
+def test_the_residual_env_is_registered_for_single_and_vector_use():
+    env = gym.make("QuadAttitudeFaultResidual-v0", base="nsmpdc", scenario="paper-tracking")
+    obs, _ = env.reset(seed=0)
+    assert obs.shape == (34,) and env.unwrapped.scenario.name == "paper-tracking"
+    envs = gym.make_vec("QuadAttitudeFaultResidual-v0", num_envs=3, base="pid")
+    obs, _ = envs.reset(seed=0)
+    assert obs.shape == (3, 34) and envs.base.name == "pid"

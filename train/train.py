@@ -38,7 +38,7 @@ from typing import Any
 import numpy as np
 from tqdm.auto import tqdm
 
-from quad_ftc_gym.residual import DEFAULT_BETA
+from quad_ftc_gym.residual import DEFAULT_AGENT_PERIOD, DEFAULT_BETA
 
 __all__ = ["TrainConfig", "main", "parse_args", "train", "validation_metrics"]
 
@@ -57,7 +57,7 @@ class TrainConfig:
     seed: int = 0
     n_envs: int | None = None
     """Sub-envs (default: the hyperparameter file's n_envs)."""
-    agent_period: int = 10
+    agent_period: int = DEFAULT_AGENT_PERIOD
     beta: tuple[float, ...] = DEFAULT_BETA
     n_substeps: int = 1
     """RK4 substeps per control step while training (1 is accurate to ~4e-9 m, docs/integration.md)."""

@@ -5,7 +5,7 @@
 # (base controller, beta, agent period, scenario) are environment arguments, not hyperparameters.
 QuadAttitudeFaultResidual-v0:
   n_envs: 16
-  n_timesteps: !!float 3e5
+  n_timesteps: !!float 1e6
   policy: 'MlpPolicy'
   normalize: "{'norm_obs': True, 'norm_reward': True, 'gamma': 0.99}"
   n_steps: 256
@@ -13,7 +13,7 @@ QuadAttitudeFaultResidual-v0:
   n_epochs: 10
   gamma: 0.99
   gae_lambda: 0.95
-  learning_rate: !!float 3e-4
+  learning_rate: !!float 1e-4
   clip_range: 0.2
   ent_coef: 0.0
   vf_coef: 0.5

@@ -5,7 +5,7 @@
 # (zero-initialised) policy instead of uniform noise: agents.residual.ResidualSAC.
 QuadAttitudeFaultResidual-v0:
   n_envs: 8
-  n_timesteps: !!float 1e5
+  n_timesteps: !!float 2e5
   policy: 'MlpPolicy'
   normalize: "{'norm_obs': True, 'norm_reward': True, 'gamma': 0.99}"
   learning_rate: !!float 3e-4
@@ -16,7 +16,7 @@ QuadAttitudeFaultResidual-v0:
   gamma: 0.99
   train_freq: 1
   gradient_steps: 1
-  ent_coef: 'auto'
+  ent_coef: 'auto_0.01'
   target_entropy: -8.0
   # log_std_init -2 sets the state-independent start of the log-std head (see ResidualSAC).
   policy_kwargs: "dict(log_std_init=-2.0, net_arch=[64, 64])"
