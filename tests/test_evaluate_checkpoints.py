@@ -58,3 +58,31 @@ def test_missing_and_corrupt_checkpoints_are_refused_before_anything_runs(tmp_pa
         main(["--policies", str(bad), "--out", str(tmp_path / "runs")])
     assert "corrupt checkpoint" in capsys.readouterr().err
     assert not (tmp_path / "runs").exists()  # nothing was started
+
+
+def test_results_doc_reports_the_residual_experiment(tmp_path):
+    from eval.results_doc import main as results_doc
+    from train.train import main as train
+
+    tiny = tmp_path / "tiny.yml"
+    tiny.write_text(
+        "QuadAttitudeFaultResidual-v0:\n  policy: 'MlpPolicy'\n  normalize: true\n  n_steps: 64\n  batch_size: 64\n"
+        '  n_epochs: 1\n  policy_kwargs: "dict(log_std_init=-2.0, net_arch=[16, 16])"\n'
+    )
+    training = tmp_path / "experiment"
+    for seed in (0, 1):
+        train(["--algo", "ppo", "--base", "pid", "--seed", str(seed), "--timesteps", "128", "--n-envs", "2",
+               "--eval-freq", "64", "--eval-episodes", "1", "--hyperparams", str(tiny), "--out", str(training),
+               "--name", f"ppo-pid-seed{seed}", "--no-progress"])  # fmt: skip
+    common = ["--out", str(tmp_path / "runs"), "--no-figures"]
+    residual = main(["--policies", *(str(training / f"ppo-pid-seed{s}" / "best") for s in (0, 1)),
+                     "--scenarios", "heldout-faults", "--settings", "digital", "--heldout", "2", *common])  # fmt: skip
+    paper = main(["--policies", "pid", "--scenarios", "paper-tracking", "--settings", "digital", *common])
+    docs = tmp_path / "docs"
+    results_doc([str(paper), str(residual), "--residual", str(residual), "--training", str(training),
+                 "--docs", str(docs)])  # fmt: skip
+    text = (docs / "results.md").read_text()
+    row = next(line for line in text.splitlines() if line.startswith("| ppo+pid | 2 | 2 |"))
+    assert row.endswith("seeds |")
+    assert "| ppo-pid-seed0 | 128 |" in text
+    assert (docs / "figures" / "training_curves.png").stat().st_size > 10_000

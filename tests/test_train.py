@@ -77,3 +77,23 @@ def test_bad_arguments_name_the_value_and_the_choices(args, match, capsys):
 def test_resume_of_a_folder_that_is_not_a_run(tmp_path):
     with pytest.raises(SystemExit, match="not a training run folder"):
         main(["--resume", str(tmp_path)])
+
+
+def test_ship_copies_the_best_run_by_validation_score(tmp_path):
+    from train.experiment import ship
+
+    out = tmp_path / "experiment"
+    for seed, score in ((0, 0.9), (1, 0.8), (2, 0.95)):
+        run = out / f"sac-npftc-seed{seed}"
+        (run / "best").mkdir(parents=True)
+        (run / "config.json").write_text(json.dumps({"config": {"algo": "sac", "base": "npftc", "seed": seed}}))
+        (run / "summary.json").write_text(json.dumps({"best_score": score}))
+        (run / "best" / "checkpoint.json").write_text(json.dumps({"num_timesteps": 100 * seed}))
+        (run / "best" / "model.zip").write_text(f"weights of seed {seed}")
+        (run / "best" / "vecnormalize.pkl").write_text("stats")
+    (shipped,) = ship(out, tmp_path / "checkpoints")
+    assert shipped.name == "sac-npftc"
+    assert (shipped / "model.zip").read_text() == "weights of seed 1"
+    assert (
+        "| `sac-npftc` | `sac-npftc-seed1` | 100 | 0.800 | 3 |" in (tmp_path / "checkpoints" / "README.md").read_text()
+    )

@@ -10,12 +10,19 @@ from the hyperparameter files), ``--jobs`` at a time, one torch thread each; a f
 
     python -m eval --policies <out>/*/best --scenarios paper-tracking heldout-faults \\
         --settings digital --heldout 100 --tag residual
+
+and ship, for every algorithm x base, the best checkpoint by *validation* score (schedules
+900-907, never the test schedules) into ``checkpoints/<algo>-<base>/``:
+
+    python -m train.experiment --ship
 """
 
 from __future__ import annotations
 
 import argparse
 import itertools
+import json
+import shutil
 import subprocess
 import sys
 import time
@@ -32,6 +39,45 @@ def command(algo: str, base: str, seed: int, out: Path) -> list[str]:
             "--eval-freq", str(EVAL_FREQ[algo]), "--out", str(out), "--name", run.name, "--no-progress"]  # fmt: skip
 
 
+SHIP_DIR = Path(__file__).resolve().parents[1] / "checkpoints"
+
+
+def ship(out: Path, dest: Path = SHIP_DIR) -> list[Path]:
+    """Copy the best run's ``best`` checkpoint of every algorithm x base (lowest validation score)
+    to ``dest/<algo>-<base>`` and list their provenance in ``dest/README.md``."""
+    groups: dict[tuple[str, str], list[tuple[float, Path]]] = {}
+    for summary in sorted(out.glob("*/summary.json")):
+        run = summary.parent
+        cfg = json.loads((run / "config.json").read_text())["config"]
+        score = json.loads(summary.read_text())["best_score"]
+        groups.setdefault((cfg["algo"], cfg["base"]), []).append((score, run))
+    if not groups:
+        raise SystemExit(f"no finished runs (summary.json) in {out}")
+    rows, shipped = [], []
+    for (algo, base), runs in sorted(groups.items()):
+        score, run = min(runs)
+        target = dest / f"{algo}-{base}"
+        shutil.rmtree(target, ignore_errors=True)
+        target.mkdir(parents=True)
+        for name in ("checkpoint.json", "model.zip", "vecnormalize.pkl"):
+            shutil.copy2(run / "best" / name, target / name)
+        steps = json.loads((run / "best" / "checkpoint.json").read_text())["num_timesteps"]
+        rows.append(f"| `{target.name}` | `{run.name}` | {steps} | {score:.3f} | {len(runs)} |")
+        shipped.append(target)
+    (dest / "README.md").write_text(
+        "# Shipped residual agents\n\n"
+        "Written by `python -m train.experiment --ship` from the runs of `python -m train.experiment` "
+        f"(`{out}`): for every algorithm x base, the run whose `best` checkpoint has the lowest validation score "
+        "(mean ITAE / base ITAE over channels on held-out schedules 900-907; never the test schedules 0-99). "
+        "`python -m eval` evaluates them beside their base controllers. To retrain them, run the two commands "
+        "again (about 35 minutes on 2 cores).\n\n"
+        "| checkpoint | from run | agent steps | validation score | seeds |\n|---|---|--:|--:|--:|\n"
+        + "\n".join(rows)
+        + "\n"
+    )
+    return shipped
+
+
 def main(argv: list[str] | None = None) -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--algos", nargs="+", default=["ppo", "sac"], choices=["ppo", "sac"])
@@ -39,7 +85,12 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2])
     p.add_argument("--jobs", type=int, default=2)
     p.add_argument("--out", type=Path, default=Path("runs/experiment"))
+    p.add_argument("--ship", action="store_true", help="only copy the best checkpoints to checkpoints/")
     a = p.parse_args(argv)
+    if a.ship:
+        for target in ship(a.out):
+            print(f"shipped {target}")
+        return
     a.out.mkdir(parents=True, exist_ok=True)
     todo = [c for c in itertools.product(a.algos, a.bases, a.seeds)
             if not (a.out / f"{c[0]}-{c[1]}-seed{c[2]}" / "summary.json").is_file()]  # fmt: skip

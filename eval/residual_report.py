@@ -1,0 +1,153 @@
+"""The residual-agent section of docs/results.md, from an evaluation run and the training runs.
+
+- :func:`seed_table`: per algorithm x base controller, the change of held-out ITAE and control
+  energy against the base on the same episodes, mean +- std over training seeds, and whether the
+  goal (ITAE -20 % or better with at most +10 % energy) is met on every channel;
+- :func:`training_curves`: validation score against agent steps for every run (PNG);
+- :func:`throughput_table`: training wall-clock and steps/s of every run.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from quad_ftc_gym.channels import CHANNELS
+
+GOAL_ITAE = -20.0  # per cent
+GOAL_ENERGY = 10.0  # per cent
+
+
+def checkpoint_specs(eval_run: Path) -> dict[str, dict[str, Any]]:
+    """Table label -> the checkpoint's spec, for every checkpoint policy of an evaluation run."""
+    from eval.evaluate import policy_label
+
+    cfg = json.loads((eval_run / "config.json").read_text())
+    specs = {}
+    for pol in cfg["policies"]:
+        meta = Path(pol) / "checkpoint.json"
+        if meta.is_file():
+            spec = json.loads(meta.read_text())["spec"]
+            run_cfg = Path(pol).parent / "config.json"
+            seed = json.loads(run_cfg.read_text())["config"]["seed"] if run_cfg.is_file() else None
+            specs[policy_label(pol)] = {**spec, "seed": seed}
+    return specs
+
+
+def _rows(eval_run: Path) -> list[dict[str, Any]]:
+    return json.loads((eval_run / "results.json").read_text())
+
+
+def changes(rows: list[dict[str, Any]], agent: str, base: str, scenario: str) -> dict[str, Any]:
+    """Per channel: ITAE and energy change [%] of ``agent`` over ``base`` (means over the
+    episodes where neither failed) and failure counts."""
+    index = {(r["policy"], r["episode"], r["channel"]): r for r in rows if r["scenario"] == scenario}
+    out: dict[str, Any] = {"itae": [], "energy": [], "failed": 0, "base_failed": 0, "episodes": 0}
+    for ch in CHANNELS:
+        pairs = [(r, index[(base, r["episode"], ch)]) for (p, _, c), r in index.items()
+                 if p == agent and c == ch and (base, r["episode"], ch) in index]  # fmt: skip
+        ok = [(a, b) for a, b in pairs if not a["failed"] and not b["failed"]]
+        ia, ib = np.mean([a["itae"] for a, _ in ok]), np.mean([b["itae"] for _, b in ok])
+        ea, eb = np.mean([a["control_energy"] for a, _ in ok]), np.mean([b["control_energy"] for _, b in ok])
+        out["itae"].append(100 * (ia / ib - 1))
+        out["energy"].append(100 * (ea / eb - 1))
+        if ch == "z":
+            out["failed"] = sum(a["failed"] for a, _ in pairs)
+            out["base_failed"] = sum(b["failed"] for _, b in pairs)
+            out["episodes"] = len(pairs)
+    return out
+
+
+def seed_table(eval_run: Path, scenario: str = "heldout-faults") -> str:
+    """Mean +- std over seeds of every algorithm x base: ITAE and energy changes per channel."""
+    specs = checkpoint_specs(eval_run)
+    rows = _rows(eval_run)
+    groups: dict[tuple[str, str], list[dict[str, Any]]] = {}
+    for label, spec in sorted(specs.items(), key=lambda kv: (kv[1]["algo"], kv[1]["base"], str(kv[1]["seed"]))):
+        if not any(r["policy"] == label and r["scenario"] == scenario for r in rows):
+            continue
+        groups.setdefault((spec["algo"], spec["base"]), []).append(changes(rows, label, spec["base"], scenario))
+    if not groups:
+        return ""
+    head = ("| agent | seeds | episodes | " + " | ".join(f"ITAE {c} [%]" for c in CHANNELS) + " | "
+            + " | ".join(f"energy {c} [%]" for c in CHANNELS) + " | failed (agent / base) | goal met |")  # fmt: skip
+    lines = [head, "|---|--:|--:|" + "--:|" * 8 + "--:|---|"]
+    for (algo, base), res in groups.items():
+        it = np.array([r["itae"] for r in res])
+        en = np.array([r["energy"] for r in res])
+        cells = [f"{m:+.1f} +- {s:.1f}" for m, s in zip(it.mean(0), it.std(0))]
+        cells += [f"{m:+.1f} +- {s:.1f}" for m, s in zip(en.mean(0), en.std(0))]
+        met = [bool(np.all(i <= GOAL_ITAE) and np.all(e <= GOAL_ENERGY)) for i, e in zip(it, en)]
+        fails = f"{sum(r['failed'] for r in res)} / {sum(r['base_failed'] for r in res)}"
+        lines.append(f"| {algo}+{base} | {len(res)} | {res[0]['episodes']} | " + " | ".join(cells)
+                     + f" | {fails} | {sum(met)} of {len(res)} seeds |")  # fmt: skip
+    return "\n".join(lines) + (
+        f"\n\nChanges against the bare base controller on the same episodes (paired), mean +- std over training "
+        f"seeds; negative ITAE is better. Goal: every channel's ITAE {GOAL_ITAE:+.0f} % or better with energy at "
+        f"most {GOAL_ENERGY:+.0f} %.\n"
+    )
+
+
+def _runs(training: Path) -> list[Path]:
+    return sorted(p.parent for p in training.glob("*/evaluations.csv"))
+
+
+def training_curves(training: Path, path: Path) -> Path:
+    """Validation score (mean ITAE ratio to the base) against agent steps, one panel per agent."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    runs = _runs(training)
+    cfgs = {r: json.loads((r / "config.json").read_text())["config"] for r in runs}
+    panels = sorted({(c["algo"], c["base"]) for c in cfgs.values()})
+    fig, axes = plt.subplots(1, len(panels), figsize=(4.2 * len(panels), 3.4), squeeze=False, sharey=True)
+    for ax, (algo, base) in zip(axes[0], panels):
+        for run in runs:
+            c = cfgs[run]
+            if (c["algo"], c["base"]) != (algo, base):
+                continue
+            with (run / "evaluations.csv").open() as f:
+                ev = list(csv.DictReader(f))
+            steps = [int(e["step"]) for e in ev]
+            ax.plot(steps, [float(e["score"]) for e in ev], marker=".", lw=1.0, label=f"seed {c['seed']}")
+            best = [(s, float(e["score"])) for s, e in zip(steps, ev) if e["best"] == "True"]
+            if best:
+                ax.plot(*best[-1], marker="*", ms=11, color=ax.lines[-1].get_color())
+        ax.axhline(1.0, color="k", lw=0.8, ls="--")
+        ax.axhline(0.8, color="tab:green", lw=0.8, ls=":")
+        ax.set_title(f"residual {algo.upper()} on {base.upper()}")
+        ax.set_xlabel("agent steps")
+        ax.set_ylim(0.5, 1.5)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    axes[0][0].set_ylabel("validation ITAE / base ITAE (mean of channels)")
+    fig.suptitle(
+        "Training curves: dashed = base controller, dotted = goal (-20 %), star = best checkpoint", fontsize=10
+    )
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def throughput_table(training: Path) -> str:
+    lines = ["| run | agent steps | wall time [s] | agent steps/s | control steps/s | best at step | best score |",
+             "|---|--:|--:|--:|--:|--:|--:|"]  # fmt: skip
+    per_algo: dict[str, list[float]] = {}
+    for run in _runs(training):
+        s_file = run / "summary.json"
+        if not s_file.is_file():
+            continue
+        s = json.loads(s_file.read_text())
+        algo = json.loads((run / "config.json").read_text())["config"]["algo"]
+        per_algo.setdefault(algo, []).append(s["agent_steps_per_s"])
+        lines.append(f"| {run.name} | {s['timesteps']} | {s['wall_time_s']:.0f} | {s['agent_steps_per_s']:.0f} "
+                     f"| {s['control_steps_per_s']:.0f} | {s['best_step']} | {s['best_score']:.3f} |")  # fmt: skip
+    mean = "; ".join(f"{a.upper()} {np.mean(v):.0f} agent steps/s on average" for a, v in sorted(per_algo.items()))
+    return "\n".join(lines) + f"\n\n{mean} (validation excluded; two runs shared the 2 cores).\n"
