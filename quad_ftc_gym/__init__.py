@@ -49,19 +49,11 @@ __all__ = [
 ]
 
 ENV_ID = "QuadAttitudeFault-v0"
-if ENV_ID not in registry:
-    register(
-        id=ENV_ID,
-        entry_point="quad_ftc_gym.envs:QuadAttitudeFaultEnv",
-        vector_entry_point="quad_ftc_gym.envs:QuadAttitudeFaultVectorEnv",
-        max_episode_steps=None,
-    )
-
 RESIDUAL_ENV_ID = "QuadAttitudeFaultResidual-v0"
-if RESIDUAL_ENV_ID not in registry:
-    register(
-        id=RESIDUAL_ENV_ID,
-        entry_point="quad_ftc_gym.residual:make_residual_env",
-        vector_entry_point="quad_ftc_gym.residual:ResidualVectorEnv",
-        max_episode_steps=None,
-    )
+# The env counts its scenario's horizon itself (docs/design.md): no max_episode_steps.
+for _id, _entry, _vector in (
+    (ENV_ID, "quad_ftc_gym.envs:QuadAttitudeFaultEnv", "quad_ftc_gym.envs:QuadAttitudeFaultVectorEnv"),
+    (RESIDUAL_ENV_ID, "quad_ftc_gym.residual:make_residual_env", "quad_ftc_gym.residual:ResidualVectorEnv"),
+):
+    if _id not in registry:
+        register(id=_id, entry_point=_entry, vector_entry_point=_vector, max_episode_steps=None)

@@ -1,0 +1,82 @@
+"""Speed of residual training: the batched residual env alone, and PPO / SAC learning on it.
+
+Measures (a) ``ResidualVectorEnv.step`` with zero residuals (agent steps/s and control steps/s)
+for each base controller at 8, 16 and 64 envs, and (b) ``model.learn`` of residual PPO and SAC
+with the shipped hyperparameters (agent steps/s, including rollouts and gradient updates; one
+torch thread), on ``random-faults`` in the training setting (digital, 1 RK4 substep, agent
+period 10). Best of ``--repeats``; compile time and SAC's warm-up are excluded.
+
+    python benchmarks/bench_training.py [--repeats 2] [--out runs/benchmarks/training.json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from agents.hyperparams import load_hyperparams
+from agents.residual import ResidualSpec, build_agent, make_train_env
+from quad_ftc_gym.controllers import CONTROLLERS
+from quad_ftc_gym.residual import ResidualVectorEnv
+
+
+def env_rate(base: str, n_envs: int, calls: int, repeats: int) -> float:
+    spec = ResidualSpec("ppo", base)
+    venv = ResidualVectorEnv(n_envs, base, scenario=spec.train_scenario(), agent_period=spec.agent_period)
+    action = np.zeros((n_envs, 4), dtype=np.float32)
+    venv.reset(seed=0)
+    venv.step(action)
+    best = 0.0
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        for _ in range(calls):
+            venv.step(action)
+        best = max(best, calls * n_envs / (time.perf_counter() - t0))
+    return best
+
+
+def learn_rate(algo: str, base: str, steps: int, repeats: int) -> float:
+    hp = load_hyperparams(algo)
+    spec = ResidualSpec(algo, base)
+    best = 0.0
+    for _ in range(repeats):
+        env = make_train_env(spec, int(hp["n_envs"]), hp["normalize"])
+        model = build_agent(algo, env, hp, seed=0)
+        model.learn(int(hp.get("learning_starts", 0)) + 1000)  # warm-up and first updates, not timed
+        t0 = time.perf_counter()
+        model.learn(steps, reset_num_timesteps=False)
+        best = max(best, steps / (time.perf_counter() - t0))
+    return best
+
+
+def main(argv: list[str] | None = None) -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--repeats", type=int, default=2)
+    p.add_argument("--out", type=Path, default=None)
+    a = p.parse_args(argv)
+    torch.set_num_threads(1)
+    rows: dict[str, dict[str, float]] = {"env": {}, "learn": {}}
+    print("| base | residual env, 8 envs | 16 envs | 64 envs |\n|---|--:|--:|--:|")
+    for base in sorted(CONTROLLERS):
+        rates = [env_rate(base, n, 300 if n < 64 else 100, a.repeats) for n in (8, 16, 64)]
+        rows["env"].update({f"{base}/{n}": r for n, r in zip((8, 16, 64), rates)})
+        print(f"| {base} | " + " | ".join(f"{r:,.0f} ({10 * r:,.0f})" for r in rates) + " |")
+    print("\nagent steps/s (control steps/s); zero residuals, agent period 10\n")
+    print("| algorithm | base | agent steps/s while learning | control steps/s |\n|---|---|--:|--:|")
+    for algo, steps in (("ppo", 32_768), ("sac", 4_000)):
+        for base in ("nsmpdc", "npftc"):
+            r = learn_rate(algo, base, steps, a.repeats)
+            rows["learn"][f"{algo}/{base}"] = r
+            print(f"| {algo} | {base} | {r:,.0f} | {10 * r:,.0f} |")
+    if a.out is not None:
+        a.out.parent.mkdir(parents=True, exist_ok=True)
+        a.out.write_text(json.dumps(rows, indent=1))
+
+
+if __name__ == "__main__":
+    main()
