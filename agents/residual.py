@@ -108,13 +108,18 @@ class ResidualSpec:
 
 
 def make_train_env(
-    spec: ResidualSpec, n_envs: int, normalize: dict[str, Any] | None = None, scenario: Scenario | None = None
+    spec: ResidualSpec, n_envs: int, normalize: dict[str, Any] | bool | None = None, scenario: Scenario | None = None
 ) -> VecNormalize:
-    """The residual task of ``spec`` as a normalised, monitored SB3 VecEnv of ``n_envs`` sub-envs."""
+    """The residual task of ``spec`` as a monitored SB3 VecEnv of ``n_envs`` sub-envs, wrapped in
+    ``VecNormalize(**normalize)``; ``normalize=False`` (Zoo's "no normalisation") keeps the
+    wrapper with both normalisations off, so checkpoints have one layout."""
     venv = ResidualVectorEnv(
         n_envs, spec.base, scenario=scenario or spec.train_scenario(), beta=spec.beta, agent_period=spec.agent_period
     )
-    return VecNormalize(VecMonitor(Sb3VecEnv(venv)), **(normalize or {}))
+    kwargs = {"norm_obs": False, "norm_reward": False} if normalize is False else {}
+    if isinstance(normalize, dict):
+        kwargs = dict(normalize)
+    return VecNormalize(VecMonitor(Sb3VecEnv(venv)), **kwargs)
 
 
 def zero_residual_output(model: BaseAlgorithm) -> None:
@@ -197,7 +202,9 @@ def save_checkpoint(
         if replay_buffer and isinstance(model, SAC):
             model.save_replay_buffer(tmp / "replay_buffer.pkl")
             files.append("replay_buffer.pkl")
-        rms = vecnorm.obs_rms
+        # VecNormalize keeps no statistics with norm_obs=False: store the identity map.
+        mean = np.asarray(vecnorm.obs_rms.mean) if vecnorm.norm_obs else np.zeros(AGENT_OBS_DIM)
+        var = np.asarray(vecnorm.obs_rms.var) if vecnorm.norm_obs else np.ones(AGENT_OBS_DIM)
         meta = {
             "format": CHECKPOINT_FORMAT,
             "version": CHECKPOINT_VERSION,
@@ -205,8 +212,8 @@ def save_checkpoint(
             "num_timesteps": int(model.num_timesteps),
             "obs_norm": {
                 "enabled": bool(vecnorm.norm_obs),
-                "mean": np.asarray(rms.mean).tolist(),
-                "var": np.asarray(rms.var).tolist(),
+                "mean": mean.tolist(),
+                "var": var.tolist(),
                 "clip_obs": float(vecnorm.clip_obs),
                 "epsilon": float(vecnorm.epsilon),
             },

@@ -34,7 +34,7 @@ class Sb3VecEnv(VecEnv):
         self.info_keys = tuple(info_keys)
         super().__init__(venv.num_envs, venv.single_observation_space, venv.single_action_space)
         self._actions: np.ndarray | None = None
-        self._seed: int | None = None
+        self._seed: list[int] | None = None
         self._options: dict[str, Any] = {}
 
     # SB3 VecEnv API -----------------------------------------------------------------------------
@@ -45,8 +45,14 @@ class Sb3VecEnv(VecEnv):
         return obs
 
     def seed(self, seed: int | None = None) -> Sequence[int | None]:
-        self._seed = seed
-        return [None if seed is None else seed + i for i in range(self.num_envs)]
+        """Seed the next reset. Sub-env seeds are spawned from ``seed`` (``SeedSequence``), so runs
+        with seeds s and s + 1 share no sub-env stream (``seed + i`` would share all but one)."""
+        if seed is None:
+            self._seed = None
+            return [None] * self.num_envs
+        children = np.random.SeedSequence(seed).spawn(self.num_envs)
+        self._seed = [int(c.generate_state(1, np.uint64)[0]) for c in children]
+        return list(self._seed)
 
     def set_options(self, options: list[dict] | dict | None = None) -> None:
         if isinstance(options, list):

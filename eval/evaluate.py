@@ -133,8 +133,8 @@ def validate(cfg: EvalConfig, parser: argparse.ArgumentParser | None = None) -> 
     for name in cfg.scenarios:
         if name not in scenario_names():
             fail(f"unknown scenario {name!r}; valid scenarios: {scenario_names()}")
-    if cfg.heldout < 0:
-        fail(f"--heldout must be >= 0, got {cfg.heldout}")
+    if not 0 <= cfg.heldout <= 900:
+        fail(f"--heldout must be in [0, 900] (schedules 900-999 are the training validation set), got {cfg.heldout}")
 
 
 _LOADED: dict[str, Any] = {}
@@ -196,18 +196,27 @@ class Run:
     wall: float
 
 
+def skip_reason(policy: str, scenario: str, setting: str) -> str | None:
+    """Why a checkpoint policy is not evaluated on ``scenario`` in ``setting`` (None: it is)."""
+    if policy in CONTROLLERS:
+        return None
+    if load_policy_checkpoint(policy).spec.setting != setting:
+        return "trained in the other setting (a checkpoint runs at its training control rate)"
+    if setting == "ideal" and scenario == "paper-regulation":
+        return "ideal paper-regulation runs the continuous-time yardstick, which takes fixed controllers only"
+    return None
+
+
 def run_one(policy: str, scenario: str, setting: str, cfg: EvalConfig) -> Run | None:
-    """Evaluate one policy on one scenario and setting; None for a checkpoint trained in another
-    setting (it runs only at the control rate it was trained at)."""
+    """Evaluate one policy on one scenario and setting; None where ``skip_reason`` gives one."""
+    if skip_reason(policy, scenario, setting) is not None:
+        return None
     scen = make_scenario(scenario, setting)
     eps = episodes(scenario, cfg)
     t0 = time.perf_counter()
     agent = None
     if policy not in CONTROLLERS:
-        ckpt = load_policy_checkpoint(policy)
-        if ckpt.spec.setting != setting:
-            return None
-        agent = ckpt.policy(scen, name=policy_label(policy))
+        agent = load_policy_checkpoint(policy).policy(scen, name=policy_label(policy))
     if agent is None and setting == "ideal" and scenario == "paper-regulation":
         ctrl_cls = CONTROLLERS[policy]
         trajs = [simulate_continuous(ctrl_cls(scen.nominal, scen.control_dt), scen, seed=s, options=o) for s, o in eps]
@@ -422,7 +431,7 @@ def main(argv: list[str] | None = None) -> Path:
         for p, s, st in tqdm(jobs, desc="evaluating", unit="run"):
             run = run_one(p, s, st, cfg)
             if run is None:
-                skipped.append(f"{policy_label(p)} on {s} ({st}): trained in the other setting")
+                skipped.append(f"{policy_label(p)} on {s} ({st}): {skip_reason(p, s, st)}")
             else:
                 runs.append(run)
         bases = {policy_label(p): load_policy_checkpoint(p).spec.base for p in cfg.policies if p not in CONTROLLERS}

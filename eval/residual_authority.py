@@ -3,7 +3,7 @@
 The residual agents' authority ``beta`` and decision period bound what any agent can achieve.
 This study replaces the agent with a fixed extra feedback ``a = clip(-k (e + 0.2 e_dot), -1, 1)``
 (per channel, in residual units) and reports the ITAE and control energy of base + residual over
-base alone on held-out schedules 900-903 (the training command's validation schedules), for a
+base alone on held-out schedules 900-903 (the first of the training command's validation schedules), for a
 grid of authorities, gains and decision periods. The numbers in docs/residual.md come from
 
     python -m eval.residual_authority

@@ -42,10 +42,16 @@ def _rows(eval_run: Path) -> list[dict[str, Any]]:
     return json.loads((eval_run / "results.json").read_text())
 
 
-def changes(rows: list[dict[str, Any]], agent: str, base: str, scenario: str) -> dict[str, Any]:
+def changes(
+    rows: list[dict[str, Any]], agent: str, base: str, scenario: str, setting: str = "digital"
+) -> dict[str, Any]:
     """Per channel: ITAE and energy change [%] of ``agent`` over ``base`` (means over the
     episodes where neither failed) and failure counts."""
-    index = {(r["policy"], r["episode"], r["channel"]): r for r in rows if r["scenario"] == scenario}
+    index = {
+        (r["policy"], r["episode"], r["channel"]): r
+        for r in rows
+        if (r["scenario"], r["setting"]) == (scenario, setting)
+    }
     out: dict[str, Any] = {"itae": [], "energy": [], "failed": 0, "base_failed": 0, "episodes": 0}
     for ch in CHANNELS:
         pairs = [(r, index[(base, r["episode"], ch)]) for (p, _, c), r in index.items()

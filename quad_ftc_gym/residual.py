@@ -5,8 +5,8 @@ residual ``a`` (Box(-1, 1, (4,))) is held for ``agent_period`` control steps, an
 
     a_env = clip(a_base(obs) + beta * a, -1, 1)      (digital setting; no clip with ideal actuators)
 
-with ``beta`` per channel in the env's normalised action units (default 0.2 of the half range:
-27 N of thrust, 3.1 N m of roll and pitch torque and 31 N m of yaw torque on the default
+with ``beta`` per channel in the env's normalised action units (default (0.05, 0.2, 0.2, 0.05):
+6.9 N of thrust, 3.1 N m of roll and of pitch torque and 7.8 N m of yaw torque on the default
 airframe; docs/residual.md says why). A zero residual reproduces the base controller bit for bit. The agent sees the
 env's observation followed by the base controller's action for it (34 entries); its reward is the
 sum of the env rewards over the period; the episode ends when the env's does.
@@ -149,12 +149,14 @@ def make_residual_env(
     base: str = "npftc",
     beta: Sequence[float] = DEFAULT_BETA,
     agent_period: int = DEFAULT_AGENT_PERIOD,
+    scenario: str | Scenario = "random-faults",
     **env_kwargs: Any,
 ) -> ResidualWrapper:
-    """``QuadAttitudeFaultResidual-v0``: ``QuadAttitudeFault-v0`` (``env_kwargs``) wrapped."""
+    """``QuadAttitudeFaultResidual-v0``: ``QuadAttitudeFault-v0`` (``scenario``, ``env_kwargs``)
+    wrapped; trains on ``random-faults`` by default, like the vector version."""
     from quad_ftc_gym.envs import QuadAttitudeFaultEnv
 
-    return ResidualWrapper(QuadAttitudeFaultEnv(**env_kwargs), base, beta, agent_period)
+    return ResidualWrapper(QuadAttitudeFaultEnv(scenario=scenario, **env_kwargs), base, beta, agent_period)
 
 
 class ResidualVectorEnv(VectorEnv):

@@ -155,3 +155,14 @@ def test_zoo_expressions_are_parsed_without_eval():
         parse_expression("__import__('os').system('true')")
     with pytest.raises(ValueError, match="has no entry"):
         load_hyperparams("ppo", env_id="CartPole-v1")
+
+
+def test_zoo_normalize_false_trains_and_evaluates_on_raw_observations(tmp_path):
+    spec = ResidualSpec("ppo", "pid", agent_period=5)
+    env = make_train_env(spec, 2, False, scenario=SHORT)
+    assert not env.norm_obs and not env.norm_reward
+    model = build_agent("ppo", env, small_hyperparams("ppo"), seed=0)
+    model.learn(64)
+    ckpt = load_checkpoint(save_checkpoint(tmp_path / "c", model, env, spec))
+    obs = env.get_original_obs()
+    assert np.array_equal(ckpt.normalize(obs), obs.astype(np.float32))

@@ -58,3 +58,10 @@ def test_ppo_trains_on_the_adapter():
     assert model.num_timesteps == 256
     # VecMonitor saw complete episodes of the native env.
     assert len(model.ep_info_buffer) > 0
+
+
+def test_runs_with_neighbouring_seeds_share_no_sub_env_stream():
+    env = make_sb3_vec_env(4, scenario=short())
+    a, b = env.seed(0), env.seed(1)
+    assert len(set(a) | set(b)) == 8
+    assert env.seed(0) == a  # and a seed still means the same streams

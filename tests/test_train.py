@@ -97,3 +97,14 @@ def test_ship_copies_the_best_run_by_validation_score(tmp_path):
     assert (
         "| `sac-npftc` | `sac-npftc-seed1` | 100 | 0.800 | 3 |" in (tmp_path / "checkpoints" / "README.md").read_text()
     )
+
+
+def test_resume_after_an_unclean_exit_drops_rows_newer_than_latest(tmp_path):
+    out = tmp_path / "t"
+    args = ["--algo", "ppo", "--base", "pid", "--timesteps", "128", "--out", str(out), "--name", "r", *TINY,
+            "--hyperparams", str(small_ppo(tmp_path))]  # fmt: skip
+    run = main(args)
+    with (run / "evaluations.csv").open("a") as f:  # a validation written after latest, then a crash
+        f.write(f"{10**9}" + ",0" * (len(rows(run)[0]) - 1) + "\n")
+    main(["--resume", str(run), "--timesteps", "256", "--no-progress"])
+    assert [int(r["step"]) for r in rows(run)] == [0, 128, 256]

@@ -5,8 +5,8 @@
 
 Runs ``python -m train`` for each combination into ``<out>/<algo>-<base>-seed<seed>`` (total steps
 from the hyperparameter files), ``--jobs`` at a time, one torch thread each; a finished run
-(with ``summary.json``) is skipped, an unfinished one is resumed. Each run's output goes to its
-``train.log``. Then evaluate the best checkpoints:
+(with ``summary.json``) is skipped, an unfinished one is resumed. Each run's output goes to
+``<out>/<algo>-<base>-seed<seed>.log``. Then evaluate the best checkpoints:
 
     python -m eval --policies <out>/*/best --scenarios paper-tracking heldout-faults \\
         --settings digital --heldout 100 --tag residual
@@ -33,8 +33,10 @@ EVAL_FREQ = {"ppo": 50_000, "sac": 10_000}
 
 def command(algo: str, base: str, seed: int, out: Path) -> list[str]:
     run = out / f"{algo}-{base}-seed{seed}"
-    if (run / "config.json").is_file():
+    if (run / "checkpoints" / "latest" / "checkpoint.json").is_file():
         return [sys.executable, "-m", "train", "--resume", str(run), "--no-progress"]
+    if run.exists():  # crashed before its first checkpoint: keep it aside, start again
+        run.rename(run.with_name(f"{run.name}.failed-{time.strftime('%Y%m%d-%H%M%S', time.gmtime())}"))
     return [sys.executable, "-m", "train", "--algo", algo, "--base", base, "--seed", str(seed),
             "--eval-freq", str(EVAL_FREQ[algo]), "--out", str(out), "--name", run.name, "--no-progress"]  # fmt: skip
 
@@ -50,6 +52,9 @@ def ship(out: Path, dest: Path = SHIP_DIR) -> list[Path]:
         run = summary.parent
         cfg = json.loads((run / "config.json").read_text())["config"]
         score = json.loads(summary.read_text())["best_score"]
+        if score is None or not (run / "best" / "checkpoint.json").is_file():
+            print(f"skipping {run}: no best checkpoint (no validation qualified)")
+            continue
         groups.setdefault((cfg["algo"], cfg["base"]), []).append((score, run))
     if not groups:
         raise SystemExit(f"no finished runs (summary.json) in {out}")

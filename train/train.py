@@ -29,6 +29,7 @@ import csv
 import json
 import math
 import shutil
+import signal
 import sys
 import time
 from dataclasses import asdict, dataclass
@@ -87,6 +88,11 @@ class TrainConfig:
         for key in ("eval_freq", "eval_episodes", "checkpoint_freq", "threads", "agent_period", "n_substeps"):
             if getattr(self, key) < 1:
                 raise ValueError(f"--{key.replace('_', '-')} must be >= 1, got {getattr(self, key)}")
+        if self.eval_episodes > 1000 - VALIDATION_START:
+            raise ValueError(
+                f"--eval-episodes must be <= {1000 - VALIDATION_START} (validation uses held-out schedules "
+                f"{VALIDATION_START}-999), got {self.eval_episodes}"
+            )
         if self.timesteps is not None and self.timesteps < 1:
             raise ValueError(f"--timesteps must be >= 1, got {self.timesteps}")
         if self.n_envs is not None and self.n_envs < 1:
@@ -120,7 +126,8 @@ def parse_args(argv: list[str] | None = None) -> tuple[TrainConfig, Path | None]
     p.add_argument("--name", default=None, help="run folder name (default <algo>-<base>-seed<seed>-<time>)")
     p.add_argument("--no-progress", action="store_true")
     p.add_argument("--resume", type=Path, default=None, metavar="RUN_DIR",
-                   help="continue the run in RUN_DIR from checkpoints/latest (with --timesteps: a new total)")  # fmt: skip
+                   help="continue the run in RUN_DIR from checkpoints/latest with the run's own config.json "
+                        "(other options are ignored, except --timesteps: a new total, and --no-progress)")  # fmt: skip
     a = p.parse_args(argv)
     if a.resume is not None:  # the run's own config; --timesteps may raise the total
         return TrainConfig(timesteps=a.timesteps, progress=not a.no_progress), a.resume
@@ -196,7 +203,6 @@ def _callback(run: Path, cfg: TrainConfig, spec: Any, state: dict[str, Any], tot
             if self.num_timesteps - self.last_eval >= cfg.eval_freq:
                 self._validate()
             if self.num_timesteps - self.last_ckpt >= cfg.checkpoint_freq:
-                self.save_latest()
                 save_checkpoint(run / "checkpoints" / f"step_{self.num_timesteps}", self.model, self._vecnorm(), spec)
                 self.last_ckpt = self.num_timesteps
             return True
@@ -209,9 +215,11 @@ def _callback(run: Path, cfg: TrainConfig, spec: Any, state: dict[str, Any], tot
             return self.model.get_vec_normalize_env()
 
         def throughput(self) -> float:
-            """Agent steps per second of training (rollouts and updates, validation excluded)."""
+            """Agent steps per second of training (rollouts and updates, validation excluded);
+            0 before the first step."""
             wall = time.perf_counter() - self.t_start - self.validation_time
-            return (self.num_timesteps - self.steps_start) / wall if wall > 0 else math.nan
+            steps = self.num_timesteps - self.steps_start
+            return steps / wall if steps > 0 and wall > 0 else 0.0
 
         def save_latest(self) -> None:
             save_checkpoint(run / "checkpoints" / "latest", self.model, self._vecnorm(), spec, replay_buffer=True,
@@ -221,22 +229,25 @@ def _callback(run: Path, cfg: TrainConfig, spec: Any, state: dict[str, Any], tot
             return time.perf_counter() - self.t_start
 
         def _validate(self) -> None:
+            fps = self.throughput()  # before this validation's own time
             t0 = time.perf_counter()
             m = validation_metrics(live_policy(self.model, self._vecnorm(), spec, val_scen), val_scen, indices)
             if "base_itae" not in state:  # step 0: the zero residual is the base controller
                 state["base_itae"] = m["itae"].tolist()
                 state["base_energy"] = m["energy"].tolist()
+                state["base_failures"] = int(m["failures"])
             ratio = m["itae"] / np.asarray(state["base_itae"])
             energy_ratio = m["energy"] / np.asarray(state["base_energy"])
             score = float(ratio.mean())
-            ok = m["failures"] == 0 and bool(np.all(energy_ratio <= 1.0 + cfg.energy_margin))
+            ok = m["failures"] <= state["base_failures"] and bool(np.all(energy_ratio <= 1.0 + cfg.energy_margin))
             best = ok and score < state.get("best_score", math.inf)
-            if best:
-                state["best_score"] = score
-                state["best_step"] = int(self.num_timesteps)
+            if best:  # the state records a best score only once its checkpoint exists
                 save_checkpoint(run / "best", self.model, self._vecnorm(), spec,
                                 extra={"validation": {"score": score, "itae_ratio": ratio.tolist()}})  # fmt: skip
-            fps = self.throughput()
+                state["best_score"] = score
+                state["best_step"] = int(self.num_timesteps)
+            val_s = time.perf_counter() - t0
+            self.validation_time += val_s
             row = {
                 "step": int(self.num_timesteps),
                 "wall_time": round(state["wall_time"] + self.elapsed(), 2),
@@ -248,9 +259,8 @@ def _callback(run: Path, cfg: TrainConfig, spec: Any, state: dict[str, Any], tot
                 "best": best,
                 "agent_steps_per_s": round(fps, 1),
                 "control_steps_per_s": round(fps * spec.agent_period, 1),
-                "validation_s": round(time.perf_counter() - t0, 2),
+                "validation_s": round(val_s, 2),
             }
-            self.validation_time += row["validation_s"]
             new = not csv_path.exists()
             with csv_path.open("a", newline="") as f:
                 w = csv.DictWriter(f, fieldnames=list(row))
@@ -259,10 +269,40 @@ def _callback(run: Path, cfg: TrainConfig, spec: Any, state: dict[str, Any], tot
                 w.writerow(row)
             for key in ("score", "failures", "agent_steps_per_s"):
                 self.logger.record(f"validation/{key}", row[key])
+            self.logger.dump(self.num_timesteps)  # SAC dumps only at episode ends: write these now
             self.last_eval = state["last_eval"] = int(self.num_timesteps)
+            # latest follows every validation, so best/, the CSV and latest never disagree on resume
+            self.save_latest()
             self.bar.set_postfix(score=f"{score:.3f}", best=f"{state.get('best_score', math.nan):.3f}")
 
     return TrainCallback()
+
+
+def _interrupt(signum: int, frame: Any) -> None:
+    raise KeyboardInterrupt(f"signal {signum}")
+
+
+def _reconcile(run: Path, state: dict[str, Any], step: int) -> dict[str, Any]:
+    """Make a resumed run's record agree with ``checkpoints/latest`` (at ``step``): drop
+    evaluations.csv rows written after it, and keep the best score of ``best/`` if that checkpoint
+    is newer than the state saved in latest (a crash between the two saves)."""
+    csv_path = run / "evaluations.csv"
+    if csv_path.is_file():
+        with csv_path.open(newline="") as f:
+            rows = list(csv.DictReader(f))
+        keep = [r for r in rows if int(r["step"]) <= step]
+        if len(keep) < len(rows) and rows:
+            with csv_path.open("w", newline="") as f:
+                w = csv.DictWriter(f, fieldnames=list(rows[0]))
+                w.writeheader()
+                w.writerows(keep)
+    best = run / "best" / "checkpoint.json"
+    if best.is_file():
+        meta = json.loads(best.read_text())
+        score = meta.get("validation", {}).get("score")
+        if score is not None and score < state.get("best_score", math.inf):
+            state["best_score"], state["best_step"] = score, int(meta["num_timesteps"])
+    return state
 
 
 def _make_run_folder(cfg: TrainConfig) -> Path:
@@ -299,7 +339,7 @@ def train(cfg: TrainConfig, resume: Path | None = None) -> Path:
     n_envs = int(cfg.n_envs or hp.get("n_envs", 8))
     total = int(cfg.timesteps or hp.get("n_timesteps", 100_000))
     spec = ResidualSpec(cfg.algo, cfg.base, cfg.beta, cfg.agent_period, cfg.scenario, cfg.setting, cfg.n_substeps)
-    env = make_train_env(spec, n_envs, hp.get("normalize") or None)
+    env = make_train_env(spec, n_envs, hp.get("normalize", {}))
 
     if resume is None:
         cfg.n_envs, cfg.timesteps = n_envs, total
@@ -325,16 +365,19 @@ def train(cfg: TrainConfig, resume: Path | None = None) -> Path:
         model = ALGOS[cfg.algo].load(latest / "model.zip", env=env, device="cpu", tensorboard_log=str(run / "tb"))
         if (latest / "replay_buffer.pkl").is_file() and hasattr(model, "load_replay_buffer"):
             model.load_replay_buffer(latest / "replay_buffer.pkl")
-        state = dict(meta.get("train_state", {"wall_time": 0.0}))
+        state = _reconcile(run, dict(meta.get("train_state", {"wall_time": 0.0})), int(model.num_timesteps))
         print(f"resuming {run} at step {model.num_timesteps} of {total}")
     callback = _callback(run, cfg, spec, state, total)
     remaining = max(0, total - int(model.num_timesteps))
+    previous = signal.signal(signal.SIGTERM, _interrupt)  # a kill saves like Ctrl-C
     try:
         model.learn(remaining, callback=callback, reset_num_timesteps=resume is None, tb_log_name="run")
     except KeyboardInterrupt:
         callback.save_latest()
         print(f"\ninterrupted at step {model.num_timesteps}; saved. Continue with: python -m train --resume {run}")
         raise
+    finally:
+        signal.signal(signal.SIGTERM, previous)
     callback.save_latest()
     fps = callback.throughput()
     state["wall_time"] += callback.elapsed()

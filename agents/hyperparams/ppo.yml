@@ -5,7 +5,7 @@
 # (base controller, beta, agent period, scenario) are environment arguments, not hyperparameters.
 QuadAttitudeFaultResidual-v0:
   n_envs: 16
-  n_timesteps: !!float 1e6
+  n_timesteps: !!float 2e6
   policy: 'MlpPolicy'
   normalize: "{'norm_obs': True, 'norm_reward': True, 'gamma': 0.99}"
   n_steps: 256

@@ -5,7 +5,7 @@
 # (zero-initialised) policy instead of uniform noise: agents.residual.ResidualSAC.
 QuadAttitudeFaultResidual-v0:
   n_envs: 8
-  n_timesteps: !!float 2e5
+  n_timesteps: !!float 3e5
   policy: 'MlpPolicy'
   normalize: "{'norm_obs': True, 'norm_reward': True, 'gamma': 0.99}"
   learning_rate: !!float 3e-4
