@@ -13,11 +13,11 @@ Each run gets a folder ``<out>/<algo>-<base>-seed<seed>-<UTC time>/`` with
 - ``tb/``: tensorboard logs (``tensorboard --logdir runs/train``).
 
 Validation runs the deterministic agent every ``--eval-freq`` agent steps on held-out fault
-schedules ``VALIDATION_SCHEDULES`` (indices 900+ of ``heldout-faults``; evaluation uses 0-99,
-so model selection never sees the test schedules), in the training setting. The score is the
-mean over channels of ITAE / (the base controller's ITAE) on the same schedules; a candidate
-qualifies for ``best`` only without failures and with no channel's control energy more than
-``--energy-margin`` (10 %) above the base controller's. The first validation (step 0) is the
+schedules 900 to 900 + ``--eval-episodes`` - 1 of ``heldout-faults`` (evaluation uses 0-99, so
+model selection never sees the test schedules), in the training setting. The score is the mean
+over channels of ITAE / (the base controller's ITAE) on the same schedules; a candidate
+qualifies for ``best`` only if no more of its episodes fail than the base's and no channel's
+control energy is more than ``--energy-margin`` (10 %) above the base controller's. The first validation (step 0) is the
 base controller itself, since the residual starts at zero, so ``best`` is never worse than the
 base on the validation schedules.
 """
