@@ -157,3 +157,25 @@ def throughput_table(training: Path) -> str:
                      f"| {s['control_steps_per_s']:.0f} | {s['best_step']} | {s['best_score']:.3f} |")  # fmt: skip
     mean = "; ".join(f"{a.upper()} {np.mean(v):.0f} agent steps/s on average" for a, v in sorted(per_algo.items()))
     return "\n".join(lines) + f"\n\n{mean} (validation excluded; two runs shared the 2 cores).\n"
+
+
+def variants_table(variants: Path, reference: Path) -> str:
+    """Hyperparameter variants (runs in ``variants``) against the default run ``reference``: best
+    validation score within each variant's steps, and the default's best over the same steps."""
+    lines = ["| run | hyperparameters | agent steps | best validation score | default's best over the same steps |",
+             "|---|---|--:|--:|--:|"]  # fmt: skip
+    with (reference / "evaluations.csv").open() as f:
+        ref = [(int(r["step"]), float(r["score"]), r["qualifies"] == "True") for r in csv.DictReader(f)]
+    for run in _runs(variants):
+        cfg = json.loads((run / "config.json").read_text())["config"]
+        with (run / "evaluations.csv").open() as f:
+            ev = [(int(r["step"]), float(r["score"]), r["qualifies"] == "True") for r in csv.DictReader(f)]
+        last = ev[-1][0]
+        best = min(s for _, s, ok in ev if ok)
+        ref_best = min(s for st, s, ok in ref if ok and st <= last)
+        lines.append(
+            f"| {run.name} | `{cfg['hyperparams']}` | {last} | {best:.3f} | {ref_best:.3f} ({reference.name}) |"
+        )
+    return (
+        "\n".join(lines) + "\n\nScores: mean over channels of validation ITAE / base ITAE (1 = the base controller).\n"
+    )

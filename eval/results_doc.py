@@ -8,7 +8,8 @@
     python -m train.experiment                                               # -> runs/experiment
     python -m eval --policies runs/experiment/*/best --scenarios paper-tracking heldout-faults \
         --settings digital --heldout 100 --no-figures --tag residual        # -> runs/eval/<C>
-    python -m eval.results_doc runs/eval/<A> runs/eval/<B> --residual runs/eval/<C> --training runs/experiment
+    python -m eval.results_doc runs/eval/<A> runs/eval/<B> --residual runs/eval/<C> --training runs/experiment \
+        --variants runs/ppo-variants      # optional: PPO variants (agents/hyperparams/variants/)
 
 The tables are the runs' own ``table.md`` and ``montecarlo.md``, the figures their PNGs; the prose
 around them is fixed text that names what to compare. Nothing in docs/results.md is typed by hand.
@@ -83,6 +84,7 @@ its bare base controller on the same episodes.
 
 {tracking}
 {discussion}
+{variants}
 ### Training curves
 
 ![training curves](figures/training_curves.png)
@@ -94,12 +96,46 @@ Per-checkpoint pairs (every agent against its base, per channel and scenario) ar
 `{residual}/residual_vs_base.md`.
 """
 
-#: What the experiment showed; written from the tables above (see docs/residual.md for the setup).
-DISCUSSION = ""
+#: What the experiment showed, read off the tables above (docs/residual.md has the setup).
+DISCUSSION = """### What the numbers say
+
+- **SAC on NSMPDC meets the goal on the held-out schedules, for every seed.** ITAE falls by at
+  least a third on every channel, while no channel's control energy moves by more than a few per
+  cent. No episode fails. The residual mostly works as extra feedback of the attitude, which
+  NSMPDC's fixed robust gain leaves slow (compare the hand-made PD residual in
+  docs/residual.md).
+- **On paper-tracking, SAC on NSMPDC improves the attitude channels as much, but z can get
+  worse.** On this single episode, z ITAE rises for two of the three seeds. Those two leave the
+  0.01 band in z after one of the paper's fault onsets and take seconds to return (the
+  `recovery_time` column of the run's `results.csv`). ITAE's time weighting punishes this,
+  because the paper's z fault comes late (25-28 s). The held-out family has fewer late z faults
+  of that size, so it does not show this.
+- **PPO on NSMPDC** lowers z ITAE by about a third. The other channels vary widely from seed to
+  seed, and no seed meets the goal: after 2M agent steps PPO's learning curves are still well
+  above SAC's after 150k.
+- **On NPFTC neither algorithm changes ITAE by more than a few per cent**, and validation often
+  picks an early checkpoint (the `best at step` column below).
+  - This is what `python -m eval.residual_authority` predicts: a fixed PD residual of the same
+    authority gains little on NPFTC either.
+  - NPFTC's digital-setting error is dominated by its chatter at the rotor limits, which a
+    bounded 100 Hz residual does not remove.
+  - The goal is not met on NPFTC.
+- **Energy is never the limit.** No agent raises any channel's mean energy by more than 10 %,
+  the bound model selection enforces.
+"""
 
 
-def residual_section(residual: Path, training: Path, figures: Path) -> str:
-    from eval.residual_report import seed_table, throughput_table, training_curves
+VARIANTS = """### What else we tried for PPO
+
+PPO on NSMPDC stays far behind SAC. Three variants of its hyperparameters
+(`agents/hyperparams/variants/`, 1M agent steps, seed 0) were trained by the command at the top
+of each file:
+
+{table}"""
+
+
+def residual_section(residual: Path, training: Path, figures: Path, variants: Path | None = None) -> str:
+    from eval.residual_report import seed_table, throughput_table, training_curves, variants_table
 
     training_curves(training, figures / "training_curves.png")
     return RESIDUAL.format(
@@ -110,6 +146,7 @@ def residual_section(residual: Path, training: Path, figures: Path) -> str:
         tracking=seed_table(residual, "paper-tracking"),
         throughput=throughput_table(training),
         discussion=DISCUSSION,
+        variants=VARIANTS.format(table=variants_table(variants, training / "ppo-nsmpdc-seed0")) if variants else "",
     )
 
 
@@ -120,6 +157,7 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--docs", type=Path, default=Path("docs"))
     p.add_argument("--residual", type=Path, default=None, help="evaluation run of the residual agents")
     p.add_argument("--training", type=Path, default=None, help="folder of the training runs (train.experiment)")
+    p.add_argument("--variants", type=Path, default=None, help="folder of PPO variant runs (optional)")
     a = p.parse_args(argv)
     if (a.residual is None) != (a.training is None):
         p.error("--residual and --training go together")
@@ -133,12 +171,13 @@ def main(argv: list[str] | None = None) -> None:
     figures = a.docs / "figures"
     figures.mkdir(parents=True, exist_ok=True)
     extra = f" --residual {a.residual} --training {a.training}" if a.residual is not None else ""
+    extra += f" --variants {a.variants}" if a.variants is not None else ""
     parts = [INTRO.format(paper=a.paper_run, mc=a.mc_run, extra=extra)]
     described = {k: cfg[k] for k in ("policies", "scenarios", "settings", "seeds")}
     parts.append(TABLE.format(paper=a.paper_run.name, cfg=described, table=(a.paper_run / "table.md").read_text()))
     parts.append(MC.format(n=mc_cfg["heldout"], mc=a.mc_run.name, table=(a.mc_run / "montecarlo.md").read_text()))
     if a.residual is not None:
-        parts.append(residual_section(a.residual, a.training, figures))
+        parts.append(residual_section(a.residual, a.training, figures, a.variants))
     pngs = sorted(a.paper_run.glob("fig*.png"))
     if pngs:
         parts.append("## Figures\n")
