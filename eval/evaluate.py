@@ -69,7 +69,7 @@ def shipped_checkpoints() -> list[str]:
     except ImportError:
         print("note: the shipped residual agents need the rl extra (pip install -e '.[rl]'); skipping them")
         return []
-    return [str(p.parent) for p in sorted(SHIPPED_CHECKPOINTS.glob("*/checkpoint.json"))]
+    return [os.path.relpath(p.parent) for p in sorted(SHIPPED_CHECKPOINTS.glob("*/checkpoint.json"))]
 
 
 @dataclass

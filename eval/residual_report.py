@@ -113,6 +113,7 @@ def training_curves(training: Path, path: Path) -> Path:
     cfgs = {r: json.loads((r / "config.json").read_text())["config"] for r in runs}
     panels = sorted({(c["algo"], c["base"]) for c in cfgs.values()})
     fig, axes = plt.subplots(1, len(panels), figsize=(4.2 * len(panels), 3.4), squeeze=False, sharey=True)
+    lowest = 1.0
     for ax, (algo, base) in zip(axes[0], panels):
         for run in runs:
             c = cfgs[run]
@@ -121,7 +122,9 @@ def training_curves(training: Path, path: Path) -> Path:
             with (run / "evaluations.csv").open() as f:
                 ev = list(csv.DictReader(f))
             steps = [int(e["step"]) for e in ev]
-            ax.plot(steps, [float(e["score"]) for e in ev], marker=".", lw=1.0, label=f"seed {c['seed']}")
+            scores = [float(e["score"]) for e in ev]
+            lowest = min(lowest, *scores)
+            ax.plot(steps, scores, marker=".", lw=1.0, label=f"seed {c['seed']}")
             best = [(s, float(e["score"])) for s, e in zip(steps, ev) if e["best"] == "True"]
             if best:
                 ax.plot(*best[-1], marker="*", ms=11, color=ax.lines[-1].get_color())
@@ -129,9 +132,10 @@ def training_curves(training: Path, path: Path) -> Path:
         ax.axhline(0.8, color="tab:green", lw=0.8, ls=":")
         ax.set_title(f"residual {algo.upper()} on {base.upper()}")
         ax.set_xlabel("agent steps")
-        ax.set_ylim(0.5, 1.5)
+        ax.ticklabel_format(axis="x", style="sci", scilimits=(0, 0))
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
+    axes[0][0].set_ylim(min(0.5, lowest - 0.05), 1.5)  # shared; higher scores are cut at 1.5
     axes[0][0].set_ylabel("validation ITAE / base ITAE (mean of channels)")
     fig.suptitle(
         "Training curves: dashed = base controller, dotted = goal (-20 %), star = best checkpoint", fontsize=10

@@ -35,6 +35,9 @@ Controllers: NPFTC (the paper's, derived as in docs/controllers.md), NSMPDC (our
 *reconstruction* of the paper's baseline [19]) and a PID baseline. Ideal setting: no actuator
 limits, 10 us steps (paper-tracking) or the continuous-time yardstick (paper-regulation);
 digital setting: 1 kHz control, reversible rotors limited to 1400 rad/s (docs/actuators.md).
+Residual agents (`ppo-npftc`, `ppo-nsmpdc`, `sac-npftc`, `sac-nsmpdc`): the checkpoints shipped in
+`checkpoints/` (checkpoints/README.md), in the digital setting they were trained in only; their
+experiment is the last section.
 """
 
 TABLE = """## Table I: paper-tracking
@@ -101,18 +104,24 @@ DISCUSSION = """### What the numbers say
 
 - **SAC on NSMPDC meets the goal on the held-out schedules, for every seed.** ITAE falls by at
   least a third on every channel, while no channel's control energy moves by more than a few per
-  cent. No episode fails. The residual mostly works as extra feedback of the attitude, which
-  NSMPDC's fixed robust gain leaves slow (compare the hand-made PD residual in
-  docs/residual.md).
+  cent. No episode fails. The hand-made PD residual of docs/residual.md already showed that
+  NSMPDC's fixed robust gain leaves this room. The learned residual uses more of it.
 - **On paper-tracking, SAC on NSMPDC improves the attitude channels as much, but z can get
   worse.** On this single episode, z ITAE rises for two of the three seeds. Those two leave the
   0.01 band in z after one of the paper's fault onsets and take seconds to return (the
   `recovery_time` column of the run's `results.csv`). ITAE's time weighting punishes this,
-  because the paper's z fault comes late (25-28 s). The held-out family has fewer late z faults
-  of that size, so it does not show this.
+  because the paper's z fault comes late (25-28 s). A single episode of a fixed schedule is a
+  much weaker test than the 100 held-out schedules, but it shows that the agents are not
+  uniformly better.
+- **SAC's learning curves on NSMPDC rise again after about 150k steps**
+  ([training curves](#training-curves)). Validation keeps the best checkpoint, so longer SAC
+  training needs a decaying learning rate or earlier stopping rather than more steps.
 - **PPO on NSMPDC** lowers z ITAE by about a third. The other channels vary widely from seed to
   seed, and no seed meets the goal: after 2M agent steps PPO's learning curves are still well
   above SAC's after 150k.
+  - Of the three variants below, only more initial exploration helped, and only a little.
+  - A 3x learning rate was worse.
+  - With gSDE no checkpoint ever beat the base.
 - **On NPFTC neither algorithm changes ITAE by more than a few per cent**, and validation often
   picks an early checkpoint (the `best at step` column below).
   - This is what `python -m eval.residual_authority` predicts: a fixed PD residual of the same
