@@ -90,6 +90,8 @@ class EvalConfig:
     """Suffix of the run folder's name."""
     figures: bool = True
     """Write the PNG figures (needs matplotlib: pip install -e '.[plot]')."""
+    jobs: int = 0
+    """Worker processes (0: one per core for runs of PARALLEL_FROM jobs or more, else 1)."""
 
 
 def parse_args(argv: list[str] | None = None) -> EvalConfig:
@@ -105,8 +107,9 @@ def parse_args(argv: list[str] | None = None) -> EvalConfig:
     p.add_argument("--out", type=Path, default=d.out)
     p.add_argument("--tag", default=d.tag)
     p.add_argument("--no-figures", action="store_true")
+    p.add_argument("--jobs", type=int, default=d.jobs, help="worker processes (default: one per core for large runs)")
     a = p.parse_args(argv)
-    cfg = EvalConfig(a.policies, a.scenarios, a.settings, a.seeds, a.heldout, a.out, a.tag, not a.no_figures)
+    cfg = EvalConfig(a.policies, a.scenarios, a.settings, a.seeds, a.heldout, a.out, a.tag, not a.no_figures, a.jobs)
     validate(cfg, p)
     return cfg
 
@@ -133,6 +136,8 @@ def validate(cfg: EvalConfig, parser: argparse.ArgumentParser | None = None) -> 
     for name in cfg.scenarios:
         if name not in scenario_names():
             fail(f"unknown scenario {name!r}; valid scenarios: {scenario_names()}")
+    if cfg.jobs < 0:
+        fail(f"--jobs must be >= 0 (0: automatic), got {cfg.jobs}")
     if not 0 <= cfg.heldout <= 900:
         fail(f"--heldout must be in [0, 900] (schedules 900-999 are the training validation set), got {cfg.heldout}")
 
@@ -402,6 +407,38 @@ def write_csv(path: Path, rows: list[dict[str, Any]]) -> None:
         w.writerows(rows)
 
 
+#: Runs with at least this many jobs use one worker process per core by default.
+PARALLEL_FROM = 8
+
+
+def _init_worker() -> None:
+    try:
+        import torch
+
+        torch.set_num_threads(1)  # one process per core already
+    except ImportError:
+        pass
+
+
+def run_all(jobs: list[tuple[str, str, str]], cfg: EvalConfig) -> list[Run | None]:
+    """``run_one`` for every job, in job order, on ``cfg.jobs`` worker processes (a progress bar
+    counts finished jobs). Workers are spawned, not forked: the parent may hold torch threads."""
+    n = cfg.jobs or ((os.cpu_count() or 1) if len(jobs) >= PARALLEL_FROM else 1)
+    if n <= 1:
+        return [run_one(p, s, st, cfg) for p, s, st in tqdm(jobs, desc="evaluating", unit="run")]
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    # The slow jobs (ideal setting: 10 us steps, or the continuous-time yardstick) go first.
+    order = sorted(range(len(jobs)), key=lambda i: jobs[i][2] != "ideal")
+    results: list[Run | None] = [None] * len(jobs)
+    with ProcessPoolExecutor(n, mp_context=mp.get_context("spawn"), initializer=_init_worker) as pool:
+        futures = {pool.submit(run_one, *jobs[i], cfg): i for i in order}
+        for fut in tqdm(as_completed(futures), total=len(jobs), desc=f"evaluating ({n} processes)", unit="run"):
+            results[futures[fut]] = fut.result()
+    return results
+
+
 def new_run_folder(out: Path, tag: str) -> tuple[Path, Path]:
     """(temporary folder to fill, final name); the final name never exists yet."""
     stamp = time.strftime("%Y%m%d-%H%M%S", time.gmtime())
@@ -428,8 +465,7 @@ def main(argv: list[str] | None = None) -> Path:
         jobs = [(p, s, st) for s in cfg.scenarios for st in cfg.settings for p in cfg.policies]
         runs: list[Run] = []
         skipped: list[str] = []
-        for p, s, st in tqdm(jobs, desc="evaluating", unit="run"):
-            run = run_one(p, s, st, cfg)
+        for (p, s, st), run in zip(jobs, run_all(jobs, cfg)):
             if run is None:
                 skipped.append(f"{policy_label(p)} on {s} ({st}): {skip_reason(p, s, st)}")
             else:

@@ -98,3 +98,10 @@ def test_the_same_command_gives_the_same_numbers(tmp_path):
     a, b = main(argv), main(argv)
     assert a != b  # two run folders, neither overwritten
     assert (a / "results.csv").read_text() == (b / "results.csv").read_text()
+
+
+def test_worker_processes_give_the_same_numbers_as_one(tmp_path):
+    argv = ["--policies", "npftc", "pid", "--scenarios", "nominal", "paper-tracking", "--settings", "digital",
+            "--no-figures", "--out", str(tmp_path)]  # fmt: skip
+    serial, parallel = main([*argv, "--jobs", "1"]), main([*argv, "--jobs", "2"])
+    assert (serial / "results.csv").read_text() == (parallel / "results.csv").read_text()
