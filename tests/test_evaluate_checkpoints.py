@@ -86,3 +86,21 @@ def test_results_doc_reports_the_residual_experiment(tmp_path):
     assert row.endswith("seeds |")
     assert "| ppo-pid-seed0 | 128 |" in text
     assert (docs / "figures" / "training_curves.png").stat().st_size > 10_000
+
+
+def test_the_shipped_checkpoints_load_and_fly():
+    import numpy as np
+
+    from agents.residual import load_checkpoint
+    from eval.evaluate import SHIPPED_CHECKPOINTS, shipped_checkpoints
+    from quad_ftc_gym.rollout import simulate
+
+    shipped = shipped_checkpoints()
+    assert len(shipped) == 4, f"expected 4 shipped agents in {SHIPPED_CHECKPOINTS}"
+    scen = make_scenario("paper-tracking").replace(horizon=0.5)
+    for path in shipped:
+        ckpt = load_checkpoint(path)  # hashes match
+        assert ckpt.spec.setting == "digital" and ckpt.spec.base in ("npftc", "nsmpdc")
+        policy = ckpt.policy(scen)
+        traj = simulate(policy, scen, seeds=[0], policy=policy.act)
+        assert traj.reason == [""] and np.isfinite(traj.obs).all()
