@@ -41,6 +41,8 @@ __all__ = [
     "ResidualPolicy",
     "ResidualVectorEnv",
     "ResidualWrapper",
+    "agent_observation",
+    "env_action",
     "make_base",
     "make_residual_env",
     "validate_beta",
@@ -72,6 +74,17 @@ def make_base(base: str | Controller, env: Any) -> Controller:
     if name not in CONTROLLERS:
         raise ValueError(f"unknown base controller {base!r}; valid: {sorted(CONTROLLERS)} (or 'baseline' for pid)")
     return CONTROLLERS[name].for_env(env)
+
+
+def agent_observation(obs: np.ndarray, base_action: np.ndarray) -> np.ndarray:
+    """What the agent sees: env observation(s) followed by the base action(s) for them."""
+    return np.concatenate([obs, base_action.astype(np.float32)], axis=-1)
+
+
+def env_action(base_action: np.ndarray, beta: np.ndarray, residual: np.ndarray, clip: bool) -> np.ndarray:
+    """``clip(a_base + beta * a, -1, 1)`` (no clip with ideal actuators): what the env receives."""
+    a = base_action + beta * residual
+    return np.clip(a, -1.0, 1.0, out=a) if clip else a
 
 
 def _residual(action: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
@@ -117,7 +130,7 @@ class ResidualWrapper(gym.Wrapper):
         self._clip = bool(env.unwrapped.scenario.actuator.limited)
 
     def _agent_obs(self) -> np.ndarray:
-        return np.concatenate([self._obs, self._base_action.astype(np.float32)])
+        return agent_observation(self._obs, self._base_action)
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
@@ -133,10 +146,9 @@ class ResidualWrapper(gym.Wrapper):
         terminated = truncated = False
         info: dict[str, Any] = {}
         for _ in range(self.agent_period):
-            env_action = self._base_action + self.beta * a
-            if self._clip:
-                env_action = np.clip(env_action, -1.0, 1.0)
-            self._obs, reward, terminated, truncated, info = self.env.step(env_action)
+            self._obs, reward, terminated, truncated, info = self.env.step(
+                env_action(self._base_action, self.beta, a, self._clip)
+            )
             total += float(reward)
             self._base_action = self.base.act(self._obs)  # also at the last observation
             if terminated or truncated:
@@ -203,7 +215,7 @@ class ResidualVectorEnv(VectorEnv):
         return self.venv.dt
 
     def _agent_obs(self) -> np.ndarray:
-        return np.concatenate([self.venv.sim.obs, self._base_action.astype(np.float32)], axis=1)
+        return agent_observation(self.venv.sim.obs, self._base_action)
 
     def reset(self, *, seed: int | Sequence[int | None] | None = None, options: dict[str, Any] | None = None):
         _, info = self.venv.reset(seed=seed, options=options)
@@ -220,10 +232,7 @@ class ResidualVectorEnv(VectorEnv):
         terminated = np.zeros(self.num_envs, dtype=np.bool_)
         truncated = np.zeros(self.num_envs, dtype=np.bool_)
         for _ in range(self.agent_period):
-            env_action = self._base_action + self.beta * a
-            if self._clip:
-                np.clip(env_action, -1.0, 1.0, out=env_action)
-            te, tr = self.venv.advance(env_action, live)
+            te, tr = self.venv.advance(env_action(self._base_action, self.beta, a, self._clip), live)
             reward[live] += sim.rew[live, 3]
             # Also at the last observation of episodes that just ended (they are frozen from now).
             self._base_action[live] = self.base.act_where(sim.obs, live)[live]
@@ -308,8 +317,6 @@ class ResidualPolicy:
             self.reset(o.shape[0])
         base_action = self.base.act(o)
         if self._k % self.agent_period == 0:
-            agent_obs = np.concatenate([o, base_action.astype(np.float32)], axis=1)
-            self._residual = _residual(self.residual_fn(agent_obs), (o.shape[0], 4))
+            self._residual = _residual(self.residual_fn(agent_observation(o, base_action)), (o.shape[0], 4))
         self._k += 1
-        a = base_action + self.beta * self._residual
-        return np.clip(a, -1.0, 1.0) if self.clip else a
+        return env_action(base_action, self.beta, self._residual, self.clip)
