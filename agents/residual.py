@@ -116,9 +116,10 @@ def make_train_env(
     venv = ResidualVectorEnv(
         n_envs, spec.base, scenario=scenario or spec.train_scenario(), beta=spec.beta, agent_period=spec.agent_period
     )
-    kwargs = {"norm_obs": False, "norm_reward": False} if normalize is False else {}
-    if isinstance(normalize, dict):
-        kwargs = dict(normalize)
+    if normalize is False:
+        kwargs: dict[str, Any] = {"norm_obs": False, "norm_reward": False}
+    else:
+        kwargs = dict(normalize) if isinstance(normalize, dict) else {}
     return VecNormalize(VecMonitor(Sb3VecEnv(venv)), **kwargs)
 
 

@@ -363,35 +363,67 @@ def monte_carlo(rows: list[dict[str, Any]]) -> str:
     return "\n".join(lines) + "\n\nFailed episodes are left out of the statistics and counted in 'failed'.\n"
 
 
+@dataclass
+class Paired:
+    """An agent against its base on the same episodes of one scenario, setting and channel."""
+
+    episodes: int
+    failed: int
+    base_failed: int
+    itae: np.ndarray  # (K,) agent, on the K episodes neither failed
+    base_itae: np.ndarray
+    energy: np.ndarray
+    base_energy: np.ndarray
+
+    def itae_change(self) -> float:
+        """Mean ITAE of the agent over the base's, minus 1, in per cent."""
+        return 100 * (self.itae.mean() / self.base_itae.mean() - 1) if self.itae.size else math.nan
+
+    def energy_change(self) -> float:
+        return 100 * (self.energy.mean() / self.base_energy.mean() - 1) if self.energy.size else math.nan
+
+
+def paired_channel(
+    rows: list[dict[str, Any]], agent: str, base: str, scenario: str, setting: str, channel: str
+) -> Paired | None:
+    """``agent`` against ``base`` on the episodes both ran (None if there are none); episodes
+    where either failed are counted and left out of the arrays."""
+    theirs = {r["episode"]: r for r in rows
+              if (r["policy"], r["scenario"], r["setting"], r["channel"]) == (base, scenario, setting, channel)}  # fmt: skip
+    pairs = [(r, theirs[r["episode"]]) for r in rows
+             if (r["policy"], r["scenario"], r["setting"], r["channel"]) == (agent, scenario, setting, channel)
+             and r["episode"] in theirs]  # fmt: skip
+    if not pairs:
+        return None
+    ok = [(a, b) for a, b in pairs if not a["failed"] and not b["failed"]]
+
+    def col(key: str, side: int) -> np.ndarray:
+        return np.array([pair[side][key] for pair in ok], dtype=float)
+
+    return Paired(len(pairs), sum(a["failed"] for a, _ in pairs), sum(b["failed"] for _, b in pairs),
+                  col("itae", 0), col("itae", 1), col("control_energy", 0), col("control_energy", 1))  # fmt: skip
+
+
 def residual_vs_base(rows: list[dict[str, Any]], bases: dict[str, str]) -> str:
     """Every residual agent against its base controller on the same episodes (paired): mean ITAE
     and control energy of both, the change, and on how many episodes the agent's ITAE is lower.
     Episodes where either failed are left out of the means and counted."""
-    index = {(r["policy"], r["scenario"], r["setting"], r["episode"], r["channel"]): r for r in rows}
     lines = ["| scenario | setting | agent | base | channel | episodes | failed agent / base | ITAE agent | ITAE base "
              "| ITAE change | agent better | energy change |",
              "|---|---|---|---|---|--:|--:|--:|--:|--:|--:|--:|"]  # fmt: skip
     for agent, base in bases.items():
-        groups = sorted({(r["scenario"], r["setting"]) for r in rows if r["policy"] == agent})
-        for scen, setting in groups:
+        for scen, setting in sorted({(r["scenario"], r["setting"]) for r in rows if r["policy"] == agent}):
             for ch in CHANNELS:
-                mine = [r for r in rows if (r["policy"], r["scenario"], r["setting"], r["channel"]) == (agent, scen, setting, ch)]  # fmt: skip
-                pairs = [(r, index[(base, scen, setting, r["episode"], ch)])
-                         for r in mine if (base, scen, setting, r["episode"], ch) in index]  # fmt: skip
-                if not pairs:
+                pc = paired_channel(rows, agent, base, scen, setting, ch)
+                if pc is None:
                     continue
-                ok = [(a, b) for a, b in pairs if not a["failed"] and not b["failed"]]
-                fa, fb = sum(a["failed"] for a, _ in pairs), sum(b["failed"] for _, b in pairs)
-                ia = np.array([a["itae"] for a, _ in ok])
-                ib = np.array([b["itae"] for _, b in ok])
-                ea = np.array([a["control_energy"] for a, _ in ok])
-                eb = np.array([b["control_energy"] for _, b in ok])
-                if ok:
-                    cells = (f"{ia.mean():.4f} | {ib.mean():.4f} | {100 * (ia.mean() / ib.mean() - 1):+.1f} % "
-                             f"| {int((ia < ib).sum())}/{len(ok)} | {100 * (ea.mean() / eb.mean() - 1):+.1f} %")  # fmt: skip
+                if pc.itae.size:
+                    cells = (f"{pc.itae.mean():.4f} | {pc.base_itae.mean():.4f} | {pc.itae_change():+.1f} % "
+                             f"| {int((pc.itae < pc.base_itae).sum())}/{pc.itae.size} | {pc.energy_change():+.1f} %")  # fmt: skip
                 else:
                     cells = "- | - | - | - | -"
-                lines.append(f"| {scen} | {setting} | {agent} | {base} | {ch} | {len(pairs)} | {fa} / {fb} | {cells} |")
+                lines.append(f"| {scen} | {setting} | {agent} | {base} | {ch} | {pc.episodes} "
+                             f"| {pc.failed} / {pc.base_failed} | {cells} |")  # fmt: skip
     if len(lines) == 2:
         return ""
     return "\n".join(lines) + (

@@ -45,27 +45,22 @@ def _rows(eval_run: Path) -> list[dict[str, Any]]:
 def changes(
     rows: list[dict[str, Any]], agent: str, base: str, scenario: str, setting: str = "digital"
 ) -> dict[str, Any]:
-    """Per channel: ITAE and energy change [%] of ``agent`` over ``base`` (means over the
-    episodes where neither failed) and failure counts."""
-    index = {
-        (r["policy"], r["episode"], r["channel"]): r
-        for r in rows
-        if (r["scenario"], r["setting"]) == (scenario, setting)
+    """Per channel: ITAE and energy change [%] of ``agent`` over ``base``
+    (:func:`eval.evaluate.paired_channel`) and the failure counts."""
+    from eval.evaluate import paired_channel
+
+    pcs = [paired_channel(rows, agent, base, scenario, setting, ch) for ch in CHANNELS]
+    if any(pc is None for pc in pcs):
+        raise ValueError(f"{agent} and {base} share no {scenario} ({setting}) episodes")
+    z = pcs[0]
+    assert z is not None
+    return {
+        "itae": [pc.itae_change() for pc in pcs if pc is not None],
+        "energy": [pc.energy_change() for pc in pcs if pc is not None],
+        "failed": z.failed,
+        "base_failed": z.base_failed,
+        "episodes": z.episodes,
     }
-    out: dict[str, Any] = {"itae": [], "energy": [], "failed": 0, "base_failed": 0, "episodes": 0}
-    for ch in CHANNELS:
-        pairs = [(r, index[(base, r["episode"], ch)]) for (p, _, c), r in index.items()
-                 if p == agent and c == ch and (base, r["episode"], ch) in index]  # fmt: skip
-        ok = [(a, b) for a, b in pairs if not a["failed"] and not b["failed"]]
-        ia, ib = np.mean([a["itae"] for a, _ in ok]), np.mean([b["itae"] for _, b in ok])
-        ea, eb = np.mean([a["control_energy"] for a, _ in ok]), np.mean([b["control_energy"] for _, b in ok])
-        out["itae"].append(100 * (ia / ib - 1))
-        out["energy"].append(100 * (ea / eb - 1))
-        if ch == "z":
-            out["failed"] = sum(a["failed"] for a, _ in pairs)
-            out["base_failed"] = sum(b["failed"] for _, b in pairs)
-            out["episodes"] = len(pairs)
-    return out
 
 
 def seed_table(eval_run: Path, scenario: str = "heldout-faults") -> str:

@@ -63,9 +63,7 @@ def ship(out: Path, dest: Path = SHIP_DIR) -> list[Path]:
         score, run = min(runs)
         target = dest / f"{algo}-{base}"
         shutil.rmtree(target, ignore_errors=True)
-        target.mkdir(parents=True)
-        for name in ("checkpoint.json", "model.zip", "vecnormalize.pkl"):
-            shutil.copy2(run / "best" / name, target / name)
+        shutil.copytree(run / "best", target)  # best/ never holds a replay buffer
         steps = json.loads((run / "best" / "checkpoint.json").read_text())["num_timesteps"]
         rows.append(f"| `{target.name}` | `{run.name}` | {steps} | {score:.3f} | {len(runs)} |")
         shipped.append(target)
