@@ -249,8 +249,7 @@ def run_one(policy: str, scenario: str, setting: str, cfg: EvalConfig) -> Run | 
         x = obs[:, :, 0:8]
         err = obs[:, :, D.O_E : D.O_E + 4]
         ref = obs[:, :, D.O_R : D.O_R + 4]
-        u = tr.info[:, :, D.I_UAPP : D.I_UAPP + 4].copy()
-        u[:, 0] = u[:, 1]  # the reset row has no applied input: hold the first step's
+        u = tr.u_applied
         sat = tr.info[:, 1:, D.I_SAT].mean(axis=1)
         reason = tr.reason
         end_time = tr.end_step * scen.control_dt

@@ -55,7 +55,12 @@ class Trajectory:
 
     @property
     def u_applied(self) -> np.ndarray:
-        return self.info[:, :, D.I_UAPP : D.I_UAPP + 4]
+        """Applied inputs (N, R, 4), a copy; the reset row, which has none, holds the first step's
+        (so ``metrics.control_energy`` integrates over the whole grid)."""
+        u = self.info[:, :, D.I_UAPP : D.I_UAPP + 4].copy()
+        if u.shape[1] > 1:
+            u[:, 0] = u[:, 1]
+        return u
 
 
 @njit(cache=True)

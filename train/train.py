@@ -155,9 +155,8 @@ def validation_metrics(policy: Any, scenario: Any, indices: list[int]) -> dict[s
     for i in range(len(indices)):
         n = int(tr.end_step[i]) + 1
         t, e = tr.t[:n], tr.error[i, :n].T
-        u = tr.u_applied[i, 1:n].T
         it.append(itae(t, e))
-        en.append(control_energy(t[1:], u))
+        en.append(control_energy(t, tr.u_applied[i, :n].T))  # as python -m eval
     return {
         "itae": np.mean(it, axis=0),
         "energy": np.mean(en, axis=0),
