@@ -4,21 +4,17 @@
 ``QuadAttitudeFaultResidual-v0`` (the residual task on a fixed controller, docs/residual.md).
 """
 
-from quad_ftc_gym import _cache
+from gymnasium.envs.registration import register, registry
 
-_cache.configure()  # before any compiled kernel is defined
-
-from gymnasium.envs.registration import register, registry  # noqa: E402
-
-from quad_ftc_gym.actuators import ActionMap, ActuatorModel  # noqa: E402
-from quad_ftc_gym.channels import CHANNELS, ROTORS  # noqa: E402
-from quad_ftc_gym.disturbances import BandLimitedNoise, Disturbance, RandomSinusoids  # noqa: E402
-from quad_ftc_gym.envs import QuadAttitudeFaultEnv, QuadAttitudeFaultVectorEnv  # noqa: E402
-from quad_ftc_gym.faults import FaultEvent, FaultSchedule, HeldOutFaults, RandomFaults  # noqa: E402
-from quad_ftc_gym.params import PAPER_UNCERTAINTY, QuadParams, Uncertainty  # noqa: E402
-from quad_ftc_gym.references import Reference  # noqa: E402
-from quad_ftc_gym.scenarios import Scenario, make_scenario, scenario_names  # noqa: E402
-from quad_ftc_gym.signals import Signal, Sine, SmoothStep  # noqa: E402
+from quad_ftc_gym.actuators import ActionMap, ActuatorModel
+from quad_ftc_gym.channels import CHANNELS, ROTORS
+from quad_ftc_gym.disturbances import BandLimitedNoise, Disturbance, RandomSinusoids
+from quad_ftc_gym.envs import QuadAttitudeFaultEnv, QuadAttitudeFaultVectorEnv
+from quad_ftc_gym.faults import FaultEvent, FaultSchedule, HeldOutFaults, RandomFaults
+from quad_ftc_gym.params import PAPER_UNCERTAINTY, QuadParams, Uncertainty
+from quad_ftc_gym.references import Reference
+from quad_ftc_gym.scenarios import Scenario, make_scenario, scenario_names
+from quad_ftc_gym.signals import Signal, Sine, SmoothStep
 
 __version__ = "0.1.0"
 

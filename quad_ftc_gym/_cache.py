@@ -1,32 +1,287 @@
-"""Where numba caches the compiled kernels: outside the package, keyed by the package's source.
+"""The package's compiled kernels and their on-disk cache (docs/design.md, "The numba cache").
 
-numba's own cache invalidates a function when *its* file changes, not when a function it calls
-from another file does (a law in ``controllers/`` inlines ``dynamics._affine``; ``rollout`` inlines
-the laws), so an edit could silently run stale machine code. Keying the cache folder by a hash of
-every source file of the package rules that out, and keeps compiled files out of the installed
-package (a read-only site-packages, or a repo's tree). A ``NUMBA_CACHE_DIR`` set by the user wins.
+Every kernel of the package is declared with :func:`kernel` instead of ``numba.njit(cache=True)``.
+It compiles exactly as ``njit`` does, but its on-disk cache is this module's, which holds four
+invariants that numba's own cache does not (numba 0.59-0.68):
+
+1. **Cached code that calls the threading layer starts it on load.** numba records "launch the
+   threading layer" (``_reload_parfors``) in a ``parallel=True`` function's cache entry, but a
+   library rebuilt from the cache forgets it, so a caller compiled in a later process against the
+   cached parallel function is saved without it. A process that then loads only the caller runs
+   code whose threading-layer symbols were never bound: SIGSEGV (numba issues #8578, #4807;
+   fix proposed in PR #9950). Here the rule is checked on the code itself: an entry whose LLVM
+   module declares a threading-layer function is saved with ``_reload_parfors``, and a rebuilt
+   library carries its reload hooks again, so callers inherit them as after a fresh compile.
+2. **Two processes never interleave a save.** numba picks a data file name (``<fn>.N.nbc``) from
+   the index it read, without a lock, so two processes saving different signatures of one
+   function at once can both pick ``N`` and leave an index that points at the other signature's
+   machine code (the same family as numba #10128, #10486). Saves take an exclusive ``flock`` on
+   the cache folder.
+3. **A data file proves what it holds.** Each one starts with a magic tag and the SHA-256 of the
+   rest, which is the pickled ``(index file, index key, payload)``. A truncated, garbage or mismatched file is
+   a cache miss: the kernel is recompiled and the file rewritten, never loaded.
+4. **The folder is keyed by everything the machine code depends on**: every source file of the
+   package (numba keys a function by its own file, but our kernels inline code from other files),
+   the numba, llvmlite and Python versions and this module's format version. Compiled files stay
+   out of the installed package.
+
+The folder is ``$QUAD_FTC_GYM_CACHE_DIR``, else ``$NUMBA_CACHE_DIR/quad_ftc_gym``, else
+``$XDG_CACHE_HOME/quad_ftc_gym`` (``~/.cache/quad_ftc_gym``), then ``numba/<key>``.
+``QUAD_FTC_GYM_CACHE=0`` turns the disk cache off (every process compiles its kernels).
+numba's global configuration (``numba.config.CACHE_DIR``) is left alone, so other packages'
+caches are not redirected.
 """
 
 from __future__ import annotations
 
+import contextlib
+import functools
 import hashlib
+import itertools
 import os
+import pickle
+import sys
+import warnings
+from collections.abc import Callable, Iterator
 from pathlib import Path
+from typing import Any
+
+import llvmlite
+import llvmlite.binding as ll
+import numba
+from numba.core import caching
+from numba.core.typed_passes import _reload_parfors
+
+try:
+    import fcntl
+except ImportError:  # pragma: no cover - Windows: numba's atomic renames only
+    fcntl = None  # type: ignore[assignment]
+
+__all__ = ["audit", "cache_dir", "enabled", "kernel"]
+
+#: Bumped when the layout of a data file or of the folder key changes.
+FORMAT = 2
+MAGIC = b"quad-ftc-gym kernel cache v2\n"
+
+#: Functions the threading layer binds at launch (numba.np.ufunc.parallel._launch_threads).
+THREADING_SYMBOLS = frozenset(
+    {
+        "numba_parallel_for",
+        "do_scheduling_signed",
+        "do_scheduling_unsigned",
+        "allocate_sched",
+        "deallocate_sched",
+        "get_num_threads",
+        "set_num_threads",
+        "get_thread_id",
+        "set_parallel_chunksize",
+        "get_parallel_chunksize",
+        "get_sched_size",
+    }
+)
+
+_PACKAGE = Path(__file__).resolve().parent
 
 
-def configure() -> Path | None:
-    """Point numba's cache at ``<user cache>/quad_ftc_gym/numba/<source hash>``; call before any
-    ``@njit(cache=True)`` of the package runs. Returns the folder (None: the user's setting)."""
-    if os.environ.get("NUMBA_CACHE_DIR"):
-        return None
-    import numba
+def enabled() -> bool:
+    """Whether kernels are cached on disk (``QUAD_FTC_GYM_CACHE=0`` turns it off)."""
+    return os.environ.get("QUAD_FTC_GYM_CACHE", "1").strip().lower() not in {"0", "false", "no", "off"}
 
-    package = Path(__file__).resolve().parent
+
+@functools.cache
+def source_key() -> str:
+    """Hex digest of every source file of the package and of the toolchain that compiles it."""
     digest = hashlib.sha256()
-    for path in sorted(package.rglob("*.py")):
-        digest.update(path.relative_to(package).as_posix().encode())
-        digest.update(path.read_bytes())
-    base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
-    folder = base / "quad_ftc_gym" / "numba" / digest.hexdigest()[:16]
-    numba.config.CACHE_DIR = str(folder)
-    return folder
+    for path in sorted(_PACKAGE.rglob("*.py")):
+        digest.update(path.relative_to(_PACKAGE).as_posix().encode() + b"\0")
+        digest.update(path.read_bytes() + b"\0")
+    toolchain = f"format {FORMAT}; numba {numba.__version__}; llvmlite {llvmlite.__version__}; {sys.version}"
+    digest.update(toolchain.encode())
+    return digest.hexdigest()
+
+
+@functools.cache
+def cache_dir() -> Path:
+    """The folder this package's kernels are cached in (created on first save)."""
+    root = os.environ.get("QUAD_FTC_GYM_CACHE_DIR")
+    if root:
+        base = Path(root)
+    elif os.environ.get("NUMBA_CACHE_DIR"):
+        base = Path(os.environ["NUMBA_CACHE_DIR"]) / "quad_ftc_gym"
+    else:
+        base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "quad_ftc_gym"
+    return base / "numba" / source_key()[:16]
+
+
+@contextlib.contextmanager
+def _exclusive(folder: Path) -> Iterator[None]:
+    """Hold an exclusive lock on ``folder`` (advisory ``flock``; released when the process dies)."""
+    if fcntl is None:  # pragma: no cover
+        yield
+        return
+    with open(folder / ".lock", "a+b") as handle:
+        fcntl.flock(handle, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(handle, fcntl.LOCK_UN)
+
+
+def _uses_threading_layer(module: ll.ModuleRef) -> bool:
+    return any(fn.is_declaration and fn.name in THREADING_SYMBOLS for fn in module.functions)
+
+
+class _Locator(caching._CacheLocator):
+    """Every kernel of the package in :func:`cache_dir`, stamped with the package's source key."""
+
+    def __init__(self, py_func: Callable[..., Any]) -> None:
+        self._py_file = py_func.__code__.co_filename
+        self._lineno = py_func.__code__.co_firstlineno
+
+    @classmethod
+    def from_function(cls, py_func: Callable[..., Any], py_file: str) -> _Locator:
+        return cls(py_func)
+
+    def get_cache_path(self) -> str:
+        return str(cache_dir())
+
+    def get_source_stamp(self) -> str:
+        return source_key()
+
+    def get_disambiguator(self) -> str:
+        return str(self._lineno)
+
+
+class _CacheImpl(caching.CompileResultCacheImpl):
+    _locator_classes = [_Locator]
+
+    def reduce(self, cres: Any) -> Any:
+        # Invariant 1, checked on the code: a library that links the threading layer (its own
+        # parfors or a parallel callee's) must start it before it is loaded.
+        if _uses_threading_layer(cres.library._final_module) and _reload_parfors not in cres.reload_init:
+            cres.reload_init.append(_reload_parfors)
+        return super().reduce(cres)
+
+    def rebuild(self, target_context: Any, payload: Any) -> Any:
+        cres = super().rebuild(target_context, payload)
+        # numba leaves a rebuilt library's reload hooks empty (#8578); restore them, so a caller
+        # compiled in this process against it inherits them as it would after a fresh compile.
+        cres.library._reload_init.update(cres.reload_init)
+        return cres
+
+
+class _CacheFile(caching.IndexDataCacheFile):
+    """numba's index and data files; a data file carries a checksum, its function and its key."""
+
+    def save(self, key: Any, data: Any) -> None:
+        overloads = self._load_index()
+        name = overloads.get(key)
+        if name is None:
+            taken = set(overloads.values())
+            name = next(n for n in map(self._data_name, itertools.count(1)) if n not in taken)
+            overloads[key] = name
+            self._save_index(overloads)
+        body = pickle.dumps((self._index_name, key, self._dump(data)), protocol=pickle.HIGHEST_PROTOCOL)
+        with self._open_for_write(self._data_path(name)) as f:
+            f.write(MAGIC + hashlib.sha256(body).digest() + body)
+
+    def load(self, key: Any) -> Any:
+        name = self._load_index().get(key)
+        if name is None:
+            return None
+        try:
+            return self.read(name, key)
+        except FileNotFoundError:  # removed while the index still names it
+            return None
+        except Exception as exc:
+            warnings.warn(f"quad_ftc_gym: recompiling a kernel: {exc}", RuntimeWarning, stacklevel=2)
+            return None
+
+    def read(self, name: str, key: Any) -> Any:
+        """The payload of data file ``name``; raises unless it is intact and holds ``key``."""
+        with open(self._data_path(name), "rb") as f:
+            blob = f.read()
+        n = len(MAGIC)
+        if blob[:n] != MAGIC or hashlib.sha256(blob[n + 32 :]).digest() != blob[n : n + 32]:
+            raise ValueError(f"cache file {name} is damaged (checksum mismatch)")
+        index, stored, payload = pickle.loads(blob[n + 32 :])
+        if (index, stored) != (self._index_name, key):  # (a renamed copy has the same bytecode)
+            raise ValueError(f"cache file {name} holds another kernel than its index entry")
+        return pickle.loads(payload)
+
+    def _load_index(self) -> dict[Any, str]:
+        try:
+            return super()._load_index()
+        except FileNotFoundError:
+            return {}
+        except Exception as exc:  # truncated or garbage: start a new index
+            warnings.warn(f"quad_ftc_gym: kernel cache index {self._index_name} is damaged ({exc}); rebuilding it",
+                          RuntimeWarning, stacklevel=2)  # fmt: skip
+            return {}
+
+
+class KernelCache(caching.FunctionCache):
+    """numba's function cache with the four invariants of this module."""
+
+    _impl_class = _CacheImpl
+
+    def __init__(self, py_func: Callable[..., Any]) -> None:
+        super().__init__(py_func)
+        self._cache_file = _CacheFile(
+            cache_path=self._cache_path,
+            filename_base=self._impl.filename_base,
+            source_stamp=self._impl.locator.get_source_stamp(),
+        )
+
+    def _load_overload(self, sig: Any, target_context: Any) -> Any:
+        try:
+            return super()._load_overload(sig, target_context)
+        except Exception as exc:  # unreadable entry: compile instead (and overwrite it on save)
+            warnings.warn(f"recompiling {self._name}: {exc}", RuntimeWarning, stacklevel=2)
+            return None
+
+    def _save_overload(self, sig: Any, data: Any) -> None:
+        try:
+            self._impl.locator.ensure_cache_path()
+            with _exclusive(Path(self._cache_path)):
+                super()._save_overload(sig, data)
+        except OSError as exc:  # read-only or full disk: run uncached rather than fail
+            warnings.warn(f"cannot cache {self._name} in {self._cache_path}: {exc}", RuntimeWarning, stacklevel=2)
+
+
+def kernel(**options: Any) -> Callable[[Callable[..., Any]], Any]:
+    """``numba.njit(**options)`` with this module's disk cache (``cache=`` is not an option here)."""
+    if "cache" in options:
+        raise TypeError("kernel() caches on disk itself; drop cache=")
+
+    def decorate(func: Callable[..., Any]) -> Any:
+        dispatcher = numba.njit(**options)(func)
+        if enabled():
+            dispatcher._cache = KernelCache(dispatcher.py_func)
+        return dispatcher
+
+    return decorate
+
+
+def audit(folder: Path | None = None) -> list[str]:
+    """Problems with the cache in ``folder`` (default :func:`cache_dir`); empty when it is sound.
+
+    Checks every data file against its checksum, its index entry, and invariant 1 (code that
+    calls the threading layer is saved with numba's hook that starts it).
+    """
+    folder = cache_dir() if folder is None else folder
+    problems = []
+    for index_path in sorted(folder.glob("*.nbi")):
+        base = index_path.name[: -len(".nbi")]
+        cache_file = _CacheFile(str(folder), base, source_key())
+        for key, name in cache_file._load_index().items():
+            try:
+                payload = cache_file.read(name, key)
+            except Exception as exc:
+                problems.append(f"{name}: {exc}")
+                continue
+            (_, kind, data), reload_init = payload[0], payload[7]
+            bitcode = data[1] if kind == "object" else data
+            if _uses_threading_layer(ll.parse_bitcode(bitcode)) and _reload_parfors not in reload_init:
+                problems.append(f"{name}: calls the threading layer but does not start it on load")
+    return problems

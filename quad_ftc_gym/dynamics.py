@@ -27,7 +27,9 @@ import sys
 import types
 
 import numpy as np
-from numba import njit, prange
+from numba import prange
+
+from quad_ftc_gym._cache import kernel
 
 __all__ = [
     "mixer",
@@ -104,7 +106,7 @@ REASONS = ("", "non_finite_state", "attitude_limit", "ground", "rate_limit", "no
 # Scalar core. Everything hot works on floats and 4-tuples so numba keeps it in registers; the
 # array functions further down are thin wrappers for tests, controllers and users.
 # ---------------------------------------------------------------------------------------------
-@njit(cache=True, inline="always")
+@kernel(inline="always")
 def _mix(w0, w1, w2, w3, p):
     bt = p[P_BT]
     bl = bt * p[P_L]
@@ -112,7 +114,7 @@ def _mix(w0, w1, w2, w3, p):
     return (bt * (w0 + w1 + w2 + w3), bl * (w3 - w1), bl * (w0 - w2), cd * (-w0 + w1 - w2 + w3))
 
 
-@njit(cache=True, inline="always")
+@kernel(inline="always")
 def _unmix(u0, u1, u2, u3, p):
     s = u0 / p[P_BT]
     a = u3 / p[P_CD]
@@ -121,7 +123,7 @@ def _unmix(u0, u1, u2, u3, p):
     return (0.25 * (s - a) + 0.5 * q, 0.25 * (s + a) - 0.5 * r, 0.25 * (s - a) - 0.5 * q, 0.25 * (s + a) + 0.5 * r)
 
 
-@njit(cache=True, inline="always")
+@kernel(inline="always")
 def _affine(phi, theta, vz, vp, vt, vs, omega_t, p):
     """The control-affine form of eq. (3): ``qddot = f(x) + b(x) u``; returns (f, b) as 4-tuples."""
     ix = p[P_IX]
@@ -140,7 +142,7 @@ def _affine(phi, theta, vz, vp, vt, vs, omega_t, p):
     return f, b
 
 
-@njit(cache=True, inline="always")
+@kernel(inline="always")
 def _accel(phi, theta, vz, vp, vt, vs, u, d, omega_t, p):
     f, b = _affine(phi, theta, vz, vp, vt, vs, omega_t, p)
     return (
@@ -151,7 +153,7 @@ def _accel(phi, theta, vz, vp, vt, vs, u, d, omega_t, p):
     )
 
 
-@njit(cache=True, inline="always")
+@kernel(inline="always")
 def _sum_sines(off, sines, i, ch, t):
     v = off[i, ch]
     for k in range(sines.shape[2]):
@@ -161,7 +163,7 @@ def _sum_sines(off, sines, i, ch, t):
     return v
 
 
-@njit(cache=True, inline="always")
+@kernel(inline="always")
 def _sigma(events, i, e, t):
     s = events[i, e, EV_S_OFF]
     amp = events[i, e, EV_S_AMP]
@@ -170,7 +172,7 @@ def _sigma(events, i, e, t):
     return s
 
 
-@njit(cache=True, inline="always")
+@kernel(inline="always")
 def _faults(events, i, t, t_act):
     """(sigma, xi, rotor sigma) at ``t``: three 4-tuples, healthy outside every window.
 
@@ -205,7 +207,7 @@ def _faults(events, i, t, t_act):
     return (s0, s1, s2, s3), (x0, x1, x2, x3), (r0, r1, r2, r3)
 
 
-@njit(cache=True, inline="always")
+@kernel(inline="always")
 def _inputs(w, events, i, t, t_act, p):
     """Faulty inputs reaching the airframe at time ``t`` (windows decided at ``t_act``).
 
@@ -223,7 +225,7 @@ def _inputs(w, events, i, t, t_act, p):
     return uf, sig, xi, sr
 
 
-@njit(cache=True, inline="always")
+@kernel(inline="always")
 def _disturbance(dist_off, dist_sin, i, t):
     """External disturbance (4-tuple) at time ``t``."""
     return (
@@ -234,7 +236,7 @@ def _disturbance(dist_off, dist_sin, i, t):
     )
 
 
-@njit(cache=True, inline="always")
+@kernel(inline="always")
 def _rk4(x, h, u0, d0, um, dm, u1, d1, omega_t, p):
     """One classical RK4 step of eq. (1); ``x`` is an 8-tuple, inputs held (zero-order hold).
 
@@ -265,7 +267,7 @@ def _rk4(x, h, u0, d0, um, dm, u1, d1, omega_t, p):
     )
 
 
-@njit(cache=True, inline="always")
+@kernel(inline="always")
 def _signal3(off, sines, steps, i, ch, t):
     """Value and first two derivatives of ``offset + sum sines + sum quintic steps`` at ``t``."""
     v = off[i, ch]
@@ -298,12 +300,12 @@ def _signal3(off, sines, steps, i, ch, t):
 # ---------------------------------------------------------------------------------------------
 # Array API (tests, controllers, users). Single-env arrays get a leading batch axis of one.
 # ---------------------------------------------------------------------------------------------
-@njit(cache=True, inline="always")
+@kernel(inline="always")
 def _ptuple(p):
     return (p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7], p[8], p[9], p[10])
 
 
-@njit(cache=True, inline="always")
+@kernel(inline="always")
 def _affine_obs(obs, i, p):
     """``(f, b)`` of eq. (3) for observation row ``i`` (its attitude, rates and Omega_t) and packed
     parameters ``p`` (an array): the nominal model every controller builds its law on."""
@@ -313,7 +315,7 @@ def _affine_obs(obs, i, p):
     )  # fmt: skip
 
 
-@njit(cache=True)
+@kernel()
 def mixer(w, p):
     """Virtual inputs from signed squared rotor speeds, eq. (2): ``u = M w``.
 
@@ -332,13 +334,13 @@ def mixer(w, p):
     return np.array(_mix(w[0], w[1], w[2], w[3], _ptuple(p)))
 
 
-@njit(cache=True)
+@kernel()
 def inverse_mixer(u, p):
     """Signed squared rotor speeds that produce ``u``: ``w = M^-1 u`` (closed form of eq. (2))."""
     return np.array(_unmix(u[0], u[1], u[2], u[3], _ptuple(p)))
 
 
-@njit(cache=True)
+@kernel()
 def rotor_speeds(w):
     """Signed rotor speeds ``sgn(w_i) sqrt(|w_i|)`` [rad/s] and ``Omega_t`` [rad/s]."""
     om = np.empty(4)
@@ -347,7 +349,7 @@ def rotor_speeds(w):
     return om, -om[0] + om[1] - om[2] + om[3]
 
 
-@njit(cache=True)
+@kernel()
 def accelerations(x, u, d, omega_t, p):
     """Second derivatives of (z, phi, theta, psi), eq. (1) with corrected gyroscopic signs.
 
@@ -373,7 +375,7 @@ def accelerations(x, u, d, omega_t, p):
     return np.array(_accel(x[1], x[2], x[4], x[5], x[6], x[7], ut, dt, omega_t, _ptuple(p)))
 
 
-@njit(cache=True)
+@kernel()
 def control_affine(x, omega_t, p):
     """``f(x)`` (4,) and ``b(x)`` (4,) of eq. (3), ``qddot = f + b u + d``: the nominal model a
     controller builds from the parameters ``p`` it is given (eq. (1), corrected gyroscopic signs)."""
@@ -381,7 +383,7 @@ def control_affine(x, omega_t, p):
     return np.array(f), np.array(b)
 
 
-@njit(cache=True)
+@kernel()
 def rk4_step(x, h, u, d, omega_t, p):
     """One RK4 step of eq. (1) from state ``x`` (8,) with inputs ``u`` and disturbance ``d`` held.
 
@@ -394,7 +396,7 @@ def rk4_step(x, h, u, d, omega_t, p):
     return np.array(_rk4(xt, h, ut, dt, ut, dt, ut, dt, omega_t, _ptuple(p)))
 
 
-@njit(cache=True)
+@kernel()
 def eval_signal(offset, sines, steps, t):
     """(value, first, second derivative) (4, 3) of a packed 4-channel signal at ``t``.
 
@@ -412,7 +414,7 @@ def eval_signal(offset, sines, steps, t):
     return out
 
 
-@njit(cache=True)
+@kernel()
 def exogenous(w, events, dist_off, dist_sin, t, p):
     """Faulty inputs ``u_f`` (4,) and disturbance ``d`` (4,) at ``t`` for squared speeds ``w``.
 
@@ -430,7 +432,7 @@ def exogenous(w, events, dist_off, dist_sin, t, p):
 # ---------------------------------------------------------------------------------------------
 # One env step for a batch of envs
 # ---------------------------------------------------------------------------------------------
-@njit(cache=True, inline="always")
+@kernel(inline="always")
 def _observe(x, i, t, ref_off, ref_sin, ref_step, omega_t, obs, e):
     for k in range(4):
         r, rd, rdd = _signal3(ref_off, ref_sin, ref_step, i, k, t)
@@ -449,7 +451,7 @@ def _observe(x, i, t, ref_off, ref_sin, ref_step, omega_t, obs, e):
     obs[i, O_T] = t
 
 
-@njit(cache=True)
+@kernel()
 def observe(x, t, ref_off, ref_sin, ref_step, omega_t, obs, ebuf):
     """Observations (N, 30) of a batch at times ``t`` (N,) (reset uses it; a step does the same).
 
@@ -459,7 +461,7 @@ def observe(x, t, ref_off, ref_sin, ref_step, omega_t, obs, ebuf):
         _observe(x, i, t[i], ref_off, ref_sin, ref_step, omega_t[i], obs, ebuf)
 
 
-@njit(cache=True)
+@kernel()
 def _step_one(
     i, steps, x, actions, plant, cfg, events, dist_off, dist_sin, ref_off, ref_sin, ref_step,
     dt, nsub, obs, rew, info, reason, ebuf,
@@ -624,6 +626,6 @@ def _renamed(func, name):
 
 
 #: Serial batch step (single env, small batches: no thread start-up cost).
-step_batch = njit(cache=True)(_step_batch)
+step_batch = kernel()(_step_batch)
 #: The same code with the env loop spread over the cores (large batches).
-step_batch_parallel = njit(cache=True, parallel=True)(_renamed(_step_batch, "_step_batch_parallel"))
+step_batch_parallel = kernel(parallel=True)(_renamed(_step_batch, "_step_batch_parallel"))

@@ -15,10 +15,10 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from numba import njit
 from tqdm.auto import tqdm
 
 from quad_ftc_gym import dynamics as D
+from quad_ftc_gym._cache import kernel
 from quad_ftc_gym.controllers.npftc import npftc_law
 from quad_ftc_gym.controllers.nsmpdc import nsmpdc_law
 from quad_ftc_gym.controllers.pid import pid_law
@@ -63,7 +63,7 @@ class Trajectory:
         return u
 
 
-@njit(cache=True)
+@kernel()
 def _law(kind, obs, p_nom, gains, centers, state_a, state_b, dt, adapt, u, s):
     """The shipped compiled laws by number. (Passing the law itself as a first-class function
     breaks numba's on-disk cache across processes, so the loop dispatches here instead.)"""
@@ -79,7 +79,7 @@ def _law(kind, obs, p_nom, gains, centers, state_a, state_b, dt, adapt, u, s):
 COMPILED_LAWS = {npftc_law: 0, nsmpdc_law: 1, pid_law: 2}
 
 
-@njit(cache=True)
+@kernel()
 def _closed_loop(
     kind, n_steps, rec_every, steps, x, actions, plant, cfg, events, dist_off, dist_sin, ref_off, ref_sin,
     ref_step, dt, nsub, active, obs, rew, info, reason, ebuf, p_nom, gains, centers, state_a, state_b,

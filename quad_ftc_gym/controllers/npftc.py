@@ -27,8 +27,8 @@ import math
 from dataclasses import asdict, dataclass
 
 import numpy as np
-from numba import njit
 
+from quad_ftc_gym._cache import kernel
 from quad_ftc_gym.actuators import ActionMap
 from quad_ftc_gym.controllers.base import CompiledController
 from quad_ftc_gym.dynamics import _affine_obs
@@ -124,18 +124,18 @@ class NPFTCGains:
 (_G1, _G2, _ETA1, _ETA2, _BETA1, _BETA2, _TC1, _TC2, _UPS1, _UPS2, _KAPPA, _W, _RHO, _ZETA, _WMAX, _PHIMAX) = range(16)
 
 
-@njit(cache=True, inline="always")
+@kernel(inline="always")
 def _sgn(v):
     return 1.0 if v > 0.0 else (-1.0 if v < 0.0 else 0.0)
 
 
-@njit(cache=True, inline="always")
+@kernel(inline="always")
 def _spow(v, a):
     """|v|^a sgn(v)."""
     return math.copysign(abs(v) ** a, v) if v != 0.0 else 0.0
 
 
-@njit(cache=True, inline="always")
+@kernel(inline="always")
 def _surface(e, ed, g):
     """(s, Lambda, D, k, r) of eqs. (10)-(11)."""
     g1 = g[_G1]
@@ -147,7 +147,7 @@ def _surface(e, ed, g):
     return math.atan(g1 * e) + _spow(lam, r), lam, dd, k, r
 
 
-@njit(cache=True, inline="always")
+@kernel(inline="always")
 def _reaching(s, ed, g, r):
     """(Xi_rho(x) / x, M(s) G6(s)) with x = |edot|^p."""
     x = abs(ed) ** (r - 1.0)
@@ -163,7 +163,7 @@ def _reaching(s, ed, g, r):
     return xi_over_x, m * g6
 
 
-@njit(cache=True, inline="always")
+@kernel(inline="always")
 def _eddot_star(e, ed, g):
     """Required error acceleration (NOTES section 2) and the sliding variable s."""
     s, lam, dd, k, r = _surface(e, ed, g)
@@ -178,7 +178,7 @@ def _eddot_star(e, ed, g):
     return acc, s
 
 
-@njit(cache=True)
+@kernel()
 def sliding_variable(e, ed, g):
     """s of eq. (10) for arrays ``e``, ``ed`` (any equal shapes), packed gains ``g``."""
     out = np.empty(e.shape)
@@ -188,7 +188,7 @@ def sliding_variable(e, ed, g):
     return out
 
 
-@njit(cache=True)
+@kernel()
 def reaching_rate(e, ed, g):
     """The target ds/dt = -Xi_rho(|edot|^p) M(s) G6(s) of eq. (20), elementwise."""
     out = np.empty(e.shape)
@@ -200,7 +200,7 @@ def reaching_rate(e, ed, g):
     return out
 
 
-@njit(cache=True)
+@kernel()
 def npftc_law(obs, p, g, centers, W, Phi, dt, adapt, u_out, s_out):
     """Batched NPFTC: virtual inputs (N, 4) from observations (N, 30); updates W (N, 4, n), Phi (N, 4).
 

@@ -26,8 +26,8 @@ import math
 from dataclasses import asdict, dataclass
 
 import numpy as np
-from numba import njit
 
+from quad_ftc_gym._cache import kernel
 from quad_ftc_gym.actuators import ActionMap
 from quad_ftc_gym.controllers.base import CompiledController
 from quad_ftc_gym.dynamics import _affine_obs
@@ -81,7 +81,7 @@ class NSMPDCGains:
         return asdict(self)
 
 
-@njit(cache=True, inline="always")
+@kernel(inline="always")
 def _phi(e, p, tc):
     """Phi(|e|) and Phi'(|e|) of the exponential predefined-time function, e > 0."""
     ep = e**p
@@ -89,7 +89,7 @@ def _phi(e, p, tc):
     return c * e ** (1.0 - p), c * (p + (1.0 - p) * e ** (-p))
 
 
-@njit(cache=True, inline="always")
+@kernel(inline="always")
 def surface_function(e, p, tc, eps):
     """Phi(e) and dPhi/de with the odd C^1 cubic patch on |e| <= eps."""
     a = abs(e)
@@ -102,7 +102,7 @@ def surface_function(e, p, tc, eps):
     return a1 * e + a3 * e * e * e, a1 + 3.0 * a3 * e * e
 
 
-@njit(cache=True)
+@kernel()
 def nsmpdc_law(obs, p, g, centers, state_a, state_b, dt, adapt, u_out, s_out):
     """Batched NSMPDC: virtual inputs (N, 4) from observations (N, 30). No internal state: the
     arguments after ``g`` exist for the common compiled-law signature (``rollout``)."""

@@ -25,8 +25,8 @@ import math
 from dataclasses import asdict, dataclass
 
 import numpy as np
-from numba import njit
 
+from quad_ftc_gym._cache import kernel
 from quad_ftc_gym.actuators import ActionMap
 from quad_ftc_gym.controllers.base import CompiledController
 from quad_ftc_gym.dynamics import _affine_obs
@@ -61,7 +61,7 @@ class PIDGains:
         return asdict(self)
 
 
-@njit(cache=True)
+@kernel()
 def pid_law(obs, p, g, centers, state_a, state_b, dt, adapt, u_out, s_out):
     """Batched PID: virtual inputs (N, 4); ``state_b`` (N, 4) holds the error integrals
     (advanced when ``adapt``). ``g`` = (kp(4), kd(4), ki(4), i_max(4), acc_max(4))."""
