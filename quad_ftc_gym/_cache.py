@@ -2,7 +2,7 @@
 
 Every kernel of the package is declared with :func:`kernel` instead of ``numba.njit(cache=True)``.
 It compiles exactly as ``njit`` does, but its on-disk cache is this module's, which holds four
-invariants that numba's own cache does not (numba 0.59-0.68):
+invariants that numba's own cache does not (checked against numba 0.68):
 
 1. **Cached code that calls the threading layer starts it on load.** numba records "launch the
    threading layer" (``_reload_parfors``) in a ``parallel=True`` function's cache entry, but a
@@ -16,14 +16,15 @@ invariants that numba's own cache does not (numba 0.59-0.68):
    the index it read, without a lock, so two processes saving different signatures of one
    function at once can both pick ``N`` and leave an index that points at the other signature's
    machine code (the same family as numba #10128, #10486). Saves take an exclusive ``flock`` on
-   the cache folder.
+   the cache folder from reading the index to writing the data file.
 3. **A data file proves what it holds.** Each one starts with a magic tag and the SHA-256 of the
    rest, which is the pickled ``(index file, index key, payload)``. A truncated, garbage or mismatched file is
    a cache miss: the kernel is recompiled and the file rewritten, never loaded.
 4. **The folder is keyed by everything the machine code depends on**: every source file of the
    package (numba keys a function by its own file, but our kernels inline code from other files),
-   the numba, llvmlite and Python versions and this module's format version. Compiled files stay
-   out of the installed package.
+   the numba, llvmlite, numpy and Python versions, the numba settings that change code and this
+   module's format version. A module whose file changed after the key was computed is compiled
+   but not cached. Compiled files stay out of the installed package.
 
 The folder is ``$QUAD_FTC_GYM_CACHE_DIR``, else ``$NUMBA_CACHE_DIR/quad_ftc_gym``, else
 ``$XDG_CACHE_HOME/quad_ftc_gym`` (``~/.cache/quad_ftc_gym``), then ``numba/<key>``.
@@ -49,6 +50,7 @@ from typing import Any
 import llvmlite
 import llvmlite.binding as ll
 import numba
+import numpy as np
 from numba.core import caching
 from numba.core.typed_passes import _reload_parfors
 
@@ -88,16 +90,44 @@ def enabled() -> bool:
     return os.environ.get("QUAD_FTC_GYM_CACHE", "1").strip().lower() not in {"0", "false", "no", "off"}
 
 
+def _digest(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+@functools.cache
+def source_digests() -> dict[str, str]:
+    """SHA-256 of every source file of the package, by path, as read once per process."""
+    return {path.resolve().as_posix(): _digest(path) for path in sorted(_PACKAGE.rglob("*.py"))}
+
+
+def toolchain() -> str:
+    """What else the machine code depends on: versions and the numba settings that change it."""
+    settings = {
+        k: getattr(numba.config, k, None)
+        for k in ("OPT", "BOUNDSCHECK", "DEBUGINFO_DEFAULT", "CPU_NAME", "CPU_FEATURES")
+    }
+    return (
+        f"format {FORMAT}; numba {numba.__version__}; llvmlite {llvmlite.__version__}; numpy {np.__version__}; "
+        f"{sys.version}; {sorted(settings.items())}"
+    )
+
+
 @functools.cache
 def source_key() -> str:
     """Hex digest of every source file of the package and of the toolchain that compiles it."""
     digest = hashlib.sha256()
-    for path in sorted(_PACKAGE.rglob("*.py")):
-        digest.update(path.relative_to(_PACKAGE).as_posix().encode() + b"\0")
-        digest.update(path.read_bytes() + b"\0")
-    toolchain = f"format {FORMAT}; numba {numba.__version__}; llvmlite {llvmlite.__version__}; {sys.version}"
-    digest.update(toolchain.encode())
+    for path, file_digest in source_digests().items():
+        digest.update(Path(path).relative_to(_PACKAGE).as_posix().encode() + b"\0" + file_digest.encode())
+    digest.update(toolchain().encode())
     return digest.hexdigest()
+
+
+def _unchanged(py_file: str) -> bool:
+    """Whether ``py_file`` still reads as it did when :func:`source_key` was computed (a module
+    imported later than the others, after an edit, would otherwise be cached under the old key)."""
+    path = Path(py_file).resolve()
+    known = source_digests().get(path.as_posix())
+    return known is not None and _digest(path) == known
 
 
 @functools.cache
@@ -125,6 +155,15 @@ def _exclusive(folder: Path) -> Iterator[None]:
             yield
         finally:
             fcntl.flock(handle, fcntl.LOCK_UN)
+
+
+def _notice(message: str) -> None:
+    """Tell the user (a RuntimeWarning), but never fail a compile over it: under ``-W error`` a
+    warning raised out of numba's cache hooks would stop the kernel from being rebuilt."""
+    try:
+        warnings.warn(message, RuntimeWarning, stacklevel=3)
+    except Warning:
+        print(f"RuntimeWarning: {message}", file=sys.stderr)
 
 
 def _uses_threading_layer(module: ll.ModuleRef) -> bool:
@@ -155,6 +194,10 @@ class _Locator(caching._CacheLocator):
 class _CacheImpl(caching.CompileResultCacheImpl):
     _locator_classes = [_Locator]
 
+    def __init__(self, py_func: Callable[..., Any]) -> None:
+        super().__init__(py_func)
+        self._locator = _Locator(py_func)  # whatever NUMBA_CACHE_LOCATOR_CLASSES says
+
     def reduce(self, cres: Any) -> Any:
         # Invariant 1, checked on the code: a library that links the threading layer (its own
         # parfors or a parallel callee's) must start it before it is loaded.
@@ -174,16 +217,19 @@ class _CacheFile(caching.IndexDataCacheFile):
     """numba's index and data files; a data file carries a checksum, its function and its key."""
 
     def save(self, key: Any, data: Any) -> None:
-        overloads = self._load_index()
-        name = overloads.get(key)
-        if name is None:
-            taken = set(overloads.values())
-            name = next(n for n in map(self._data_name, itertools.count(1)) if n not in taken)
-            overloads[key] = name
-            self._save_index(overloads)
+        """Add or replace the entry ``key``, holding the folder's lock from reading the index to
+        writing the data file (invariant 2)."""
         body = pickle.dumps((self._index_name, key, self._dump(data)), protocol=pickle.HIGHEST_PROTOCOL)
-        with self._open_for_write(self._data_path(name)) as f:
-            f.write(MAGIC + hashlib.sha256(body).digest() + body)
+        with _exclusive(Path(self._cache_path)):
+            overloads = self._load_index()
+            name = overloads.get(key)
+            if name is None:
+                taken = set(overloads.values())
+                name = next(n for n in map(self._data_name, itertools.count(1)) if n not in taken)
+                overloads[key] = name
+                self._save_index(overloads)
+            with self._open_for_write(self._data_path(name)) as f:
+                f.write(MAGIC + hashlib.sha256(body).digest() + body)
 
     def load(self, key: Any) -> Any:
         name = self._load_index().get(key)
@@ -194,7 +240,7 @@ class _CacheFile(caching.IndexDataCacheFile):
         except FileNotFoundError:  # removed while the index still names it
             return None
         except Exception as exc:
-            warnings.warn(f"quad_ftc_gym: recompiling a kernel: {exc}", RuntimeWarning, stacklevel=2)
+            _notice(f"quad_ftc_gym: recompiling a kernel: {exc}")
             return None
 
     def read(self, name: str, key: Any) -> Any:
@@ -215,8 +261,7 @@ class _CacheFile(caching.IndexDataCacheFile):
         except FileNotFoundError:
             return {}
         except Exception as exc:  # truncated or garbage: start a new index
-            warnings.warn(f"quad_ftc_gym: kernel cache index {self._index_name} is damaged ({exc}); rebuilding it",
-                          RuntimeWarning, stacklevel=2)  # fmt: skip
+            _notice(f"quad_ftc_gym: kernel cache index {self._index_name} is damaged ({exc}); rebuilding it")
             return {}
 
 
@@ -232,21 +277,24 @@ class KernelCache(caching.FunctionCache):
             filename_base=self._impl.filename_base,
             source_stamp=self._impl.locator.get_source_stamp(),
         )
+        if not _unchanged(py_func.__code__.co_filename):
+            self.disable()
+            _notice(f"quad_ftc_gym: {py_func.__code__.co_filename} changed after the package was imported; "
+                    f"{self._name} is compiled, not cached, in this process")  # fmt: skip
 
     def _load_overload(self, sig: Any, target_context: Any) -> Any:
         try:
             return super()._load_overload(sig, target_context)
         except Exception as exc:  # unreadable entry: compile instead (and overwrite it on save)
-            warnings.warn(f"recompiling {self._name}: {exc}", RuntimeWarning, stacklevel=2)
+            _notice(f"quad_ftc_gym: recompiling {self._name}: {exc}")
             return None
 
     def _save_overload(self, sig: Any, data: Any) -> None:
         try:
             self._impl.locator.ensure_cache_path()
-            with _exclusive(Path(self._cache_path)):
-                super()._save_overload(sig, data)
+            super()._save_overload(sig, data)
         except OSError as exc:  # read-only or full disk: run uncached rather than fail
-            warnings.warn(f"cannot cache {self._name} in {self._cache_path}: {exc}", RuntimeWarning, stacklevel=2)
+            _notice(f"quad_ftc_gym: cannot cache {self._name} in {self._cache_path}: {exc}")
 
 
 def kernel(**options: Any) -> Callable[[Callable[..., Any]], Any]:
@@ -279,6 +327,9 @@ def audit(folder: Path | None = None) -> list[str]:
                 payload = cache_file.read(name, key)
             except Exception as exc:
                 problems.append(f"{name}: {exc}")
+                continue
+            if len(payload) != 9:  # numba 0.68's CompileResult._reduce
+                problems.append(f"{name}: a payload of {len(payload)} fields, not numba 0.68's 9")
                 continue
             (_, kind, data), reload_init = payload[0], payload[7]
             bitcode = data[1] if kind == "object" else data

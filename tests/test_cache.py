@@ -7,15 +7,22 @@ on-disk cache goes wrong *between* processes: one process writes a kernel, a lat
 
 from __future__ import annotations
 
+import importlib
 import os
+import pkgutil
 import random
+import shutil
 import subprocess
 import sys
+import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
+from typing import Any
+from unittest import mock
 
 import pytest
+from numba.core.dispatcher import Dispatcher
 
 from quad_ftc_gym import _cache
 
@@ -228,13 +235,61 @@ def test_there_is_one_parallel_kernel() -> None:
     compiled in different processes can share a symbol name, and a caller linking both would run
     one's body in place of the other's. Until kernels get names of their own (docs/design.md),
     the package keeps a single ``parallel=True`` kernel."""
-    package = Path(_cache.__file__).parent
-    sites = [
-        (p.name, line) for p in package.rglob("*.py") for line in p.read_text().splitlines() if "parallel=True)" in line
-    ]
-    assert sites == [
-        ("dynamics.py", 'step_batch_parallel = kernel(parallel=True)(_renamed(_step_batch, "_step_batch_parallel"))')
-    ]
+    import quad_ftc_gym
+
+    parallel = set()
+    for info in pkgutil.walk_packages(quad_ftc_gym.__path__, "quad_ftc_gym."):
+        module = importlib.import_module(info.name)
+        for obj in vars(module).values():
+            if isinstance(obj, Dispatcher) and obj.targetoptions.get("parallel"):
+                parallel.add(f"{obj.py_func.__module__}.{obj.py_func.__qualname__}")
+    assert parallel == {"quad_ftc_gym.dynamics._step_batch_parallel"}
+
+
+def test_two_processes_saving_one_kernel_at_once_keep_both_entries(tmp_path: Path) -> None:
+    """Invariant 2: numba picks a data file number from the index it read; two saves of different
+    signatures at once (here two threads, each with its own lock handle, as two processes have)
+    used to pick the same number and lose an entry. The index update is held under the lock."""
+    cache_file = _cache._CacheFile(str(tmp_path), "module.f-1.py311", "stamp")
+    save_index = _cache._CacheFile._save_index
+    barrier = threading.Barrier(2, timeout=10)
+
+    def slow_save_index(self: Any, overloads: Any) -> None:
+        time.sleep(0.2)  # widen the window between reading the index and writing it
+        save_index(self, overloads)
+
+    def save(key: str) -> None:
+        barrier.wait()
+        cache_file.save(key, ("payload", key))
+
+    with mock.patch.object(_cache._CacheFile, "_save_index", slow_save_index):
+        threads = [threading.Thread(target=save, args=(k,)) for k in ("sig-a", "sig-b")]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join()
+    index = cache_file._load_index()
+    assert sorted(index) == ["sig-a", "sig-b"]
+    assert len(set(index.values())) == 2
+    for key, name in index.items():
+        assert cache_file.read(name, key) == ("payload", key)
+
+
+def test_a_warning_filter_of_error_does_not_stop_a_recompile(tmp_path: Path) -> None:
+    snippet = simulate_snippet("PID", 1)
+    first = run(snippet, tmp_path).stdout
+    (folder,) = (tmp_path / "quad_ftc_gym" / "numba").iterdir()
+    loop = next(folder.glob("rollout._closed_loop-*.1.nbc"))
+    loop.write_bytes(b"garbage")
+    out = subprocess.run(
+        [sys.executable, "-W", "error::RuntimeWarning", "-c", PRELUDE + snippet],
+        capture_output=True, text=True, check=False, timeout=600,
+        env={**os.environ, "XDG_CACHE_HOME": str(tmp_path)},
+    )  # fmt: skip
+    assert out.returncode == 0, out.stderr[-3000:]
+    assert out.stdout == first
+    assert loop.name in out.stderr
+    assert _cache.audit(folder) == []
 
 
 def shuffled(seed: int) -> list[str]:
@@ -265,3 +320,23 @@ def test_entry_points_in_any_order_and_two_at_a_time_give_the_numbers_of_an_unca
         print(f"order {seed}: {time.perf_counter() - t0:.0f} s")
         (folder,) = (home / "quad_ftc_gym" / "numba").iterdir()
         assert _cache.audit(folder) == []
+
+
+def test_a_module_edited_after_the_import_is_compiled_not_cached(tmp_path: Path) -> None:
+    """The folder key is computed at import; ``rollout`` is imported later, on first use. A copy
+    of it edited in between must not be cached under the old sources' key, where the unedited
+    code would later load it."""
+    package = tmp_path / "src" / "quad_ftc_gym"
+    shutil.copytree(Path(_cache.__file__).parent, package, ignore=shutil.ignore_patterns("__pycache__"))
+    snippet = (
+        "import sys\n"
+        f"sys.path.insert(0, {str(package.parent)!r})\n"
+        "import quad_ftc_gym\n"
+        f"rollout = {str(package / 'rollout.py')!r}\n"
+        "open(rollout, 'a').write('\\n# edited\\n')\n" + simulate_snippet("PID", 1)
+    )
+    out = run(snippet, tmp_path)
+    assert "rollout.py changed after the package was imported" in out.stderr
+    (folder,) = (tmp_path / "quad_ftc_gym" / "numba").iterdir()
+    assert not list(folder.glob("rollout.*")), "the edited module's kernels were cached"
+    assert list(folder.glob("dynamics.*"))  # the others were
