@@ -210,6 +210,7 @@ def save_checkpoint(
             "format": CHECKPOINT_FORMAT,
             "version": CHECKPOINT_VERSION,
             "spec": asdict(spec),
+            "setting": spec.train_scenario().setting_record(),
             "num_timesteps": int(model.num_timesteps),
             "obs_norm": {
                 "enabled": bool(vecnorm.norm_obs),
@@ -258,19 +259,39 @@ class Checkpoint:
 
     def policy(self, scenario: Scenario | str, name: str | None = None) -> ResidualPolicy:
         """The agent on its base controller, built for ``scenario`` (its nominal model and rate)."""
-        return residual_policy(self.residual, self.spec, scenario, name or self.spec.label, where=str(self.path))
+        return residual_policy(
+            self.residual, self.spec, scenario, name or self.spec.label, where=str(self.path), setting=self.setting
+        )
+
+    @property
+    def setting(self) -> dict[str, Any]:
+        """The setting the agent was trained in, as recorded at save time (checkpoints written
+        before the record existed: the spec's setting as defined now)."""
+        return self.meta.get("setting") or self.spec.train_scenario().setting_record()
 
 
 def residual_policy(
-    residual_fn: Any, spec: ResidualSpec, scenario: Scenario | str, name: str, where: str = "the agent"
+    residual_fn: Any,
+    spec: ResidualSpec,
+    scenario: Scenario | str,
+    name: str,
+    where: str = "the agent",
+    setting: dict[str, Any] | None = None,
 ) -> ResidualPolicy:
-    """``residual_fn`` (agent observations -> residuals) on ``spec``'s base, built for ``scenario``."""
+    """``residual_fn`` (agent observations -> residuals) on ``spec``'s base, built for ``scenario``.
+
+    ``setting`` is the training setting's record (``Scenario.setting_record``; default: that of
+    ``spec.train_scenario()``). A scenario whose record differs in anything is refused."""
     scen = make_scenario(scenario)
-    train = spec.train_scenario()
-    if scen.control_dt != train.control_dt:
+    trained = spec.train_scenario().setting_record() if setting is None else setting
+    here = scen.setting_record()
+    if here != trained:
+        differs = ", ".join(
+            f"{k}: trained {trained.get(k)!r}, here {here.get(k)!r}" for k in here if here[k] != trained.get(k)
+        )
         raise ValueError(
-            f"{where} was trained at control_dt={train.control_dt} s ({spec.setting} setting); scenario "
-            f"{scen.id} ({scen.setting}) runs at {scen.control_dt} s. Evaluate it in the {spec.setting} setting"
+            f"{where} was trained in the {trained.get('setting')!r} setting and runs only there; scenario {scen.id} "
+            f"differs ({differs}). Evaluate it in the {trained.get('setting')} setting"
         )
     base = CONTROLLERS[spec.base](scen.nominal, scen.control_dt)
     return ResidualPolicy(residual_fn, base, spec.beta, spec.agent_period, clip=scen.actuator.limited, name=name)

@@ -206,7 +206,7 @@ def skip_reason(policy: str, scenario: str, setting: str) -> str | None:
     if policy in CONTROLLERS:
         return None
     if load_policy_checkpoint(policy).spec.setting != setting:
-        return "trained in the other setting (a checkpoint runs at its training control rate)"
+        return "trained in the other setting (a checkpoint runs only in its training setting)"
     if setting == "ideal" and scenario == "paper-regulation":
         return "ideal paper-regulation runs the continuous-time yardstick, which takes fixed controllers only"
     return None

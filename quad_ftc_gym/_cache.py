@@ -42,6 +42,7 @@ import itertools
 import os
 import pickle
 import sys
+import types
 import warnings
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -59,7 +60,7 @@ try:
 except ImportError:  # pragma: no cover - Windows: numba's atomic renames only
     fcntl = None  # type: ignore[assignment]
 
-__all__ = ["audit", "cache_dir", "enabled", "kernel"]
+__all__ = ["audit", "cache_dir", "enabled", "kernel", "specialize"]
 
 #: Bumped when the layout of a data file or of the folder key changes.
 FORMAT = 2
@@ -295,6 +296,26 @@ class KernelCache(caching.FunctionCache):
             super()._save_overload(sig, data)
         except OSError as exc:  # read-only or full disk: run uncached rather than fail
             _notice(f"quad_ftc_gym: cannot cache {self._name} in {self._cache_path}: {exc}")
+
+
+def specialize(func: Callable[..., Any], name: str, **bindings: Any) -> Callable[..., Any]:
+    """A copy of ``func`` named ``name`` whose global names ``bindings`` are rebound.
+
+    numba resolves a kernel's globals when it compiles it, so a copy with ``_LAW = npftc_law``
+    is a kernel for that law, and its new name gives it its own cache files (names and files
+    are per qualified name). The copy shares the rest of ``func``'s module globals as they are now.
+    """
+    code = func.__code__.replace(co_name=name)
+    if sys.version_info >= (3, 11):
+        code = code.replace(co_qualname=name)
+    missing = sorted(set(bindings) - set(code.co_names))
+    if missing:
+        raise ValueError(f"{func.__name__} does not use the globals {missing}")
+    namespace = {**func.__globals__, **bindings} if bindings else func.__globals__
+    copy = types.FunctionType(code, namespace, name, func.__defaults__, func.__closure__)
+    copy.__qualname__ = name
+    copy.__doc__ = func.__doc__
+    return copy
 
 
 def kernel(**options: Any) -> Callable[[Callable[..., Any]], Any]:

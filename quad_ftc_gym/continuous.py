@@ -69,7 +69,7 @@ def simulate_continuous(
     events, dist_off, dist_sin = sim.events[0], sim.dist_off[0], sim.dist_sin[0]
     ref = (sim.ref_off[0], sim.ref_sin[0], sim.ref_step[0])
     controller.reset(1)
-    a0, b0, p_nom, gains, centers = controller.law_args()
+    p_nom, gains, centers, a0, b0 = controller.law_args()
     na = a0.size
     obs = np.zeros((1, D.OBS_DIM))
     u = np.zeros((1, 4))

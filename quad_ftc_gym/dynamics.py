@@ -23,13 +23,11 @@ with ``Omega_t = -Omega_1 + Omega_2 - Omega_3 + Omega_4`` and the faulty inputs 
 from __future__ import annotations
 
 import math
-import sys
-import types
 
 import numpy as np
 from numba import prange
 
-from quad_ftc_gym._cache import kernel
+from quad_ftc_gym._cache import kernel, specialize
 
 __all__ = [
     "mixer",
@@ -614,18 +612,7 @@ def _step_batch(
     return True
 
 
-def _renamed(func, name):
-    """A copy of ``func`` under another name, so numba caches its parallel build separately."""
-    code = func.__code__.replace(co_name=name)
-    if sys.version_info >= (3, 11):
-        code = code.replace(co_qualname=name)
-    copy = types.FunctionType(code, func.__globals__, name, func.__defaults__, func.__closure__)
-    copy.__qualname__ = name
-    copy.__doc__ = func.__doc__
-    return copy
-
-
 #: Serial batch step (single env, small batches: no thread start-up cost).
 step_batch = kernel()(_step_batch)
 #: The same code with the env loop spread over the cores (large batches).
-step_batch_parallel = kernel(parallel=True)(_renamed(_step_batch, "_step_batch_parallel"))
+step_batch_parallel = kernel(parallel=True)(specialize(_step_batch, "_step_batch_parallel"))

@@ -10,6 +10,7 @@ a Python loop. Both paths give the same numbers (tests/test_rollout.py).
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -18,14 +19,12 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from quad_ftc_gym import dynamics as D
-from quad_ftc_gym._cache import kernel
-from quad_ftc_gym.controllers.npftc import npftc_law
-from quad_ftc_gym.controllers.nsmpdc import nsmpdc_law
-from quad_ftc_gym.controllers.pid import pid_law
+from quad_ftc_gym._cache import kernel, specialize
+from quad_ftc_gym.controllers import COMPILED_LAWS, compiled_law_name
 from quad_ftc_gym.envs._batch import SimBatch
 from quad_ftc_gym.scenarios import Scenario, make_scenario
 
-__all__ = ["Trajectory", "simulate"]
+__all__ = ["Trajectory", "closed_loop", "simulate"]
 
 
 @dataclass
@@ -63,35 +62,22 @@ class Trajectory:
         return u
 
 
-@kernel()
-def _law(kind, obs, p_nom, gains, centers, state_a, state_b, dt, adapt, u, s):
-    """The shipped compiled laws by number. (Passing the law itself as a first-class function
-    breaks numba's on-disk cache across processes, so the loop dispatches here instead.)"""
-    if kind == 0:
-        npftc_law(obs, p_nom, gains, centers, state_a, state_b, dt, adapt, u, s)
-    elif kind == 1:
-        nsmpdc_law(obs, p_nom, gains, centers, state_a, state_b, dt, adapt, u, s)
-    else:
-        pid_law(obs, p_nom, gains, centers, state_a, state_b, dt, adapt, u, s)
+_LAW: Any = None  # the compiled law: bound in each copy of the loop (closed_loop)
 
 
-#: Compiled laws the closed loop can run, by their number in ``_law``.
-COMPILED_LAWS = {npftc_law: 0, nsmpdc_law: 1, pid_law: 2}
-
-
-@kernel()
 def _closed_loop(
-    kind, n_steps, rec_every, steps, x, actions, plant, cfg, events, dist_off, dist_sin, ref_off, ref_sin,
+    n_steps, rec_every, steps, x, actions, plant, cfg, events, dist_off, dist_sin, ref_off, ref_sin,
     ref_step, dt, nsub, active, obs, rew, info, reason, ebuf, p_nom, gains, centers, state_a, state_b,
     adapt, center, half, u, s, rec_obs, rec_info, end_step, end_reason, parallel, max_steps,
 ):  # fmt: skip
+    """Template of the compiled loop: law ``_LAW``, env kernel, recording, for ``n_steps``."""
     n = x.shape[0]
     for i in range(n):
         for j in range(obs.shape[1]):
             rec_obs[i, 0, j] = obs[i, j]
     r = 1
     for k in range(n_steps):
-        _law(kind, obs, p_nom, gains, centers, state_a, state_b, dt, adapt, u, s)
+        _LAW(obs, p_nom, gains, centers, state_a, state_b, dt, adapt, u, s)
         for i in range(n):
             for ch in range(4):
                 actions[i, ch] = (u[i, ch] - center[ch]) / half[ch]
@@ -119,6 +105,15 @@ def _closed_loop(
                     for j in range(obs.shape[1]):
                         rec_obs[i, rr, j] = obs[i, j]
             break
+
+
+@functools.cache
+def closed_loop(name: str) -> Any:
+    """The compiled closed loop of the law ``COMPILED_LAWS[name]``: one kernel (and one set of
+    cache files) per law, so the loop calls its law directly and no law number exists."""
+    if name not in COMPILED_LAWS:
+        raise ValueError(f"unknown compiled law {name!r}; the compiled laws are {sorted(COMPILED_LAWS)}")
+    return kernel()(specialize(_closed_loop, f"_closed_loop_{name}", _LAW=COMPILED_LAWS[name]))
 
 
 def simulate(
@@ -170,15 +165,15 @@ def simulate(
     end_step = np.full(n, n_steps, dtype=np.int64)
     end_reason = np.zeros(n, dtype=np.int8)
     controller.reset(n)
-    kind = COMPILED_LAWS.get(getattr(controller, "law", None), -1)
-    if kind >= 0 and policy is None:
+    law = compiled_law_name(controller) if policy is None else None
+    if law is not None:
         center = np.asarray(controller.action_map.center)
         half = np.asarray(controller.action_map.half)
         u = np.zeros((n, 4))
         s = np.zeros((n, 4))
-        a, b, p_nom, gains, centers = controller.law_args()
-        _closed_loop(
-            kind, n_steps, record_every, sim.steps, sim.x, sim.actions, sim.plant, sim.cfg, sim.events, sim.dist_off,
+        p_nom, gains, centers, a, b = controller.law_args()
+        closed_loop(law)(
+            n_steps, record_every, sim.steps, sim.x, sim.actions, sim.plant, sim.cfg, sim.events, sim.dist_off,
             sim.dist_sin, sim.ref_off, sim.ref_sin, sim.ref_step, sim.dt, sim.nsub, sim.active, sim.obs, sim.rew,
             sim.info, sim.reason, sim.ebuf, p_nom, gains, centers, a, b, controller.adapt, center, half, u, s,
             rec_obs, rec_info, end_step, end_reason, sim.parallel, sim.max_steps,

@@ -217,6 +217,17 @@ class Scenario:
     def replace(self, **changes: Any) -> Scenario:
         return dataclasses.replace(self, **changes)
 
+    def setting_record(self) -> dict[str, Any]:
+        """What the setting fixes, as JSON-able data: its name, the actuator model, the control
+        period and the rate limit (not ``n_substeps``, which is integration accuracy). An agent
+        trained in one setting runs only where this record is equal (``agents.residual``)."""
+        return {
+            "setting": self.setting,
+            "actuator": self.actuator.to_dict(),
+            "control_dt": self.control_dt,
+            "rate_limit": self.rate_limit,
+        }
+
     def sample_faults(self, rng: np.random.Generator, index: int | None = None) -> FaultSchedule:
         return self.faults.sample(rng, index)
 

@@ -16,7 +16,7 @@ from agents.residual import (
     make_train_env,
     save_checkpoint,
 )
-from quad_ftc_gym import make_scenario
+from quad_ftc_gym import ActuatorModel, make_scenario
 from quad_ftc_gym.controllers import CONTROLLERS
 from quad_ftc_gym.rollout import simulate
 
@@ -77,6 +77,21 @@ def test_a_checkpoint_refuses_another_control_rate(tmp_path):
     ckpt = load_checkpoint(save_checkpoint(tmp_path / "c", model, env, spec))
     with pytest.raises(ValueError, match="Evaluate it in the digital setting"):
         ckpt.policy(make_scenario("paper-tracking", "ideal"))
+
+
+def test_a_checkpoint_records_its_whole_setting_and_refuses_another_at_the_same_rate(tmp_path):
+    spec, model, env = trained("ppo", steps=64)
+    ckpt = load_checkpoint(save_checkpoint(tmp_path / "c", model, env, spec))
+    digital = make_scenario("paper-tracking", "digital")
+    assert ckpt.setting == digital.setting_record()
+    assert json.loads((ckpt.path / "checkpoint.json").read_text())["setting"] == digital.setting_record()
+    ckpt.policy(digital.replace(n_substeps=3))  # integration accuracy is not the setting
+    same_rate = digital.replace(actuator=ActuatorModel.ideal())  # 1 kHz, no rotor limits
+    assert same_rate.control_dt == digital.control_dt
+    with pytest.raises(ValueError, match=r"differs \(actuator: trained .*'limited': True.*here .*'limited': False"):
+        ckpt.policy(same_rate)
+    with pytest.raises(ValueError, match=r"differs \(rate_limit: trained"):
+        ckpt.policy(digital.replace(rate_limit=2 * digital.rate_limit))
 
 
 @pytest.fixture(scope="module")

@@ -180,13 +180,13 @@ def test_the_cache_left_by_a_run_is_sound(tmp_path: Path, fixed: bool) -> None:
     run(prelude + simulate_snippet("NSMPDC", 64), tmp_path)
     (folder,) = (tmp_path / "quad_ftc_gym" / "numba").iterdir()
     cached = {p.name.split("-")[0] for p in folder.glob("*.nbi")}
-    assert {"dynamics._step_batch_parallel", "rollout._closed_loop"} <= cached
+    assert {"dynamics._step_batch_parallel", "rollout._closed_loop_nsmpdc"} <= cached
     problems = _cache.audit(folder)
     if fixed:
         assert problems == []
     else:
         assert len(problems) == 1
-        assert problems[0].startswith("rollout._closed_loop-")
+        assert problems[0].startswith("rollout._closed_loop_nsmpdc-")
         assert "does not start it on load" in problems[0]
 
 
@@ -195,13 +195,13 @@ def corrupt(folder: Path) -> list[str]:
     file, garbage in place of one, an index that is not a pickle, and a data file that holds
     another kernel's machine code than its index entry says."""
     done = []
-    closed_loop = next(folder.glob("rollout._closed_loop-*.1.nbc"))
+    closed_loop = next(folder.glob("rollout._closed_loop_npftc-*.1.nbc"))
     closed_loop.write_bytes(closed_loop.read_bytes()[: closed_loop.stat().st_size // 2])
     done.append(closed_loop.name)
     law = next(folder.glob("npftc.npftc_law-*.1.nbc"))
     law.write_bytes(os.urandom(law.stat().st_size))
     done.append(law.name)
-    index = next(folder.glob("rollout._law-*.nbi"))
+    index = next(folder.glob("dynamics.observe-*.nbi"))
     index.write_bytes(b"not a pickle")
     done.append(index.name)
     serial = next(folder.glob("dynamics._step_batch-*.1.nbc"))
@@ -279,7 +279,7 @@ def test_a_warning_filter_of_error_does_not_stop_a_recompile(tmp_path: Path) -> 
     snippet = simulate_snippet("PID", 1)
     first = run(snippet, tmp_path).stdout
     (folder,) = (tmp_path / "quad_ftc_gym" / "numba").iterdir()
-    loop = next(folder.glob("rollout._closed_loop-*.1.nbc"))
+    loop = next(folder.glob("rollout._closed_loop_pid-*.1.nbc"))
     loop.write_bytes(b"garbage")
     out = subprocess.run(
         [sys.executable, "-W", "error::RuntimeWarning", "-c", PRELUDE + snippet],

@@ -230,6 +230,21 @@ def test_non_finite_action_raises_and_leaves_the_env_as_it_was(bad):
     assert out[4]["t"] == ref[4]["t"]
 
 
+@pytest.mark.parametrize(
+    "action", [0.1, [0.1], [0.1, 0.0, 0.0], [[0.1, 0.0, 0.0, 0.0]]], ids=["scalar", "(1,)", "(3,)", "(1, 4)"]
+)
+def test_a_wrongly_shaped_action_raises_and_names_the_shape(action):
+    """numpy would broadcast a scalar or a (1,) action to all four channels without a word."""
+    env = QuadAttitudeFaultEnv()
+    env.reset(seed=0)
+    before = env.state
+    with pytest.raises(
+        ValueError, match=rf"action must have shape \(4,\) .* got shape {re.escape(str(np.shape(action)))}"
+    ):
+        env.step(np.asarray(action, dtype=np.float32))
+    np.testing.assert_array_equal(env.state, before)
+
+
 def test_step_before_reset_raises():
     with pytest.raises(RuntimeError, match="call reset"):
         QuadAttitudeFaultEnv().step(ZERO_ACTION)

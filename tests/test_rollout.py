@@ -1,23 +1,57 @@
 """rollout.simulate: the compiled closed loop equals stepping the env, and records what it says."""
 
 import numpy as np
+import pytest
 
 from quad_ftc_gym import dynamics as D
-from quad_ftc_gym.controllers import NPFTC
+from quad_ftc_gym._cache import kernel
+from quad_ftc_gym.controllers import COMPILED_LAWS, CONTROLLERS, NPFTC, NSMPDC
 from quad_ftc_gym.envs import QuadAttitudeFaultEnv
-from quad_ftc_gym.rollout import simulate
+from quad_ftc_gym.rollout import closed_loop, simulate
 from quad_ftc_gym.scenarios import make_scenario
 
 
-def test_compiled_and_python_paths_agree_bit_for_bit():
+@pytest.mark.parametrize("name", sorted(COMPILED_LAWS))
+@pytest.mark.parametrize("episodes", [2, 64], ids=["serial", "parallel"])
+def test_compiled_and_python_paths_agree_bit_for_bit(name, episodes):
+    """Every law's own compiled loop runs that law (serial and parallel env kernel)."""
     scen = make_scenario("paper-tracking").replace(horizon=0.3)
-    a = simulate(NPFTC(scen.nominal, scen.control_dt), scen, seeds=[0, 1], record_every=3)
-    c = NPFTC(scen.nominal, scen.control_dt)
-    b = simulate(c, scen, seeds=[0, 1], record_every=3, policy=c.act)
+    cls = CONTROLLERS[name]
+    seeds = list(range(episodes))
+    a = simulate(cls(scen.nominal, scen.control_dt), scen, seeds=seeds, record_every=3)
+    c = cls(scen.nominal, scen.control_dt)
+    b = simulate(c, scen, seeds=seeds, record_every=3, policy=c.act)
     assert np.array_equal(a.obs, b.obs)
     assert np.array_equal(a.info, b.info)
-    assert a.obs.shape == (2, 101, D.OBS_DIM)
+    assert a.obs.shape == (episodes, 101, D.OBS_DIM)
     np.testing.assert_allclose(a.t, np.arange(101) * 3e-3)
+
+
+def test_an_unknown_compiled_law_raises():
+    with pytest.raises(
+        ValueError, match=r"unknown compiled law 'lqr'; the compiled laws are \['npftc', 'nsmpdc', 'pid'\]"
+    ):
+        closed_loop("lqr")
+
+
+@kernel()
+def _zero_law(obs, p, g, centers, state_a, state_b, dt, adapt, u_out, s_out):
+    u_out[:] = 0.0
+    s_out[:] = 0.0
+
+
+class _Unlisted(NSMPDC):
+    law = staticmethod(_zero_law)
+
+
+def test_a_compiled_controller_outside_the_table_is_an_error_not_a_slow_path():
+    scen = make_scenario("nominal").replace(horizon=0.01)
+    with pytest.raises(
+        TypeError, match=r"_Unlisted's compiled law '_zero_law' is not in quad_ftc_gym.controllers.CONTROLLERS"
+    ):
+        simulate(_Unlisted(scen.nominal, scen.control_dt), scen)
+    c = _Unlisted(scen.nominal, scen.control_dt)
+    assert simulate(c, scen, policy=c.act).reason == [""]  # an explicit Python policy still runs
 
 
 def test_simulate_equals_the_gymnasium_env_loop():

@@ -1,13 +1,58 @@
 """Fixed controllers that act like policies (see ``base.Controller``).
 
-``CONTROLLERS`` maps the names evaluation and training use to the classes.
+``CONTROLLERS`` maps the names evaluation and training use to the classes; it is the one table of
+the package's controllers. ``COMPILED_LAWS`` follows from it: the compiled law of every
+:class:`~quad_ftc_gym.controllers.base.CompiledController` in it, by name, which is what
+``rollout`` builds one compiled closed loop for. A new compiled controller is its module and one
+line in ``CONTROLLERS`` (docs/design.md, "How to add").
 """
 
-from quad_ftc_gym.controllers.base import Controller
+from typing import Any
+
+from quad_ftc_gym.controllers.base import CompiledController, Controller
 from quad_ftc_gym.controllers.npftc import NPFTC, NPFTCGains
 from quad_ftc_gym.controllers.nsmpdc import NSMPDC, NSMPDCGains
 from quad_ftc_gym.controllers.pid import PID, PIDGains
 
 CONTROLLERS: dict[str, type[Controller]] = {"npftc": NPFTC, "nsmpdc": NSMPDC, "pid": PID}
 
-__all__ = ["CONTROLLERS", "NPFTC", "NSMPDC", "PID", "Controller", "NPFTCGains", "NSMPDCGains", "PIDGains"]
+#: The compiled law of each compiled controller in ``CONTROLLERS``, by the controller's name.
+COMPILED_LAWS: dict[str, Any] = {
+    name: cls.law for name, cls in CONTROLLERS.items() if issubclass(cls, CompiledController)
+}
+
+
+def compiled_law_name(controller: Controller) -> str | None:
+    """The ``COMPILED_LAWS`` name of ``controller``'s law; None for a controller without one.
+
+    Raises
+    ------
+    TypeError
+        For a :class:`CompiledController` whose law is not in the table: it would otherwise run
+        through the Python path without a word, several times slower.
+    """
+    if not isinstance(controller, CompiledController):
+        return None
+    for name, law in COMPILED_LAWS.items():
+        if law is controller.law:
+            return name
+    raise TypeError(
+        f"{type(controller).__name__}'s compiled law {getattr(controller.law, '__name__', controller.law)!r} is not "
+        f"in quad_ftc_gym.controllers.CONTROLLERS (compiled laws: {sorted(COMPILED_LAWS)}); add the controller "
+        "there, or derive it from Controller to run it through the Python path"
+    )
+
+
+__all__ = [
+    "COMPILED_LAWS",
+    "CONTROLLERS",
+    "NPFTC",
+    "NSMPDC",
+    "PID",
+    "CompiledController",
+    "Controller",
+    "NPFTCGains",
+    "NSMPDCGains",
+    "PIDGains",
+    "compiled_law_name",
+]

@@ -94,7 +94,8 @@ class Controller(ABC):
         return self.act(o).astype(np.float32 if o.dtype == np.float32 else np.float64), state
 
     def law_args(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """(state_a, state_b, nominal params, gains, centers) for ``law``, after ``reset``."""
+        """(nominal params, gains, centers, state_a, state_b) for ``law``, in the order of its
+        parameters after ``obs``, after ``reset``."""
         raise NotImplementedError(f"{type(self).__name__} has no compiled law")
 
     @abstractmethod
@@ -113,7 +114,8 @@ class CompiledController(Controller):
     Per-episode state lives in ``state_a`` (N, 4, width) and ``state_b`` (N, 4), reset to the
     values of :meth:`_initial_state`; ``s`` (N, 4) holds the law's last sliding variables (or
     errors). ``rollout.simulate`` runs the shipped laws inside its compiled loop with exactly
-    these arrays, so both paths share one state.
+    these arrays, so both paths share one state. A compiled controller is listed in
+    ``quad_ftc_gym.controllers.CONTROLLERS``; ``rollout.simulate`` refuses one that is not.
     """
 
     def __init__(
@@ -149,7 +151,7 @@ class CompiledController(Controller):
         self.s[mask] = 0.0
 
     def law_args(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        return self.state_a, self.state_b, self._p, self._g, self._centers
+        return self._p, self._g, self._centers, self.state_a, self.state_b
 
     def command(self, obs: np.ndarray) -> np.ndarray:
         u = np.empty((obs.shape[0], 4))

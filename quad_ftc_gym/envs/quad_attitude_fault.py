@@ -184,8 +184,11 @@ class QuadAttitudeFaultEnv(gym.Env[np.ndarray, np.ndarray]):
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         if self._needs_reset:
             raise RuntimeError("call reset() before step() (and after an episode ends)")
+        a = np.asarray(action)
+        if a.shape != (4,):  # numpy would broadcast a scalar or a (1,) action to all four channels
+            raise ValueError(f"action must have shape (4,) (z, phi, theta, psi, each in [-1, 1]), got shape {a.shape}")
         sim = self._sim
-        sim.step(action)
+        sim.step(a)
         reason = int(sim.reason[0])
         terminated = reason != 0
         truncated = bool(not terminated and sim.steps[0] >= sim.max_steps[0])
