@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import pytest
 from hypothesis import HealthCheck, settings
 
 # Principle 14: fixed seeds only, no timed assertions. ``derandomize`` makes every run draw the
@@ -16,3 +17,14 @@ settings.register_profile(
     database=None,
 )
 settings.load_profile("quad-ftc-gym")
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """The stress test runs only when asked for by name (``-m stress``, as ``.ci/run`` does): it
+    starts dozens of processes two at a time and would only compete with the suite's workers."""
+    if "stress" in (config.option.markexpr or ""):
+        return
+    keep = [item for item in items if item.get_closest_marker("stress") is None]
+    if len(keep) < len(items):
+        config.hook.pytest_deselected(items=[item for item in items if item.get_closest_marker("stress")])
+        items[:] = keep

@@ -20,6 +20,8 @@ from quad_ftc_gym import ActuatorModel, make_scenario
 from quad_ftc_gym.controllers import CONTROLLERS
 from quad_ftc_gym.rollout import simulate
 
+pytestmark = pytest.mark.slow  # most tests here train an agent
+
 SHORT = make_scenario("random-faults").replace(horizon=0.3, n_substeps=1)
 
 

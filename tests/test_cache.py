@@ -26,6 +26,8 @@ from numba.core.dispatcher import Dispatcher
 
 from quad_ftc_gym import _cache
 
+pytestmark = pytest.mark.slow  # every test here but two starts fresh interpreters
+
 # Each snippet is one entry point a user runs; it prints a digest of the numbers it produced.
 PRELUDE = (
     "import hashlib, json, sys\n"

@@ -10,6 +10,8 @@ pytest.importorskip("stable_baselines3")
 from agents.residual import load_checkpoint
 from train.train import main
 
+pytestmark = pytest.mark.slow  # every test here trains an agent
+
 TINY = ["--n-envs", "2", "--eval-freq", "128", "--eval-episodes", "1", "--checkpoint-freq", "128", "--no-progress"]
 
 
