@@ -123,12 +123,25 @@ def source_key() -> str:
     return digest.hexdigest()
 
 
+def _in_package(py_file: str) -> bool:
+    return Path(py_file).resolve().as_posix() in source_digests()
+
+
 def _unchanged(py_file: str) -> bool:
-    """Whether ``py_file`` still reads as it did when :func:`source_key` was computed (a module
+    """Whether a package file still reads as it did when :func:`source_key` was computed (a module
     imported later than the others, after an edit, would otherwise be cached under the old key)."""
     path = Path(py_file).resolve()
-    known = source_digests().get(path.as_posix())
-    return known is not None and _digest(path) == known
+    return _digest(path) == source_digests()[path.as_posix()]
+
+
+def source_stamp(py_file: str) -> str:
+    """The stamp of a kernel's cache entries: the package's key, and for a kernel defined outside
+    the package (a user's compiled law) also its own file's digest, as numba's own cache does."""
+    if _in_package(py_file):
+        return source_key()
+    if not os.path.isfile(py_file):  # not cached (KernelCache disables it)
+        return f"{source_key()}:{py_file}"
+    return f"{source_key()}:{_digest(Path(py_file))}"
 
 
 @functools.cache
@@ -172,7 +185,7 @@ def _uses_threading_layer(module: ll.ModuleRef) -> bool:
 
 
 class _Locator(caching._CacheLocator):
-    """Every kernel of the package in :func:`cache_dir`, stamped with the package's source key."""
+    """Every kernel in :func:`cache_dir`, stamped by :func:`source_stamp`."""
 
     def __init__(self, py_func: Callable[..., Any]) -> None:
         self._py_file = py_func.__code__.co_filename
@@ -186,7 +199,7 @@ class _Locator(caching._CacheLocator):
         return str(cache_dir())
 
     def get_source_stamp(self) -> str:
-        return source_key()
+        return source_stamp(self._py_file)
 
     def get_disambiguator(self) -> str:
         return str(self._lineno)
@@ -278,7 +291,10 @@ class KernelCache(caching.FunctionCache):
             filename_base=self._impl.filename_base,
             source_stamp=self._impl.locator.get_source_stamp(),
         )
-        if not _unchanged(py_func.__code__.co_filename):
+        py_file = py_func.__code__.co_filename
+        if not os.path.isfile(py_file):  # defined in a notebook cell or a string: nothing to stamp
+            self.disable()
+        elif _in_package(py_file) and not _unchanged(py_file):
             self.disable()
             _notice(f"quad_ftc_gym: {py_func.__code__.co_filename} changed after the package was imported; "
                     f"{self._name} is compiled, not cached, in this process")  # fmt: skip

@@ -342,3 +342,20 @@ def test_a_module_edited_after_the_import_is_compiled_not_cached(tmp_path: Path)
     (folder,) = (tmp_path / "quad_ftc_gym" / "numba").iterdir()
     assert not list(folder.glob("rollout.*")), "the edited module's kernels were cached"
     assert list(folder.glob("dynamics.*"))  # the others were
+
+
+def test_a_kernel_outside_the_package_is_cached_by_its_own_file(tmp_path: Path) -> None:
+    """A user's compiled law declared with ``kernel()`` in their own file: cached across
+    processes, and an edit of that file is never answered with the old machine code."""
+    module = tmp_path / "user_law.py"
+    snippet = (
+        f"sys.path.insert(0, {str(tmp_path)!r})\n"
+        "import user_law\n"
+        "print(json.dumps([float(user_law.f(np.ones(3)).sum()), len(user_law.f.stats.cache_hits)]))\n"
+    )
+    source = "from quad_ftc_gym._cache import kernel\n\n@kernel()\ndef f(x):\n    return x * {k}\n"
+    module.write_text(source.format(k=2.0))
+    assert run(snippet, tmp_path).stdout.split() == ["[6.0,", "0]"]
+    assert run(snippet, tmp_path).stdout.split() == ["[6.0,", "1]"]  # loaded from the cache
+    module.write_text(source.format(k=3.0))
+    assert run(snippet, tmp_path).stdout.split() == ["[9.0,", "0]"]
