@@ -21,7 +21,7 @@ from tqdm.auto import tqdm
 import quad_ftc_gym
 from quad_ftc_gym.channels import CHANNELS, UNITS
 from quad_ftc_gym.controllers import NPFTC
-from quad_ftc_gym.metrics import convergence_time, itae
+from quad_ftc_gym.metrics import EpisodeSamples, episode_metrics
 
 
 @dataclass
@@ -57,6 +57,8 @@ def run(cfg: DemoConfig) -> dict[str, Any]:
             saturated += info["saturated"]
             bar.update()
     t, err = t[: steps + 1], err[: steps + 1].T
+    windows = [(a, b) for _, a, b in base.fault_schedule.windows]
+    m = episode_metrics(EpisodeSamples(t, err, np.full_like(err, np.nan), windows), ("convergence_time", "itae"))
     return {
         "scenario": base.active_scenario.id,
         "setting": cfg.setting,
@@ -64,8 +66,8 @@ def run(cfg: DemoConfig) -> dict[str, Any]:
         "sim_time": steps * base.dt,
         "steps": steps,
         "end": info["termination_reason"] or "time limit",
-        "conv": convergence_time(t, err, until=base.fault_schedule.first_onset),
-        "itae": itae(t, err),
+        "conv": m["convergence_time"],
+        "itae": m["itae"],
         "peak_after_2s": np.abs(err[:, t >= 2.0]).max(axis=1),
         "saturated_fraction": saturated / max(steps, 1),
         "wall": time.perf_counter() - t0,
@@ -90,7 +92,7 @@ def main(argv: list[str] | None = None) -> None:
             f"| {name} [{UNITS[name]}] | {out['conv'][k]:.4f} | {out['itae'][k]:.5f} | {out['peak_after_2s'][k]:.4f} |"
         )
     print(f"\nrotor saturation: {100 * out['saturated_fraction']:.1f} % of steps")
-    print("(the evaluation command with NSMPDC, a classical baseline and the paper's Table I is issue 4)")
+    print("(python -m eval runs NSMPDC, PID and the residual agents beside it and prints the paper's Table I)")
 
 
 if __name__ == "__main__":

@@ -42,7 +42,7 @@ from quad_ftc_gym import dynamics as D
 from quad_ftc_gym.channels import CHANNELS
 from quad_ftc_gym.continuous import simulate_continuous
 from quad_ftc_gym.controllers import CONTROLLERS
-from quad_ftc_gym.metrics import control_energy, convergence_time, iae, itae, max_abs_within, recovery_time, rmse
+from quad_ftc_gym.metrics import EPISODE_METRICS, EpisodeSamples, episode_metrics
 from quad_ftc_gym.rollout import simulate
 from quad_ftc_gym.scenarios import make_scenario, scenario_names
 
@@ -57,7 +57,7 @@ PAPER_TABLE_I: dict[tuple[str, str], tuple[float, float]] = {
     ("z", "npftc"): (0.9275, 0.2169), ("z", "nsmpdc"): (1.4536, 1.1460),
 }  # fmt: skip
 
-METRICS = ("convergence_time", "itae", "iae", "rmse", "max_abs_in_faults", "recovery_time", "control_energy")
+METRICS = tuple(EPISODE_METRICS)  # results.csv columns, in the table's order
 
 
 def shipped_checkpoints() -> list[str]:
@@ -259,28 +259,13 @@ def run_one(policy: str, scenario: str, setting: str, cfg: EvalConfig) -> Run | 
 
 
 def metric_rows(run: Run) -> list[dict[str, Any]]:
+    """One row per episode and channel: ``EPISODE_METRICS`` on the episode's grid up to its end."""
     rows = []
     for k, (seed, opts) in enumerate(run.episodes):
-        windows = run.windows[k]
-        onsets = sorted(w[1] for w in windows)
-        first = onsets[0] if onsets else math.inf
         end = run.end_time[k]
         keep = run.t <= end + 1e-12
-        t, e = run.t[keep], run.error[k, keep].T  # (4, R)
-        u = run.u[k, keep].T
-        conv = convergence_time(t, e, until=first)
-        recs = [recovery_time(t, e, on, until=nxt) for on, nxt in zip(onsets, [*onsets[1:], math.inf]) if on < t[-1]]
-        # Worst recovery over the onsets, per channel; nan if it never recovered (or no fault).
-        rec = np.array([max(r[ch] for r in recs) if recs else math.nan for ch in range(4)])
-        vals = {
-            "convergence_time": conv,
-            "itae": itae(t, e),
-            "iae": iae(t, e),
-            "rmse": rmse(t, e),
-            "max_abs_in_faults": max_abs_within(t, e, [(a, b) for _, a, b in windows]),
-            "recovery_time": rec,
-            "control_energy": control_energy(t, u) if np.isfinite(u).all() else np.full(4, np.nan),
-        }
+        windows = [(a, b) for _, a, b in run.windows[k]]
+        vals = episode_metrics(EpisodeSamples(run.t[keep], run.error[k, keep].T, run.u[k, keep].T, windows))
         for ch, name in enumerate(CHANNELS):
             rows.append({
                 "policy": run.policy, "scenario": run.scenario, "setting": run.setting, "seed": seed,

@@ -19,9 +19,8 @@ import numpy as np
 from quad_ftc_gym import dynamics as D
 from quad_ftc_gym.channels import CHANNELS
 from quad_ftc_gym.controllers import CONTROLLERS
-from quad_ftc_gym.residual import ResidualPolicy
+from quad_ftc_gym.residual import VALIDATION_START, ResidualPolicy, validation_metrics
 from quad_ftc_gym.scenarios import make_scenario
-from train.train import VALIDATION_START, validation_metrics
 
 
 def pd_residual(gain: float):

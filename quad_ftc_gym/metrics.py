@@ -2,13 +2,35 @@
 
 All functions take times ``t`` (R,) [s] and errors ``e`` (..., R) on that grid (any leading axes,
 e.g. (episodes, channels)) and reduce the last axis.
+
+``EPISODE_METRICS`` is the one table of per-episode, per-channel metrics: name -> function of an
+:class:`EpisodeSamples`. Evaluation (its ``results.csv`` columns) and training validation read
+it through :func:`episode_metrics`; a new metric is one entry here and its test.
 """
 
 from __future__ import annotations
 
+import math
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass, field
+from typing import Any
+
 import numpy as np
 
-__all__ = ["BAND", "control_energy", "convergence_time", "iae", "itae", "max_abs_within", "recovery_time", "rmse"]
+__all__ = [
+    "BAND",
+    "EPISODE_METRICS",
+    "EpisodeSamples",
+    "control_energy",
+    "convergence_time",
+    "episode_metrics",
+    "iae",
+    "itae",
+    "max_abs_within",
+    "recovery_time",
+    "rmse",
+    "trajectory_metrics",
+]
 
 #: Error band of Table I: abs(e) <= 0.01.
 BAND = 0.01
@@ -92,3 +114,75 @@ def control_energy(t: np.ndarray, u: np.ndarray) -> np.ndarray:
     """Integral of ``u^2`` over the grid, trapezoid rule (u in its physical unit)."""
     t, u = _check(t, u)
     return np.trapezoid(u**2, t, axis=-1)
+
+
+@dataclass(frozen=True)
+class EpisodeSamples:
+    """One episode on its own grid, up to its end.
+
+    ``t`` (R,) [s]; ``e`` (4, R) tracking errors per channel; ``u`` (4, R) applied inputs [N, N m]
+    (nan where not recorded, e.g. the continuous-time yardstick); ``windows`` the fault windows
+    ``[(t_on, t_off), ...]``.
+    """
+
+    t: np.ndarray
+    e: np.ndarray
+    u: np.ndarray
+    windows: list[tuple[float, float]] = field(default_factory=list)
+
+    @property
+    def onsets(self) -> list[float]:
+        return sorted(on for on, _ in self.windows)
+
+
+def _convergence(ep: EpisodeSamples) -> np.ndarray:
+    """Table I's convergence time: into the band for good before the first fault onset."""
+    onsets = ep.onsets
+    return convergence_time(ep.t, ep.e, until=onsets[0] if onsets else math.inf)
+
+
+def _recovery(ep: EpisodeSamples) -> np.ndarray:
+    """Worst recovery time over the fault onsets, per channel; nan if it never recovered (or no fault)."""
+    onsets = ep.onsets
+    recs = [
+        recovery_time(ep.t, ep.e, on, until=nxt) for on, nxt in zip(onsets, [*onsets[1:], math.inf]) if on < ep.t[-1]
+    ]
+    return np.array([max(r[ch] for r in recs) if recs else math.nan for ch in range(ep.e.shape[0])])
+
+
+def _energy(ep: EpisodeSamples) -> np.ndarray:
+    return control_energy(ep.t, ep.u) if np.isfinite(ep.u).all() else np.full(ep.u.shape[0], np.nan)
+
+
+#: Per-episode metrics (4,) per channel, by the name of their results.csv column.
+EPISODE_METRICS: dict[str, Callable[[EpisodeSamples], np.ndarray]] = {
+    "convergence_time": _convergence,
+    "itae": lambda ep: itae(ep.t, ep.e),
+    "iae": lambda ep: iae(ep.t, ep.e),
+    "rmse": lambda ep: rmse(ep.t, ep.e),
+    "max_abs_in_faults": lambda ep: max_abs_within(ep.t, ep.e, ep.windows),
+    "recovery_time": _recovery,
+    "control_energy": _energy,
+}
+
+
+def episode_metrics(ep: EpisodeSamples, names: Iterable[str] | None = None) -> dict[str, np.ndarray]:
+    """The metrics ``names`` (default: all of ``EPISODE_METRICS``) of one episode, (4,) each."""
+    chosen = list(EPISODE_METRICS) if names is None else list(names)
+    unknown = sorted(set(chosen) - set(EPISODE_METRICS))
+    if unknown:
+        raise ValueError(f"unknown metrics {unknown}; the metrics are {list(EPISODE_METRICS)}")
+    return {name: EPISODE_METRICS[name](ep) for name in chosen}
+
+
+def trajectory_metrics(traj: Any, names: Iterable[str] | None = None) -> dict[str, np.ndarray]:
+    """``episode_metrics`` of every episode of a ``rollout.Trajectory``, each on its own grid up
+    to its end (the samples at times <= its last step's end): (E, 4) per metric."""
+    per_episode = []
+    error, u = traj.error, traj.u_applied
+    for i in range(len(traj.end_step)):
+        keep = traj.t <= traj.end_step[i] * traj.dt + 1e-12
+        windows = [(a, b) for _, a, b in traj.schedules[i].windows]
+        ep = EpisodeSamples(traj.t[keep], error[i, keep].T, u[i, keep].T, windows)
+        per_episode.append(episode_metrics(ep, names))
+    return {name: np.array([m[name] for m in per_episode]) for name in per_episode[0]}

@@ -320,3 +320,25 @@ class ResidualPolicy:
             self._residual = _residual(self.residual_fn(agent_observation(o, base_action)), (o.shape[0], 4))
         self._k += 1
         return env_action(base_action, self.beta, self._residual, self.clip)
+
+
+#: Held-out schedules of ``heldout-faults`` used for model selection (training validation):
+#: 900-999, so that it never sees evaluation's 0-99.
+VALIDATION_START = 900
+
+
+def validation_metrics(policy: Any, scenario: Any, indices: Sequence[int]) -> dict[str, Any]:
+    """ITAE and control energy per channel (means over episodes) and failures of ``policy`` on
+    held-out schedules ``indices`` (seed k and schedule k for index k), with the metrics of
+    ``python -m eval`` (``metrics.EPISODE_METRICS``)."""
+    from quad_ftc_gym.metrics import trajectory_metrics
+    from quad_ftc_gym.rollout import simulate
+
+    idx = list(indices)
+    tr = simulate(policy, scenario, seeds=idx, options=[{"fault_index": k} for k in idx], policy=policy.act)
+    m = trajectory_metrics(tr, ("itae", "control_energy"))
+    return {
+        "itae": m["itae"].mean(axis=0),
+        "energy": m["control_energy"].mean(axis=0),
+        "failures": sum(bool(r) for r in tr.reason),
+    }

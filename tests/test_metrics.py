@@ -3,7 +3,18 @@
 import numpy as np
 import pytest
 
-from quad_ftc_gym.metrics import control_energy, convergence_time, iae, itae, max_abs_within, recovery_time, rmse
+from quad_ftc_gym.metrics import (
+    EPISODE_METRICS,
+    EpisodeSamples,
+    control_energy,
+    convergence_time,
+    episode_metrics,
+    iae,
+    itae,
+    max_abs_within,
+    recovery_time,
+    rmse,
+)
 
 
 def test_itae_of_exponential_decay_matches_closed_form():
@@ -58,3 +69,43 @@ def test_rmse_energy_windows_and_recovery_against_closed_forms():
     assert recovery_time(t, err, onset=5.0, until=6.0) != recovery_time(t, err, onset=5.0)  # not recovered by 6 s
     assert np.isnan(recovery_time(t, err, onset=5.0, until=6.0))
     assert recovery_time(t, np.zeros_like(t), onset=5.0) == 0.0
+
+
+def synthetic_episode():
+    """Channel c: e = (c + 1) 0.5 exp(-t) on [0, 10], a fault window [6, 7) on which channel 0
+    jumps out of the band (its recovery takes until the error is back in), u = c + 1."""
+    t = np.linspace(0.0, 10.0, 10001)
+    e = np.stack([(c + 1) * 0.5 * np.exp(-t) for c in range(4)])
+    e[0, (t >= 6.0) & (t < 6.5)] = 0.05
+    u = np.stack([np.full_like(t, c + 1.0) for c in range(4)])
+    return EpisodeSamples(t, e, u, [(6.0, 7.0)])
+
+
+def test_every_episode_metric_against_its_closed_form():
+    ep = synthetic_episode()
+    m = episode_metrics(ep)
+    assert list(m) == list(EPISODE_METRICS)
+    amp = 0.5 * np.arange(1, 5)
+    np.testing.assert_allclose(m["convergence_time"], np.log(amp / 0.01), atol=1.5e-3)  # before the onset at 6 s
+    assert m["recovery_time"][0] == pytest.approx(0.5, abs=1.5e-3)  # back in the band at 6.5 s
+    np.testing.assert_allclose(m["recovery_time"][1:], 0.0)  # never left it after the onset
+    np.testing.assert_allclose(m["max_abs_in_faults"][1:], amp[1:] * np.exp(-6.0), rtol=1e-12)
+    assert m["max_abs_in_faults"][0] == 0.05
+    np.testing.assert_allclose(m["control_energy"], np.arange(1, 5) ** 2 * 10.0, rtol=1e-12)  # u^2 T
+    clean = EpisodeSamples(ep.t, np.stack([a * np.exp(-ep.t) for a in amp]), ep.u)
+    mc = episode_metrics(clean, ["itae", "iae", "rmse"])
+    np.testing.assert_allclose(mc["itae"], amp * (1 - 11 * np.exp(-10.0)), rtol=1e-7)
+    np.testing.assert_allclose(mc["iae"], amp * (1 - np.exp(-10.0)), rtol=1e-7)
+    np.testing.assert_allclose(mc["rmse"], amp * np.sqrt((1 - np.exp(-20.0)) / 20.0), rtol=1e-6)
+
+
+def test_energy_is_nan_where_the_inputs_were_not_recorded():
+    ep = synthetic_episode()
+    u = ep.u.copy()
+    u[:, 5] = np.nan
+    assert np.isnan(episode_metrics(EpisodeSamples(ep.t, ep.e, u), ["control_energy"])["control_energy"]).all()
+
+
+def test_an_unknown_metric_names_the_table():
+    with pytest.raises(ValueError, match=r"unknown metrics \['itea'\]; the metrics are \['convergence_time', 'itae'"):
+        episode_metrics(synthetic_episode(), ["itae", "itea"])

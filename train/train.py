@@ -39,11 +39,10 @@ from typing import Any
 import numpy as np
 from tqdm.auto import tqdm
 
-from quad_ftc_gym.residual import DEFAULT_AGENT_PERIOD, DEFAULT_BETA
+from quad_ftc_gym.residual import DEFAULT_AGENT_PERIOD, DEFAULT_BETA, VALIDATION_START, validation_metrics
 
 __all__ = ["TrainConfig", "main", "parse_args", "train", "validation_metrics"]
 
-VALIDATION_START = 900
 ENERGY_MARGIN = 0.10
 
 
@@ -144,26 +143,6 @@ def parse_args(argv: list[str] | None = None) -> tuple[TrainConfig, Path | None]
 
 
 # ------------------------------------------------------------------------------------------------
-def validation_metrics(policy: Any, scenario: Any, indices: list[int]) -> dict[str, Any]:
-    """ITAE and control energy per channel (means over episodes) and failures of ``policy`` on
-    held-out schedules ``indices`` (seed k and schedule k for index k)."""
-    from quad_ftc_gym.metrics import control_energy, itae
-    from quad_ftc_gym.rollout import simulate
-
-    tr = simulate(policy, scenario, seeds=indices, options=[{"fault_index": k} for k in indices], policy=policy.act)
-    it, en = [], []
-    for i in range(len(indices)):
-        n = int(tr.end_step[i]) + 1
-        t, e = tr.t[:n], tr.error[i, :n].T
-        it.append(itae(t, e))
-        en.append(control_energy(t, tr.u_applied[i, :n].T))  # as python -m eval
-    return {
-        "itae": np.mean(it, axis=0),
-        "energy": np.mean(en, axis=0),
-        "failures": sum(bool(r) for r in tr.reason),
-    }
-
-
 def _json_ready(obj: Any) -> Any:
     if isinstance(obj, dict):
         return {k: _json_ready(v) for k, v in obj.items()}
