@@ -19,6 +19,7 @@ import numpy as np
 from tqdm.auto import tqdm
 
 import quad_ftc_gym
+from quad_ftc_gym import dynamics as D
 from quad_ftc_gym.channels import CHANNELS, UNITS
 from quad_ftc_gym.controllers import NPFTC
 from quad_ftc_gym.metrics import EpisodeSamples, episode_metrics
@@ -44,7 +45,7 @@ def run(cfg: DemoConfig) -> dict[str, Any]:
     n = base.active_scenario.max_steps
     t = np.zeros(n + 1)
     err = np.zeros((n + 1, 4))
-    err[0] = obs[20:24]
+    err[0] = obs[D.OBS["e"].slice]
     saturated = 0
     steps = 0
     t0 = time.perf_counter()
@@ -53,7 +54,7 @@ def run(cfg: DemoConfig) -> dict[str, Any]:
         while not (terminated or truncated):
             obs, _, terminated, truncated, info = env.step(policy.act(obs))
             steps += 1
-            t[steps], err[steps] = info["t"], obs[20:24]
+            t[steps], err[steps] = info["t"], obs[D.OBS["e"].slice]
             saturated += info["saturated"]
             bar.update()
     t, err = t[: steps + 1], err[: steps + 1].T

@@ -78,14 +78,18 @@ def simulate_continuous(
     def rhs(t: float, y: np.ndarray) -> np.ndarray:
         x = y[:8]
         r = D.eval_signal(ref[0], ref[1], ref[2], t)
-        obs[0, :8] = x
-        obs[0, 8:12], obs[0, 12:16], obs[0, 16:20] = r[:, 0], r[:, 1], r[:, 2]
-        obs[0, 20:24] = x[:4] - r[:, 0]
-        obs[0, 24:28] = x[4:] - r[:, 1]
-        obs[0, 29] = t
+        obs[0, D.O_Q : D.O_Q + 4], obs[0, D.O_QD : D.O_QD + 4] = x[:4], x[4:]
+        obs[0, D.O_R : D.O_R + 4], obs[0, D.O_RD : D.O_RD + 4], obs[0, D.O_RDD : D.O_RDD + 4] = (
+            r[:, 0],
+            r[:, 1],
+            r[:, 2],
+        )
+        obs[0, D.O_E : D.O_E + 4] = x[:4] - r[:, 0]
+        obs[0, D.O_ED : D.O_ED + 4] = x[4:] - r[:, 1]
+        obs[0, D.O_T] = t
         omega_t = 0.0
         for _ in range(2):  # Omega_t of the command itself (it only enters through I_r, tiny)
-            obs[0, 28] = omega_t
+            obs[0, D.O_OMEGA_T] = omega_t
             a = y[8 : 8 + na].reshape(a0.shape).copy()
             b = y[8 + na :].reshape(b0.shape).copy()
             controller.law(obs, p_nom, gains, centers, a, b, PROBE, controller.adapt, u, s)

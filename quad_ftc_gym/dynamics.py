@@ -23,6 +23,7 @@ with ``Omega_t = -Omega_1 + Omega_2 - Omega_3 + Omega_4`` and the faulty inputs 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 from numba import prange
@@ -42,6 +43,8 @@ __all__ = [
     "step_batch_parallel",
     "eval_signal",
     "OBS_DIM",
+    "OBS_LAYOUT",
+    "ObsField",
     "INFO_DIM",
     "CFG_DIM",
     "EV_DIM",
@@ -69,9 +72,47 @@ CFG_DIM = 20
 EV_TARGET, EV_T_ON, EV_T_OFF, EV_S_OFF, EV_S_AMP, EV_S_OMEGA, EV_S_PHASE, EV_XI = range(8)
 EV_DIM = 8
 
-# Observation layout (float32): see docs/conventions.md and the env docstring.
-O_Q, O_QD, O_R, O_RD, O_RDD, O_E, O_ED, O_OMEGA_T, O_T = 0, 4, 8, 12, 16, 20, 24, 28, 29
-OBS_DIM = 30
+
+@dataclass(frozen=True)
+class ObsField:
+    """One field of the observation: ``size`` entries from ``start`` (channels z, phi, theta, psi
+    for the 4-entry fields), in ``unit``."""
+
+    name: str
+    start: int
+    size: int
+    unit: str
+    description: str
+
+    @property
+    def slice(self) -> slice:
+        return slice(self.start, self.start + self.size)
+
+
+def _layout(*fields: tuple[str, int, str, str]) -> tuple[ObsField, ...]:
+    out, start = [], 0
+    for name, size, unit, description in fields:
+        out.append(ObsField(name, start, size, unit, description))
+        start += size
+    return tuple(out)
+
+
+#: The observation (float32), defined once: every index below and the laws' offsets derive from
+#: it (the env docstring's table and docs/conventions.md describe the same fields in words).
+OBS_LAYOUT = _layout(
+    ("q", 4, "m, rad", "altitude and attitude (z, phi, theta, psi)"),
+    ("qdot", 4, "m/s, rad/s", "their rates"),
+    ("r", 4, "m, rad", "reference"),
+    ("rdot", 4, "m/s, rad/s", "reference rate"),
+    ("rddot", 4, "m/s^2, rad/s^2", "reference acceleration"),
+    ("e", 4, "m, rad", "tracking error q - r"),
+    ("edot", 4, "m/s, rad/s", "its rate qdot - rdot"),
+    ("omega_t", 1, "rad/s", "net rotor speed -Omega_1 + Omega_2 - Omega_3 + Omega_4"),
+    ("t", 1, "s", "time of the observation"),
+)
+OBS = {f.name: f for f in OBS_LAYOUT}
+O_Q, O_QD, O_R, O_RD, O_RDD, O_E, O_ED, O_OMEGA_T, O_T = (f.start for f in OBS_LAYOUT)
+OBS_DIM = sum(f.size for f in OBS_LAYOUT)
 
 # Info layout (float64, values at the start of the step, held by it).
 # I_T is the step's start time; I_T_OBS the time of the observation it returns (its end, or the

@@ -282,3 +282,29 @@ def test_observe_reports_state_reference_and_errors():
     np.testing.assert_allclose(ebuf[0, 4:], x[0, 4:] - rd, rtol=1e-14)
     assert o[D.O_OMEGA_T] == 7.0
     assert o[D.O_T] == pytest.approx(t)
+
+
+def test_the_observation_layout_is_contiguous_and_its_fields_mean_what_they_say():
+    from quad_ftc_gym.envs import QuadAttitudeFaultEnv
+
+    starts = [f.start for f in D.OBS_LAYOUT]
+    assert starts == [0, *np.cumsum([f.size for f in D.OBS_LAYOUT])[:-1]]
+    assert D.OBS_DIM == sum(f.size for f in D.OBS_LAYOUT) == 30
+    assert (D.OBS["e"].start, D.OBS["edot"].start, D.OBS["rddot"].start, D.OBS["t"].start) == (
+        D.O_E,
+        D.O_ED,
+        D.O_RDD,
+        D.O_T,
+    )
+    env = QuadAttitudeFaultEnv("paper-tracking")
+    env.reset(seed=0)
+    for _ in range(50):
+        obs, _, _, _, info = env.step(np.array([0.1, 0.05, -0.05, 0.02], dtype=np.float32))
+    o = obs.astype(np.float64)
+    field = {f.name: o[f.slice] for f in D.OBS_LAYOUT}
+    np.testing.assert_allclose(field["e"], field["q"] - field["r"], atol=1e-6)
+    np.testing.assert_allclose(field["edot"], field["qdot"] - field["rdot"], atol=1e-5)
+    np.testing.assert_allclose(field["q"], env.state[:4], rtol=1e-6)
+    assert field["t"][0] == np.float32(info["t"])
+    om = info["rotor_speed"]
+    assert field["omega_t"][0] == pytest.approx(-om[0] + om[1] - om[2] + om[3], rel=1e-6)

@@ -31,7 +31,7 @@ import numpy as np
 from quad_ftc_gym._cache import kernel
 from quad_ftc_gym.actuators import ActionMap
 from quad_ftc_gym.controllers.base import CompiledController
-from quad_ftc_gym.dynamics import _affine_obs
+from quad_ftc_gym.dynamics import O_E, O_ED, O_RDD, _affine_obs
 from quad_ftc_gym.params import QuadParams
 
 __all__ = ["NPFTC", "NPFTCGains", "beta_bound", "npftc_law", "sliding_variable", "reaching_rate"]
@@ -213,8 +213,8 @@ def npftc_law(obs, p, g, centers, W, Phi, dt, adapt, u_out, s_out):
     for i in range(obs.shape[0]):
         f, b = _affine_obs(obs, i, p)
         for ch in range(4):
-            e = float(obs[i, 20 + ch])
-            ed = float(obs[i, 24 + ch])
+            e = float(obs[i, O_E + ch])
+            ed = float(obs[i, O_ED + ch])
             acc, s = _eddot_star(e, ed, g)
             wh = 0.0
             for j in range(n_rbf):
@@ -223,7 +223,7 @@ def npftc_law(obs, p, g, centers, W, Phi, dt, adapt, u_out, s_out):
                 if adapt:  # eq. (16), projected onto |W_j| <= W_max
                     W[i, ch, j] = min(g[_WMAX], max(-g[_WMAX], W[i, ch, j] + dt * g[_UPS1] * h * s))
             th = math.tanh(s / w)
-            u_out[i, ch] = (float(obs[i, 16 + ch]) - f[ch] - Phi[i, ch] * th - wh + acc) / b[ch]
+            u_out[i, ch] = (float(obs[i, O_RDD + ch]) - f[ch] - Phi[i, ch] * th - wh + acc) / b[ch]
             if adapt:  # eq. (17), projected onto [0, Phi_max]
                 Phi[i, ch] = min(g[_PHIMAX], max(0.0, Phi[i, ch] + dt * (g[_UPS2] * s * th - g[_KAPPA] * Phi[i, ch])))
             s_out[i, ch] = s

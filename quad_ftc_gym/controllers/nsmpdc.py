@@ -30,7 +30,7 @@ import numpy as np
 from quad_ftc_gym._cache import kernel
 from quad_ftc_gym.actuators import ActionMap
 from quad_ftc_gym.controllers.base import CompiledController
-from quad_ftc_gym.dynamics import _affine_obs
+from quad_ftc_gym.dynamics import O_E, O_ED, O_RDD, _affine_obs
 from quad_ftc_gym.params import QuadParams
 
 __all__ = ["NSMPDC", "NSMPDCGains", "nsmpdc_law"]
@@ -110,14 +110,14 @@ def nsmpdc_law(obs, p, g, centers, state_a, state_b, dt, adapt, u_out, s_out):
     for i in range(obs.shape[0]):
         f, b = _affine_obs(obs, i, p)
         for ch in range(4):
-            e = float(obs[i, 20 + ch])
-            ed = float(obs[i, 24 + ch])
+            e = float(obs[i, O_E + ch])
+            ed = float(obs[i, O_ED + ch])
             ph, dph = surface_function(e, p1, tc1, eps)
             s = ed + ph
             a = abs(s)
             rho = math.copysign(math.exp(a**p2) * a ** (1.0 - p2) / (p2 * tc2), s) if a > 0.0 else 0.0
             rho += k * math.tanh(s / w)
-            u_out[i, ch] = (float(obs[i, 16 + ch]) - f[ch] - dph * ed - rho) / b[ch]
+            u_out[i, ch] = (float(obs[i, O_RDD + ch]) - f[ch] - dph * ed - rho) / b[ch]
             s_out[i, ch] = s
 
 

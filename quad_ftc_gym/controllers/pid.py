@@ -29,7 +29,7 @@ import numpy as np
 from quad_ftc_gym._cache import kernel
 from quad_ftc_gym.actuators import ActionMap
 from quad_ftc_gym.controllers.base import CompiledController
-from quad_ftc_gym.dynamics import _affine_obs
+from quad_ftc_gym.dynamics import O_E, O_ED, O_RDD, _affine_obs
 from quad_ftc_gym.params import QuadParams
 
 __all__ = ["PID", "PIDGains", "pid_law"]
@@ -68,11 +68,13 @@ def pid_law(obs, p, g, centers, state_a, state_b, dt, adapt, u_out, s_out):
     for i in range(obs.shape[0]):
         f, b = _affine_obs(obs, i, p)
         for ch in range(4):
-            e = float(obs[i, 20 + ch])
-            ed = float(obs[i, 24 + ch])
+            e = float(obs[i, O_E + ch])
+            ed = float(obs[i, O_ED + ch])
             integral = state_b[i, ch]
             lim_a = g[16 + ch]
-            acc = float(obs[i, 16 + ch]) + min(lim_a, max(-lim_a, -g[ch] * e - g[4 + ch] * ed - g[8 + ch] * integral))
+            acc = float(obs[i, O_RDD + ch]) + min(
+                lim_a, max(-lim_a, -g[ch] * e - g[4 + ch] * ed - g[8 + ch] * integral)
+            )
             u_out[i, ch] = (acc - f[ch]) / b[ch]
             s_out[i, ch] = e
             if adapt:
