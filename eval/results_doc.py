@@ -124,7 +124,7 @@ DISCUSSION = """### What the numbers say
   - With gSDE no checkpoint ever beat the base.
 - **On NPFTC neither algorithm changes ITAE by more than a few per cent**, and validation often
   picks an early checkpoint (the `best at step` column below).
-  - This is what `python -m eval.residual_authority` predicts: a fixed PD residual of the same
+  - This is what `python -m eval.studies.residual_authority` predicts: a fixed PD residual of the same
     authority gains little on NPFTC either.
   - NPFTC's digital-setting error is dominated by its chatter at the rotor limits, which a
     bounded 100 Hz residual does not remove.

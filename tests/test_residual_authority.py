@@ -1,6 +1,6 @@
 """The residual-authority study (docs/residual.md) runs on a tiny grid and gives a ratio table."""
 
-from eval.residual_authority import main
+from eval.studies.residual_authority import main
 
 
 def test_the_study_runs_on_a_tiny_grid():

@@ -7,7 +7,7 @@ airframe, ``u = (m (g - d1), -Ix d2, -Iy d3, -Iz d4)``, divides out the active f
 reports the extreme thrusts each rotor must produce, against the rotor limits of each actuator
 model.
 
-    python -m eval.actuator_authority
+    python -m eval.studies.actuator_authority
 """
 
 from __future__ import annotations

@@ -12,7 +12,7 @@ control period; (b) the command sequence of the finest closed-loop run replayed 
 each substep count, against the finest replay: the integrator's own error, free of the closed
 loop's sensitivity.
 
-    python -m eval.integration_study [--horizon 35] [--out runs/integration_study.json]
+    python -m eval.studies.integration_study [--horizon 35] [--out runs/integration_study.json]
 """
 
 from __future__ import annotations

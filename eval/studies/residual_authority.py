@@ -6,7 +6,7 @@ This study replaces the agent with a fixed extra feedback ``a = clip(-k (e + 0.2
 base alone on held-out schedules 900-903 (the first of the training command's validation schedules), for a
 grid of authorities, gains and decision periods. The numbers in docs/residual.md come from
 
-    python -m eval.residual_authority
+    python -m eval.studies.residual_authority
 """
 
 from __future__ import annotations
