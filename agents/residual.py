@@ -287,7 +287,9 @@ def residual_policy(
     here = scen.setting_record()
     if here != trained:
         differs = ", ".join(
-            f"{k}: trained {trained.get(k)!r}, here {here.get(k)!r}" for k in here if here[k] != trained.get(k)
+            f"{k}: trained {trained.get(k)!r}, here {here.get(k)!r}"
+            for k in dict.fromkeys([*here, *trained])
+            if here.get(k) != trained.get(k)
         )
         raise ValueError(
             f"{where} was trained in the {trained.get('setting')!r} setting and runs only there; scenario {scen.id} "

@@ -68,7 +68,9 @@ class QuadAttitudeFaultEnv(gym.Env[np.ndarray, np.ndarray]):
 
     The rotor speeds that realise ``u_cmd`` are clipped to the actuator limits (digital
     setting; the action is clipped to the box first) or applied as given (ideal setting, where
-    actions outside the box are allowed). Float64 actions are used at full precision.
+    actions outside the box are allowed). Float64 actions are used at full precision. An action
+    of any other shape than ``(4,)`` raises ``ValueError`` (numpy would broadcast a scalar or a
+    ``(1,)`` array to all four channels); a NaN or inf action raises and changes nothing.
 
     ## Observation Space
 
