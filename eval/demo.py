@@ -23,6 +23,7 @@ from quad_ftc_gym import dynamics as D
 from quad_ftc_gym.channels import CHANNELS, UNITS
 from quad_ftc_gym.controllers import NPFTC
 from quad_ftc_gym.metrics import EpisodeSamples, episode_metrics
+from quad_ftc_gym.settings import setting_names
 
 
 @dataclass
@@ -30,7 +31,7 @@ class DemoConfig:
     scenario: str = "paper-tracking"
     """A registered scenario name (see quad_ftc_gym.scenario_names())."""
     setting: str = "digital"
-    """'digital' (1 kHz control, rotor limits) or 'ideal' (10 us steps: 3.5 M steps, slow here)."""
+    """A registered setting (quad_ftc_gym.setting_names()); 'ideal' runs 10 us steps: 3.5 M, slow here."""
     seed: int = 0
     """Seed of the episode."""
 
@@ -78,7 +79,7 @@ def run(cfg: DemoConfig) -> dict[str, Any]:
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--scenario", default=DemoConfig.scenario, choices=quad_ftc_gym.scenario_names())
-    parser.add_argument("--setting", default=DemoConfig.setting, choices=["digital", "ideal"])
+    parser.add_argument("--setting", default=DemoConfig.setting, choices=setting_names())
     parser.add_argument("--seed", type=int, default=DemoConfig.seed)
     args = parser.parse_args(argv)
     out = run(DemoConfig(args.scenario, args.setting, args.seed))

@@ -45,6 +45,7 @@ from quad_ftc_gym.controllers import CONTROLLERS
 from quad_ftc_gym.metrics import EPISODE_METRICS, EpisodeSamples, episode_metrics
 from quad_ftc_gym.rollout import simulate
 from quad_ftc_gym.scenarios import make_scenario, scenario_names
+from quad_ftc_gym.settings import make_setting, setting_names
 
 #: Residual agents shipped with the repository (python -m eval includes them by default).
 SHIPPED_CHECKPOINTS = Path(__file__).resolve().parents[1] / "checkpoints"
@@ -78,8 +79,8 @@ class EvalConfig:
     """Fixed controllers by name (quad_ftc_gym.controllers.CONTROLLERS) or checkpoint folders."""
     scenarios: list[str] = field(default_factory=lambda: ["paper-tracking", "paper-regulation"])
     """Registered scenario names."""
-    settings: list[str] = field(default_factory=lambda: ["ideal", "digital"])
-    """'ideal' and/or 'digital'."""
+    settings: list[str] = field(default_factory=setting_names)
+    """Registered setting names (quad_ftc_gym.setting_names(); default: all of them)."""
     seeds: list[int] = field(default_factory=lambda: [0])
     """One episode per seed (and per fixed initial state, for scenarios with a set of them)."""
     heldout: int = 0
@@ -101,7 +102,7 @@ def parse_args(argv: list[str] | None = None) -> EvalConfig:
     )
     p.add_argument("--policies", nargs="+", default=d.policies, metavar="NAME_OR_CHECKPOINT")
     p.add_argument("--scenarios", nargs="+", default=d.scenarios, metavar="NAME")
-    p.add_argument("--settings", nargs="+", default=d.settings, choices=["ideal", "digital"])
+    p.add_argument("--settings", nargs="+", default=d.settings, choices=setting_names())
     p.add_argument("--seeds", nargs="+", type=int, default=d.seeds)
     p.add_argument("--heldout", type=int, default=d.heldout, help="number of held-out schedules (heldout-faults)")
     p.add_argument("--out", type=Path, default=d.out)
@@ -207,9 +208,15 @@ def skip_reason(policy: str, scenario: str, setting: str) -> str | None:
         return None
     if load_policy_checkpoint(policy).spec.setting != setting:
         return "trained in the other setting (a checkpoint runs only in its training setting)"
-    if setting == "ideal" and scenario == "paper-regulation":
-        return "ideal paper-regulation runs the continuous-time yardstick, which takes fixed controllers only"
+    if _yardstick(scenario, setting):
+        return f"{setting} paper-regulation runs the continuous-time yardstick, which takes fixed controllers only"
     return None
+
+
+def _yardstick(scenario: str, setting: str) -> bool:
+    """``paper-regulation`` (initial errors up to 1 rad and 1.5 m) in a setting that stands for
+    continuous time runs ``simulate_continuous``: no fixed step resolves those transients."""
+    return scenario == "paper-regulation" and make_setting(setting).continuous_time
 
 
 def run_one(policy: str, scenario: str, setting: str, cfg: EvalConfig) -> Run | None:
@@ -222,7 +229,7 @@ def run_one(policy: str, scenario: str, setting: str, cfg: EvalConfig) -> Run | 
     agent = None
     if policy not in CONTROLLERS:
         agent = load_policy_checkpoint(policy).policy(scen, name=policy_label(policy))
-    if agent is None and setting == "ideal" and scenario == "paper-regulation":
+    if agent is None and _yardstick(scenario, setting):
         ctrl_cls = CONTROLLERS[policy]
         trajs = [simulate_continuous(ctrl_cls(scen.nominal, scen.control_dt), scen, seed=s, options=o) for s, o in eps]
         t = trajs[0].t
@@ -277,12 +284,18 @@ def metric_rows(run: Run) -> list[dict[str, Any]]:
     return rows
 
 
+def _setting_order(name: str) -> tuple[int, str]:
+    """Registered settings in registry order, any other name after them."""
+    names = setting_names()
+    return (names.index(name), "") if name in names else (len(names), name)
+
+
 def table_i(rows: list[dict[str, Any]]) -> str:
     """Table I's layout for paper-tracking: ours per setting beside the paper's numbers."""
     pick = [r for r in rows if r["scenario"] == "paper-tracking"]
     if not pick:
         return "(paper-tracking not evaluated)\n"
-    settings = sorted({r["setting"] for r in pick}, key=["ideal", "digital"].index)
+    settings = sorted({r["setting"] for r in pick}, key=_setting_order)
     policies = list(dict.fromkeys(r["policy"] for r in pick))
     head = (
         "| state | scheme | " + " | ".join(f"T {s} [s] | ITAE {s}" for s in settings) + " | T paper [s] | ITAE paper |"
@@ -445,8 +458,8 @@ def run_all(jobs: list[tuple[str, str, str]], cfg: EvalConfig) -> list[Run | Non
     import multiprocessing as mp
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
-    # The slow jobs (ideal setting: 10 us steps, or the continuous-time yardstick) go first.
-    order = sorted(range(len(jobs)), key=lambda i: jobs[i][2] != "ideal")
+    # The slow jobs (short control periods, the continuous-time yardstick) go first.
+    order = sorted(range(len(jobs)), key=lambda i: make_setting(jobs[i][2]).control_dt)
     results: list[Run | None] = [None] * len(jobs)
     with ProcessPoolExecutor(n, mp_context=mp.get_context("spawn"), initializer=_init_worker) as pool:
         futures = {pool.submit(run_one, *jobs[i], cfg): i for i in order}

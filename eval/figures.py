@@ -13,6 +13,7 @@ import numpy as np
 
 from quad_ftc_gym.channels import CHANNELS, INPUT_UNITS, UNITS
 from quad_ftc_gym.metrics import BAND
+from quad_ftc_gym.settings import make_setting, setting_names
 
 if TYPE_CHECKING:
     from eval.evaluate import Run
@@ -21,7 +22,13 @@ COLORS = {"npftc": "tab:blue", "nsmpdc": "tab:orange", "pid": "tab:green"}
 LABELS = {"npftc": "NPFTC", "nsmpdc": "NSMPDC (reconstruction)", "pid": "PID"}
 
 
-def _pick(runs: list[Run], scenario: str, prefer: tuple[str, ...] = ("ideal", "digital")) -> list[Run]:
+def _prefer(continuous_time: bool) -> list[str]:
+    """Registered settings, those that do (or do not) stand for continuous time first."""
+    names = setting_names()
+    return sorted(names, key=lambda s: make_setting(s).continuous_time != continuous_time)
+
+
+def _pick(runs: list[Run], scenario: str, prefer: list[str]) -> list[Run]:
     for setting in prefer:
         got = [r for r in runs if r.scenario == scenario and r.setting == setting]
         if got:
@@ -36,7 +43,8 @@ def _shade(ax: plt.Axes, windows: list[tuple[str, float, float]], channel: str |
 
 
 def fig2(runs: list[Run], path: Path) -> bool:
-    regs = [r for r in _pick(runs, "paper-regulation") if r.policy == "npftc"]
+    # Fig. 2 illustrates a continuous-time claim (predefined-time convergence).
+    regs = [r for r in _pick(runs, "paper-regulation", _prefer(continuous_time=True)) if r.policy == "npftc"]
     if not regs:
         return False
     run = regs[0]
@@ -65,7 +73,7 @@ def fig2(runs: list[Run], path: Path) -> bool:
 
 
 def _tracking(runs: list[Run], channels: list[int], title: str, path: Path) -> bool:
-    tr = [r for r in _pick(runs, "paper-tracking") if r.policy in ("npftc", "nsmpdc")]
+    tr = [r for r in _pick(runs, "paper-tracking", _prefer(continuous_time=True)) if r.policy in ("npftc", "nsmpdc")]
     if not tr:
         return False
     fig, axes = plt.subplots(len(channels), 1, figsize=(10, 2.6 * len(channels)), sharex=True, squeeze=False)
@@ -87,7 +95,8 @@ def _tracking(runs: list[Run], channels: list[int], title: str, path: Path) -> b
 
 
 def fig5(runs: list[Run], path: Path) -> bool:
-    tr = [r for r in _pick(runs, "paper-tracking", ("digital", "ideal")) if r.policy in ("npftc", "nsmpdc")]
+    # Fig. 5 shows the inputs as applied: a setting with actuators, not the continuous-time one.
+    tr = [r for r in _pick(runs, "paper-tracking", _prefer(continuous_time=False)) if r.policy in ("npftc", "nsmpdc")]
     if not tr:
         return False
     fig, axes = plt.subplots(3, 1, figsize=(10, 7), sharex=True)

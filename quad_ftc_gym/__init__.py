@@ -14,6 +14,7 @@ from quad_ftc_gym.faults import FaultEvent, FaultSchedule, HeldOutFaults, Random
 from quad_ftc_gym.params import PAPER_UNCERTAINTY, QuadParams, Uncertainty
 from quad_ftc_gym.references import Reference
 from quad_ftc_gym.scenarios import Scenario, make_scenario, scenario_names
+from quad_ftc_gym.settings import Setting, make_setting, register_setting, setting_names
 from quad_ftc_gym.signals import Signal, Sine, SmoothStep
 
 __version__ = "0.1.0"
@@ -36,12 +37,16 @@ __all__ = [
     "RandomSinusoids",
     "Reference",
     "Scenario",
+    "Setting",
     "Signal",
     "Sine",
     "SmoothStep",
     "Uncertainty",
     "make_scenario",
+    "make_setting",
+    "register_setting",
     "scenario_names",
+    "setting_names",
 ]
 
 ENV_ID = "QuadAttitudeFault-v0"

@@ -1,8 +1,9 @@
 """Named, versioned scenarios: everything an episode needs except the policy.
 
-A :class:`Scenario` fixes the nominal airframe and the plant's uncertainty, the actuators, the fault
-source, the disturbance, the reference, the initial state, the control period, the physics substeps
-and the horizon. ``make_scenario("paper-tracking")`` returns the registered one;
+A :class:`Scenario` fixes the nominal airframe and the plant's uncertainty, the fault source, the
+disturbance, the reference, the initial state and the horizon, and holds the
+:class:`~quad_ftc_gym.settings.Setting` it runs in (actuators, control period, physics substeps,
+rate limit). ``make_scenario("paper-tracking")`` returns the registered one (digital setting);
 ``scenario.with_setting("ideal")`` switches to the paper's continuous-time setting (ideal
 actuators, control and physics at ``IDEAL_DT``, see ``docs/integration.md``).
 
@@ -32,6 +33,7 @@ from quad_ftc_gym.disturbances import Disturbance, RandomSinusoids
 from quad_ftc_gym.faults import FaultSchedule, HeldOutFaults, RandomFaults
 from quad_ftc_gym.params import NO_UNCERTAINTY, PAPER_UNCERTAINTY, QuadParams, Uncertainty
 from quad_ftc_gym.references import Reference
+from quad_ftc_gym.settings import DIGITAL_DT, DIGITAL_SUBSTEPS, IDEAL_DT, Setting, make_setting
 
 __all__ = [
     "Scenario",
@@ -46,16 +48,8 @@ __all__ = [
     "IDEAL_DT",
 ]
 
-#: Default digital setting: 1 kHz control, 10 RK4 substeps of 0.1 ms (docs/integration.md).
-DIGITAL_DT = 1e-3
-DIGITAL_SUBSTEPS = 10
-#: Rates above this [rad/s, m/s] end a digital episode (a tumbling vehicle).
-DIGITAL_RATE_LIMIT = 50.0
-#: Ideal (continuous-time) setting: control and physics step [s] (docs/integration.md).
-IDEAL_DT = 1e-5
-#: Ideal setting's rate limit: a blow-up detector only. The predefined-time laws drive transient
-#: rates past 70 rad/s there (docs/integration.md); the digital setting keeps 50 rad/s.
-IDEAL_RATE_LIMIT = 1e4
+#: The fields of a Setting that ``Scenario.replace`` forwards to the scenario's setting.
+_SETTING_FIELDS = frozenset(f.name for f in dataclasses.fields(Setting)) - {"name"}
 
 
 def _state8(value: Any, what: str) -> np.ndarray:
@@ -138,33 +132,25 @@ class Scenario:
     version: int = 0
     nominal: QuadParams = field(default_factory=QuadParams)
     uncertainty: Uncertainty = PAPER_UNCERTAINTY
-    actuator: ActuatorModel = field(default_factory=ActuatorModel.digital)
     faults: Any = field(default_factory=FaultSchedule.none)
     disturbance: Any = field(default_factory=Disturbance.paper)
     reference: Reference = field(default_factory=Reference.paper_tracking)
     initial_state: Any = field(default_factory=lambda: InitialStates(((0.0, math.pi / 21, -math.pi / 20, 0.0),)))
-    control_dt: float = DIGITAL_DT
-    n_substeps: int = DIGITAL_SUBSTEPS
     horizon: float = 35.0
     attitude_limit: float = math.radians(80.0)
     z_floor: float = -1.0
-    rate_limit: float = DIGITAL_RATE_LIMIT
     reward: RewardWeights = field(default_factory=RewardWeights)
-    setting: str = "digital"
+    setting: Setting = field(default_factory=lambda: make_setting("digital"))
+    """The setting (a registered name is accepted and looked up)."""
 
     def __post_init__(self) -> None:
-        if not (math.isfinite(self.control_dt) and self.control_dt > 0):
-            raise ValueError(f"Scenario {self.name!r}: control_dt must be > 0 s, got {self.control_dt}")
-        if not (isinstance(self.n_substeps, (int, np.integer)) and self.n_substeps >= 1):
-            raise ValueError(f"Scenario {self.name!r}: n_substeps must be an integer >= 1, got {self.n_substeps!r}")
+        object.__setattr__(self, "setting", make_setting(self.setting))
         if not (math.isfinite(self.horizon) and self.horizon >= self.control_dt):
             raise ValueError(f"Scenario {self.name!r}: horizon must be >= control_dt, got {self.horizon}")
         if not (0 < self.attitude_limit < math.pi / 2):
             raise ValueError(
                 f"Scenario {self.name!r}: attitude_limit must be in (0, pi/2) rad, got {self.attitude_limit}"
             )
-        if not (math.isfinite(self.rate_limit) and self.rate_limit > 0):
-            raise ValueError(f"Scenario {self.name!r}: rate_limit must be > 0, got {self.rate_limit}")
         for what, obj in (
             ("faults", self.faults),
             ("disturbance", self.disturbance),
@@ -179,6 +165,23 @@ class Scenario:
         """The true (uncertain) airframe the simulator integrates."""
         return self.nominal.perturbed(self.uncertainty)
 
+    # The setting's fields, read through the scenario (``replace`` writes them the same way).
+    @property
+    def actuator(self) -> ActuatorModel:
+        return self.setting.actuator
+
+    @property
+    def control_dt(self) -> float:
+        return self.setting.control_dt
+
+    @property
+    def n_substeps(self) -> int:
+        return self.setting.n_substeps
+
+    @property
+    def rate_limit(self) -> float:
+        return self.setting.rate_limit
+
     @property
     def max_steps(self) -> int:
         """Episode length in control steps (truncation)."""
@@ -186,47 +189,29 @@ class Scenario:
 
     @property
     def physics_dt(self) -> float:
-        return self.control_dt / self.n_substeps
+        return self.setting.physics_dt
 
     @property
     def id(self) -> str:
         return f"{self.name}-v{self.version}"
 
-    def with_setting(self, setting: str) -> Scenario:
-        """``"digital"`` (1 kHz control, rotor limits) or ``"ideal"`` (no limits, ``IDEAL_DT``)."""
-        if setting == "digital":
-            return dataclasses.replace(
-                self,
-                actuator=ActuatorModel.digital(),
-                control_dt=DIGITAL_DT,
-                n_substeps=DIGITAL_SUBSTEPS,
-                rate_limit=DIGITAL_RATE_LIMIT,
-                setting="digital",
-            )
-        if setting == "ideal":
-            return dataclasses.replace(
-                self,
-                actuator=ActuatorModel.ideal(),
-                control_dt=IDEAL_DT,
-                n_substeps=1,
-                rate_limit=IDEAL_RATE_LIMIT,
-                setting="ideal",
-            )
-        raise ValueError(f"unknown setting {setting!r}; valid settings: 'digital', 'ideal'")
+    def with_setting(self, setting: str | Setting) -> Scenario:
+        """The same task in another setting: a registered name (``settings.setting_names()``) or a
+        :class:`~quad_ftc_gym.settings.Setting`."""
+        return dataclasses.replace(self, setting=make_setting(setting))
 
     def replace(self, **changes: Any) -> Scenario:
-        return dataclasses.replace(self, **changes)
+        """A copy with ``changes``; the setting's fields (``control_dt``, ``n_substeps``,
+        ``actuator``, ``rate_limit``, ...) change the scenario's setting, which keeps its name."""
+        own = {k: v for k, v in changes.items() if k not in _SETTING_FIELDS}
+        of_setting = {k: v for k, v in changes.items() if k in _SETTING_FIELDS}
+        if of_setting:
+            own["setting"] = make_setting(own.get("setting", self.setting)).replace(**of_setting)
+        return dataclasses.replace(self, **own)
 
     def setting_record(self) -> dict[str, Any]:
-        """What the setting fixes, as JSON-able data: its name, the actuator model, the control
-        period and the rate limit (not ``n_substeps``, which is integration accuracy). An agent
-        trained in one setting runs only where this record is equal (``agents.residual``)."""
-        return {
-            "setting": self.setting,
-            "actuator": self.actuator.to_dict(),
-            "control_dt": self.control_dt,
-            "rate_limit": self.rate_limit,
-        }
+        """``self.setting.record()``: what an agent trained in this setting depends on."""
+        return self.setting.record()
 
     def sample_faults(self, rng: np.random.Generator, index: int | None = None) -> FaultSchedule:
         return self.faults.sample(rng, index)
@@ -241,7 +226,7 @@ class Scenario:
         """A JSON-serialisable summary (what evaluation writes beside its results)."""
         return {
             "id": self.id,
-            "setting": self.setting,
+            "setting": self.setting.name,
             "nominal": self.nominal.to_dict(),
             "uncertainty": self.uncertainty.to_dict(),
             "actuator": self.actuator.to_dict(),
@@ -332,9 +317,9 @@ def scenario_names() -> list[str]:
     return sorted(_REGISTRY)
 
 
-def make_scenario(spec: str | Scenario, setting: str | None = None) -> Scenario:
+def make_scenario(spec: str | Scenario, setting: str | Setting | None = None) -> Scenario:
     """A registered scenario by name (``"paper-tracking"`` or ``"paper-tracking-v0"``), optionally
-    switched to ``setting`` (``"digital"`` or ``"ideal"``)."""
+    switched to ``setting`` (a name from ``settings.setting_names()`` or a ``Setting``)."""
     if isinstance(spec, Scenario):
         scen = spec
     elif isinstance(spec, str):

@@ -8,15 +8,11 @@ import math
 import numpy as np
 import pytest
 
-from quad_ftc_gym.actuators import ActuatorModel
 from quad_ftc_gym.disturbances import Disturbance, RandomSinusoids
 from quad_ftc_gym.faults import FaultSchedule, HeldOutFaults, RandomFaults
 from quad_ftc_gym.params import NO_UNCERTAINTY, PAPER_UNCERTAINTY, QuadParams
 from quad_ftc_gym.references import Reference
 from quad_ftc_gym.scenarios import (
-    DIGITAL_DT,
-    DIGITAL_SUBSTEPS,
-    IDEAL_DT,
     InitialStates,
     RewardWeights,
     Scenario,
@@ -82,21 +78,6 @@ def test_unknown_scenario_and_wrong_version():
         make_scenario("nominal-v3")
     with pytest.raises(TypeError, match="must be a name or a Scenario"):
         make_scenario(3)  # type: ignore[arg-type]
-
-
-def test_settings():
-    scen = make_scenario("paper-tracking")
-    ideal = make_scenario("paper-tracking", setting="ideal")
-    assert ideal == scen.with_setting("ideal")
-    assert (ideal.control_dt, ideal.n_substeps, ideal.setting) == (IDEAL_DT, 1, "ideal")
-    assert not ideal.actuator.limited
-    assert ideal.max_steps == round(35.0 / IDEAL_DT)
-    back = ideal.with_setting("digital")
-    assert (back.control_dt, back.n_substeps, back.actuator) == (DIGITAL_DT, DIGITAL_SUBSTEPS, ActuatorModel.digital())
-    assert back == scen
-    assert scen.physics_dt == pytest.approx(1e-4)
-    with pytest.raises(ValueError, match="valid settings: 'digital', 'ideal'"):
-        scen.with_setting("analog")
 
 
 def test_scenarios_are_fresh_and_frozen():

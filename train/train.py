@@ -40,6 +40,7 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from quad_ftc_gym.residual import DEFAULT_AGENT_PERIOD, DEFAULT_BETA, VALIDATION_START, validation_metrics
+from quad_ftc_gym.settings import setting_names
 
 __all__ = ["TrainConfig", "main", "parse_args", "train", "validation_metrics"]
 
@@ -108,7 +109,7 @@ def parse_args(argv: list[str] | None = None) -> tuple[TrainConfig, Path | None]
     p.add_argument("--algo", choices=["ppo", "sac"], default=d.algo)
     p.add_argument("--base", default=d.base, help="npftc, nsmpdc, pid (or 'baseline')")
     p.add_argument("--scenario", default=d.scenario, help="training scenario (default random-faults)")
-    p.add_argument("--setting", choices=["digital", "ideal"], default=d.setting)
+    p.add_argument("--setting", choices=setting_names(), default=d.setting)
     p.add_argument("--timesteps", type=int, default=None, help="agent steps (default: from the hyperparameters)")
     p.add_argument("--seed", type=int, default=d.seed)
     p.add_argument("--n-envs", type=int, default=None)

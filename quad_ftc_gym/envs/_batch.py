@@ -192,7 +192,7 @@ class SimBatch:
                   self.ref_step[i : i + 1], np.zeros(1), self.obs[i : i + 1], self.ebuf[i : i + 1])  # fmt: skip
         return {
             "scenario": scen.id,
-            "setting": scen.setting,
+            "setting": scen.setting.name,
             "fault_schedule": sched.to_dict(),
             "initial_state": x0.copy(),
             "t": 0.0,

@@ -127,7 +127,8 @@ class QuadAttitudeFaultEnv(gym.Env[np.ndarray, np.ndarray]):
     ## Arguments
 
     ``scenario`` (name or :class:`~quad_ftc_gym.scenarios.Scenario`, default
-    ``"paper-tracking"``), ``setting`` (``"digital"`` default, or ``"ideal"``), ``render_mode``
+    ``"paper-tracking"``), ``setting`` (a name from ``quad_ftc_gym.setting_names()``, default ``"digital"``, or a
+    :class:`~quad_ftc_gym.settings.Setting`), ``render_mode``
     (``"rgb_array"``).
 
     >>> import gymnasium as gym, quad_ftc_gym

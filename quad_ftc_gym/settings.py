@@ -1,0 +1,180 @@
+"""Settings: what the hardware and the flight computer fix, as registered, validated data.
+
+A :class:`Setting` is everything about an episode that is not the task: the actuator model, the
+control period, the physics substeps and the rate limit that ends a tumbling episode. Every
+:class:`~quad_ftc_gym.scenarios.Scenario` holds one; ``scenario.with_setting("ideal")`` swaps it.
+The CLIs' choices, the order of the tables and the figures' preferences read this registry, so a
+new setting is one :func:`register_setting` call (plus whatever new physics it needs).
+
+=========  ===================================================================================
+name       what it is
+=========  ===================================================================================
+ideal      the paper's continuous-time claims: no actuator limits, control and physics at 10 us
+digital    a flight computer at 1 kHz with reversible rotors limited to 1400 rad/s (default)
+=========  ===================================================================================
+
+The step sizes are derived in ``docs/integration.md``, the rotor limit in ``docs/actuators.md``.
+
+A setting's :meth:`~Setting.record` is what an agent trained in it depends on (``n_substeps`` is
+integration accuracy and is not in it). New effects (rotor dynamics, sensing, delay) are new
+fields marked ``record=True`` that default to ``None`` (absent); an absent effect is left out of
+the record, so adding one does not invalidate the checkpoints trained without it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from quad_ftc_gym.actuators import ActuatorModel
+
+__all__ = [
+    "Setting",
+    "make_setting",
+    "register_setting",
+    "setting_names",
+    "DIGITAL_DT",
+    "DIGITAL_SUBSTEPS",
+    "DIGITAL_RATE_LIMIT",
+    "IDEAL_DT",
+    "IDEAL_RATE_LIMIT",
+]
+
+#: Default digital setting: 1 kHz control, 10 RK4 substeps of 0.1 ms (docs/integration.md).
+DIGITAL_DT = 1e-3
+DIGITAL_SUBSTEPS = 10
+#: Rates above this [rad/s, m/s] end a digital episode (a tumbling vehicle).
+DIGITAL_RATE_LIMIT = 50.0
+#: Ideal (continuous-time) setting: control and physics step [s] (docs/integration.md).
+IDEAL_DT = 1e-5
+#: Ideal setting's rate limit: a blow-up detector only. The predefined-time laws drive transient
+#: rates past 70 rad/s there (docs/integration.md); the digital setting keeps 50 rad/s.
+IDEAL_RATE_LIMIT = 1e4
+
+
+#: Field metadata: the field is part of :meth:`Setting.record` (what a trained agent depends on).
+RECORD = {"record": True}
+
+
+@dataclass(frozen=True)
+class Setting:
+    """The hardware and computer an episode runs on. Validated on construction.
+
+    Attributes
+    ----------
+    name : str
+        Registry name (also written into every result row and checkpoint).
+    actuator : ActuatorModel
+        Rotor speed limits (``ActuatorModel.ideal()``: none).
+    control_dt : float
+        Control period [s]: one env step, one controller update.
+    n_substeps : int
+        RK4 substeps per control period (integration accuracy only).
+    rate_limit : float
+        Any rate above this [rad/s or m/s] ends the episode (``"rate_limit"``).
+    continuous_time : bool
+        The setting stands for continuous time (the paper's claims): evaluation runs scenarios
+        whose initial errors no fixed step resolves on the continuous-time yardstick
+        (``quad_ftc_gym.continuous``), and figures of the paper's continuous-time claims prefer it.
+    description : str
+        One line for tables and ``--help``.
+    """
+
+    name: str
+    actuator: ActuatorModel = field(default_factory=ActuatorModel.digital, metadata=RECORD)
+    control_dt: float = field(default=DIGITAL_DT, metadata=RECORD)
+    n_substeps: int = DIGITAL_SUBSTEPS
+    rate_limit: float = field(default=DIGITAL_RATE_LIMIT, metadata=RECORD)
+    continuous_time: bool = False
+    description: str = ""
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.name, str) and self.name):
+            raise ValueError(f"a setting needs a non-empty name, got {self.name!r}")
+        where = f"Setting {self.name!r}"
+        if not isinstance(self.actuator, ActuatorModel):
+            raise TypeError(f"{where}: actuator must be an ActuatorModel, got {self.actuator!r}")
+        if not (isinstance(self.control_dt, (int, float)) and math.isfinite(self.control_dt) and self.control_dt > 0):
+            raise ValueError(f"{where}: control_dt must be > 0 s, got {self.control_dt!r}")
+        if not (isinstance(self.n_substeps, (int, np.integer)) and self.n_substeps >= 1):
+            raise ValueError(f"{where}: n_substeps must be an integer >= 1, got {self.n_substeps!r}")
+        if not (isinstance(self.rate_limit, (int, float)) and math.isfinite(self.rate_limit) and self.rate_limit > 0):
+            raise ValueError(f"{where}: rate_limit must be > 0 (rad/s, m/s), got {self.rate_limit!r}")
+
+    @property
+    def physics_dt(self) -> float:
+        return self.control_dt / self.n_substeps
+
+    def replace(self, **changes: Any) -> Setting:
+        return dataclasses.replace(self, **changes)
+
+    def record(self) -> dict[str, Any]:
+        """What an agent trained in this setting depends on, as JSON-able data: the name and every
+        field marked ``record`` that is not ``None``. ``agents.residual`` refuses a checkpoint
+        whose record differs from the scenario's."""
+        out: dict[str, Any] = {"setting": self.name}
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            if f.metadata.get("record") and value is not None:
+                out[f.name] = value.to_dict() if hasattr(value, "to_dict") else value
+        return out
+
+    def to_dict(self) -> dict[str, Any]:
+        """Every field, JSON-able (``describe``, result files)."""
+        return {
+            f.name: (v.to_dict() if hasattr(v, "to_dict") else v)
+            for f in dataclasses.fields(self)
+            if (v := getattr(self, f.name)) is not None
+        }
+
+
+_SETTINGS: dict[str, Setting] = {}
+
+
+def register_setting(setting: Setting) -> Setting:
+    """Add a setting under ``setting.name``; the CLIs, tables and figures pick it up."""
+    if not isinstance(setting, Setting):
+        raise TypeError(f"register_setting takes a Setting, got {setting!r}")
+    if setting.name in _SETTINGS:
+        raise ValueError(f"setting {setting.name!r} is already registered")
+    _SETTINGS[setting.name] = setting
+    return setting
+
+
+def setting_names() -> list[str]:
+    """Registered settings in registration order: the order of every table and CLI choice."""
+    return list(_SETTINGS)
+
+
+def make_setting(spec: str | Setting) -> Setting:
+    """A registered setting by name (a :class:`Setting` is returned as is)."""
+    if isinstance(spec, Setting):
+        return spec
+    if not isinstance(spec, str):
+        raise TypeError(f"setting must be a name or a Setting, got {spec!r}")
+    if spec not in _SETTINGS:
+        raise ValueError(f"unknown setting {spec!r}; valid settings: {setting_names()}")
+    return _SETTINGS[spec]
+
+
+IDEAL = register_setting(
+    Setting(
+        "ideal",
+        actuator=ActuatorModel.ideal(),
+        control_dt=IDEAL_DT,
+        n_substeps=1,
+        rate_limit=IDEAL_RATE_LIMIT,
+        continuous_time=True,
+        description="the paper's continuous-time claims: no actuator limits, 10 us control and physics",
+    )
+)
+DIGITAL = register_setting(
+    Setting(
+        "digital",
+        description="1 kHz control, 10 RK4 substeps, reversible rotors limited to 1400 rad/s",
+    )
+)
