@@ -252,10 +252,9 @@ def run_one(policy: str, scenario: str, setting: str, cfg: EvalConfig) -> Run | 
             policy=agent.act if agent is not None else None,
         )
         t = tr.t
-        obs = tr.obs.astype(np.float64)
-        x = obs[:, :, 0:8]
-        err = obs[:, :, D.O_E : D.O_E + 4]
-        ref = obs[:, :, D.O_R : D.O_R + 4]
+        x = tr.state  # the true state and errors, not the observation (a measurement in general)
+        err = tr.error
+        ref = x[:, :, :4] - err
         u = tr.u_applied
         sat = tr.info[:, 1:, D.I_SAT].mean(axis=1)
         reason = tr.reason

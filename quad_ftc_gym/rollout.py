@@ -29,9 +29,10 @@ __all__ = ["Trajectory", "closed_loop", "simulate"]
 
 @dataclass
 class Trajectory:
-    """Recorded episodes: ``obs`` (N, R, 30), ``info`` (N, R, 31) on times ``t`` (R,).
-
-    ``info[:, 0]`` (the reset row) is zero. ``end_step`` (N,) is the number of control steps each
+    """Recorded episodes on times ``t`` (R,): what the policy saw, ``obs`` (N, R, 30) float32, and
+    what was true, ``state`` (N, R, 8) and ``tracking`` (N, R, 8: e, edot) in float64, apart, so
+    that every metric reads the true state even where the observation is a measurement
+    (``error`` is the true tracking error). ``info`` (N, R, 31); ``info[:, 0]`` (the reset row) is zero. ``end_step`` (N,) is the number of control steps each
     episode ran (up to its own scenario's horizon; ``scenarios`` lists each episode's, ``scenario``
     is the batch's base), ``reason`` (N,) its termination reason ("" for the time limit). Samples
     after an episode's end repeat its last observation.
@@ -39,6 +40,8 @@ class Trajectory:
 
     t: np.ndarray
     obs: np.ndarray
+    state: np.ndarray
+    tracking: np.ndarray
     info: np.ndarray
     end_step: np.ndarray
     reason: list[str]
@@ -49,8 +52,8 @@ class Trajectory:
 
     @property
     def error(self) -> np.ndarray:
-        """Tracking errors e (N, R, 4)."""
-        return self.obs[:, :, D.O_E : D.O_E + 4].astype(np.float64)
+        """True tracking errors e = q - r (N, R, 4), float64 (not the observation's)."""
+        return self.tracking[:, :, :4]
 
     @property
     def u_applied(self) -> np.ndarray:
@@ -65,16 +68,25 @@ class Trajectory:
 _LAW: Any = None  # the compiled law: bound in each copy of the loop (closed_loop)
 
 
+@kernel(inline="always")
+def _record(r, obs, x, ebuf, rec_obs, rec_x, rec_e):
+    """Row ``r`` of the recording: the observation, the true state and the true (e, edot)."""
+    for i in range(x.shape[0]):
+        for j in range(obs.shape[1]):
+            rec_obs[i, r, j] = obs[i, j]
+        for j in range(8):
+            rec_x[i, r, j] = x[i, j]
+            rec_e[i, r, j] = ebuf[i, j]
+
+
 def _closed_loop(
     n_steps, rec_every, steps, x, actions, plant, cfg, events, dist_off, dist_sin, ref_off, ref_sin,
     ref_step, dt, nsub, active, obs, rew, info, reason, ebuf, p_nom, gains, centers, state_a, state_b,
-    adapt, center, half, u, s, rec_obs, rec_info, end_step, end_reason, parallel, max_steps,
+    adapt, center, half, u, s, rec_obs, rec_x, rec_e, rec_info, end_step, end_reason, parallel, max_steps,
 ):  # fmt: skip
     """Template of the compiled loop: law ``_LAW``, env kernel, recording, for ``n_steps``."""
     n = x.shape[0]
-    for i in range(n):
-        for j in range(obs.shape[1]):
-            rec_obs[i, 0, j] = obs[i, j]
+    _record(0, obs, x, ebuf, rec_obs, rec_x, rec_e)
     r = 1
     for k in range(n_steps):
         _LAW(obs, p_nom, gains, centers, state_a, state_b, dt, adapt, u, s)
@@ -93,17 +105,14 @@ def _closed_loop(
                 end_step[i] = k + 1
                 end_reason[i] = reason[i]
         if (k + 1) % rec_every == 0:
+            _record(r, obs, x, ebuf, rec_obs, rec_x, rec_e)
             for i in range(n):
-                for j in range(obs.shape[1]):
-                    rec_obs[i, r, j] = obs[i, j]
                 for j in range(info.shape[1]):
                     rec_info[i, r, j] = info[i, j]
             r += 1
         if not active.any():
             for rr in range(r, rec_obs.shape[1]):
-                for i in range(n):
-                    for j in range(obs.shape[1]):
-                        rec_obs[i, rr, j] = obs[i, j]
+                _record(rr, obs, x, ebuf, rec_obs, rec_x, rec_e)
             break
 
 
@@ -161,6 +170,8 @@ def simulate(
     n_steps = int(sim.max_steps.max())
     n_rec = n_steps // record_every + 1
     rec_obs = np.zeros((n, n_rec, D.OBS_DIM), dtype=np.float32)
+    rec_x = np.zeros((n, n_rec, 8))
+    rec_e = np.zeros((n, n_rec, 8))  # e, edot: ebuf's first 8 columns
     rec_info = np.zeros((n, n_rec, D.INFO_DIM))
     end_step = np.full(n, n_steps, dtype=np.int64)
     end_reason = np.zeros(n, dtype=np.int8)
@@ -176,11 +187,16 @@ def simulate(
             n_steps, record_every, sim.steps, sim.x, sim.actions, sim.plant, sim.cfg, sim.events, sim.dist_off,
             sim.dist_sin, sim.ref_off, sim.ref_sin, sim.ref_step, sim.dt, sim.nsub, sim.active, sim.obs, sim.rew,
             sim.info, sim.reason, sim.ebuf, p_nom, gains, centers, a, b, controller.adapt, center, half, u, s,
-            rec_obs, rec_info, end_step, end_reason, sim.parallel, sim.max_steps,
+            rec_obs, rec_x, rec_e, rec_info, end_step, end_reason, sim.parallel, sim.max_steps,
         )  # fmt: skip
     else:
         act = policy if policy is not None else controller.act
-        rec_obs[:, 0] = sim.obs
+        def record(rows: slice) -> None:
+            rec_obs[:, rows] = sim.obs[:, None]
+            rec_x[:, rows] = sim.x[:, None]
+            rec_e[:, rows] = sim.ebuf[:, None, :8]
+
+        record(slice(0, 1))
         r = 1
         for k in tqdm(range(n_steps), disable=not progress, desc=f"{scen.id}", unit="step", mininterval=0.5):
             sim.step(act(sim.obs))
@@ -190,14 +206,14 @@ def simulate(
                 end_reason[ended] = sim.reason[ended]
                 sim.active[ended] = False
             if (k + 1) % record_every == 0:
-                rec_obs[:, r] = sim.obs
+                record(slice(r, r + 1))
                 rec_info[:, r] = sim.info
                 r += 1
             if not sim.active.any():
-                rec_obs[:, r:] = sim.obs[:, None]
+                record(slice(r, None))
                 break
     t = np.arange(n_rec) * record_every * sim.dt
     return Trajectory(
-        t, rec_obs, rec_info, end_step, [D.REASONS[int(c)] for c in end_reason], scen, list(sim.schedules), sim.dt,
+        t, rec_obs, rec_x, rec_e, rec_info, end_step, [D.REASONS[int(c)] for c in end_reason], scen, list(sim.schedules), sim.dt,
         list(sim.scenarios),
     )  # fmt: skip

@@ -109,3 +109,38 @@ def test_energy_is_nan_where_the_inputs_were_not_recorded():
 def test_an_unknown_metric_names_the_table():
     with pytest.raises(ValueError, match=r"unknown metrics \['itea'\]; the metrics are \['convergence_time', 'itae'"):
         episode_metrics(synthetic_episode(), ["itae", "itea"])
+
+
+def test_metrics_read_the_true_state_not_the_observation():
+    """A trajectory whose observation differs from the state (as a noisy sensor's will): the
+    metrics, ``error`` and the evaluation's rows follow the state."""
+    import gymnasium as gym
+
+    import quad_ftc_gym
+    from quad_ftc_gym import dynamics as D
+    from quad_ftc_gym.controllers import NPFTC
+    from quad_ftc_gym.metrics import trajectory_metrics
+    from quad_ftc_gym.rollout import simulate
+
+    scen = quad_ftc_gym.make_scenario("paper-tracking").replace(horizon=0.05)
+    ctrl = NPFTC(scen.nominal, scen.control_dt)
+    tr = simulate(ctrl, scen, seeds=[0, 1])
+    # The true state and errors are float64, recorded beside the observation: equal to what a
+    # single env holds step by step, and to the observation up to its float32 rounding.
+    env = gym.make("QuadAttitudeFault-v0", scenario=scen).unwrapped
+    env.reset(seed=1)
+    sim, ctrl1 = env._sim, NPFTC(scen.nominal, scen.control_dt)
+    ctrl1.reset(1)
+    for k in range(1, 6):
+        env.step(ctrl1.act(sim.obs)[0])
+        np.testing.assert_array_equal(tr.state[1, k], sim.x[0])
+        np.testing.assert_array_equal(tr.tracking[1, k], sim.ebuf[0, :8])
+    assert tr.error.dtype == np.float64
+    np.testing.assert_allclose(tr.error, tr.obs[:, :, D.O_E : D.O_E + 4], rtol=1e-6, atol=1e-7)
+    before = trajectory_metrics(tr)
+    tr.obs[:, :, D.O_Q : D.O_ED + 4] += 0.5  # a measurement that is off by 0.5 everywhere
+    after = trajectory_metrics(tr)
+    for name in before:
+        np.testing.assert_array_equal(after[name], before[name])
+    e = tr.error[0].T
+    np.testing.assert_allclose(before["itae"][0], itae(tr.t, e), rtol=1e-12)

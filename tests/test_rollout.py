@@ -27,6 +27,22 @@ def test_compiled_and_python_paths_agree_bit_for_bit(name, episodes):
     np.testing.assert_allclose(a.t, np.arange(101) * 3e-3)
 
 
+@pytest.mark.parametrize("episodes", [2, 64], ids=["serial", "parallel"])
+def test_both_paths_record_the_same_true_state_and_hold_it_after_the_end(episodes):
+    scen = make_scenario("nominal").replace(horizon=0.4)
+    start = {"initial_state": np.array([scen.z_floor + 0.05, 0, 0, 0, -5.0, 0, 0, 0])}  # ends early
+    opts = [start if i % 2 == 0 else {} for i in range(episodes)]
+    c = NPFTC(scen.nominal, scen.control_dt)
+    a = simulate(c, scen, seeds=list(range(episodes)), options=opts, record_every=2)
+    b = simulate(c, scen, seeds=list(range(episodes)), options=opts, record_every=2, policy=c.act)
+    assert np.array_equal(a.state, b.state) and np.array_equal(a.tracking, b.tracking)
+    assert a.state.dtype == a.tracking.dtype == np.float64
+    k = int(a.end_step[0]) // 2 + 1  # the first row after the end holds the last state
+    assert a.reason[0] == "ground" and k < a.t.size - 1
+    assert np.all(a.state[0, k:] == a.state[0, k]) and np.all(a.tracking[0, k:] == a.tracking[0, k])
+    assert not np.array_equal(a.state[0, k - 1], a.state[0, k])
+
+
 def test_an_unknown_compiled_law_raises():
     with pytest.raises(
         ValueError, match=r"unknown compiled law 'lqr'; the compiled laws are \['npftc', 'nsmpdc', 'pid'\]"

@@ -67,7 +67,7 @@ def closed_loop(scen: Scenario, options: dict | None = None) -> tuple[Row, Traje
         end=tr.reason[0] or f"ran {tr.end_step[0] * scen.control_dt:.4f} s",
         conv=convergence_time(tr.t, e, until=tr.schedules[0].first_onset).tolist() if ok else nan,
         itae=itae(tr.t, e).tolist() if ok else nan,
-        max_rate=float(np.abs(tr.obs[0, :, 4:8]).max()),
+        max_rate=float(np.abs(tr.state[0, :, 4:8]).max()),
         wall=wall,
     )
     return row, tr
