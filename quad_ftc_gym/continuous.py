@@ -69,8 +69,9 @@ def simulate_continuous(
     events, dist_off, dist_sin = sim.events[0], sim.dist_off[0], sim.dist_sin[0]
     ref = (sim.ref_off[0], sim.ref_sin[0], sim.ref_step[0])
     controller.reset(1)
-    p_nom, gains, centers, a0, b0 = controller.law_args()
-    na = a0.size
+    params, state0 = controller.law_args()
+    shapes = [arr.shape for arr in state0]
+    cuts = np.cumsum([0] + [arr.size for arr in state0])
     obs = np.zeros((1, D.OBS_DIM))
     u = np.zeros((1, 4))
     s = np.zeros((1, 4))
@@ -90,16 +91,14 @@ def simulate_continuous(
         omega_t = 0.0
         for _ in range(2):  # Omega_t of the command itself (it only enters through I_r, tiny)
             obs[0, D.O_OMEGA_T] = omega_t
-            a = y[8 : 8 + na].reshape(a0.shape).copy()
-            b = y[8 + na :].reshape(b0.shape).copy()
-            controller.law(obs, p_nom, gains, centers, a, b, PROBE, controller.adapt, u, s)
+            st = [y[8 + lo : 8 + hi].reshape(shape).copy() for lo, hi, shape in zip(cuts, cuts[1:], shapes)]
+            controller.law(obs, *params, *st, PROBE, controller.adapt, u, s)
             w = D.inverse_mixer(u[0], p)
             omega_t = float(D.rotor_speeds(w)[1])
         uf, d = D.exogenous(w, events, dist_off, dist_sin, t, p)
         acc = D.accelerations(x, uf, d, omega_t, p)
-        da = (a.ravel() - y[8 : 8 + na]) / PROBE
-        db = (b.ravel() - y[8 + na :]) / PROBE
-        return np.concatenate([x[4:], acc, da, db])
+        d_state = [(arr.ravel() - y[8 + lo : 8 + hi]) / PROBE for arr, lo, hi in zip(st, cuts, cuts[1:])]
+        return np.concatenate([x[4:], acc, *d_state])
 
     episode = sim.scenarios[0]  # reset options may have switched the scenario
     if episode.actuator.limited:
@@ -107,7 +106,7 @@ def simulate_continuous(
     t_end = episode.horizon if horizon is None else horizon
     edges = sorted({0.0, t_end, *(e for ev in sim.schedules[0].events for e in (ev.t_on, ev.t_off) if 0 < e < t_end)})
     grid = np.arange(0.0, t_end + 0.5 * sample, sample)
-    y = np.concatenate([sim.x[0], a0.ravel(), b0.ravel()])
+    y = np.concatenate([sim.x[0], *(arr.ravel() for arr in state0)])
     xs = np.empty((grid.size, 8))
     nfev = 0
     for lo, hi in itertools.pairwise(edges):

@@ -81,7 +81,7 @@ def _record(r, obs, x, ebuf, rec_obs, rec_x, rec_e):
 
 def _closed_loop(
     n_steps, rec_every, steps, x, actions, plant, cfg, events, dist_off, dist_sin, ref_off, ref_sin,
-    ref_step, dt, nsub, active, obs, rew, info, reason, ebuf, p_nom, gains, centers, state_a, state_b,
+    ref_step, dt, nsub, active, obs, rew, info, reason, ebuf, law_params, law_state,
     adapt, center, half, u, s, rec_obs, rec_x, rec_e, rec_info, end_step, end_reason, parallel, max_steps,
 ):  # fmt: skip
     """Template of the compiled loop: law ``_LAW``, env kernel, recording, for ``n_steps``."""
@@ -89,7 +89,7 @@ def _closed_loop(
     _record(0, obs, x, ebuf, rec_obs, rec_x, rec_e)
     r = 1
     for k in range(n_steps):
-        _LAW(obs, p_nom, gains, centers, state_a, state_b, dt, adapt, u, s)
+        _LAW(obs, law_params, law_state, dt, adapt, u, s)
         for i in range(n):
             for ch in range(4):
                 actions[i, ch] = (u[i, ch] - center[ch]) / half[ch]
@@ -182,15 +182,16 @@ def simulate(
         half = np.asarray(controller.action_map.half)
         u = np.zeros((n, 4))
         s = np.zeros((n, 4))
-        p_nom, gains, centers, a, b = controller.law_args()
+        law_params, law_state = controller.law_args()
         closed_loop(law)(
             n_steps, record_every, sim.steps, sim.x, sim.actions, sim.plant, sim.cfg, sim.events, sim.dist_off,
             sim.dist_sin, sim.ref_off, sim.ref_sin, sim.ref_step, sim.dt, sim.nsub, sim.active, sim.obs, sim.rew,
-            sim.info, sim.reason, sim.ebuf, p_nom, gains, centers, a, b, controller.adapt, center, half, u, s,
+            sim.info, sim.reason, sim.ebuf, law_params, law_state, controller.adapt, center, half, u, s,
             rec_obs, rec_x, rec_e, rec_info, end_step, end_reason, sim.parallel, sim.max_steps,
         )  # fmt: skip
     else:
         act = policy if policy is not None else controller.act
+
         def record(rows: slice) -> None:
             rec_obs[:, rows] = sim.obs[:, None]
             rec_x[:, rows] = sim.x[:, None]

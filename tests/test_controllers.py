@@ -1,11 +1,14 @@
 """The one controller interface: shapes, resets, SB3's predict and evaluate_policy."""
 
+import inspect
+
 import gymnasium as gym
 import numpy as np
 import pytest
 
 import quad_ftc_gym
-from quad_ftc_gym.controllers import CONTROLLERS, NPFTC
+from quad_ftc_gym.controllers import COMPILED_LAWS, CONTROLLERS, NPFTC, CompiledController
+from quad_ftc_gym.params import QuadParams
 
 pytestmark = pytest.mark.filterwarnings("ignore::UserWarning")
 
@@ -48,3 +51,21 @@ def test_stable_baselines3_evaluate_policy_runs_a_controller():
     env = gym.make("QuadAttitudeFault-v0", scenario=scen)
     mean, _ = sb3.evaluate_policy(NPFTC.for_env(env), env, n_eval_episodes=2, warn=False)
     assert np.isfinite(mean)
+
+
+@pytest.mark.parametrize("name", sorted(COMPILED_LAWS))
+def test_every_compiled_law_takes_its_own_bundles_and_a_flat_entry_in_their_order(name):
+    """``law`` (flat, for Python) lists the fields of ``Params`` then ``State``: a misordered
+    flat entry cannot pass, and ``core`` takes the two bundles (docs/design.md)."""
+    cls = CONTROLLERS[name]
+    assert issubclass(cls, CompiledController)
+    fields = [*cls.Params._fields, *cls.State._fields]  # type: ignore[attr-defined]
+    assert list(inspect.signature(cls.law.py_func).parameters) == ["obs", *fields, "dt", "adapt", "u_out", "s_out"]
+    assert list(inspect.signature(cls.core.py_func).parameters) == [
+        "obs", "prm", "st", "dt", "adapt", "u_out", "s_out",
+    ]  # fmt: skip
+    ctrl = cls(QuadParams(), 1e-3)  # type: ignore[call-arg]
+    ctrl.reset(3)
+    params, state = ctrl.law_args()
+    assert type(params) is cls.Params and type(state) is cls.State
+    assert all(arr.shape[0] == 3 for arr in state)

@@ -18,7 +18,7 @@ def test_error_dynamics_are_the_placed_third_order_poles():
     w = np.asarray(gains.omega)
     ctrl = PID(p, 1e-3)
     ctrl.reset(1)
-    ctrl.state_b[:] = [0.05, -0.02, 0.01, 0.03]
+    ctrl.integral[:] = [0.05, -0.02, 0.01, 0.03]
     integral = ctrl.integral[0].copy()
     rng = np.random.default_rng(2)
     x = np.concatenate([rng.uniform(-0.5, 0.5, 4), rng.uniform(-1, 1, 4)])

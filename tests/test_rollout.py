@@ -1,11 +1,14 @@
 """rollout.simulate: the compiled closed loop equals stepping the env, and records what it says."""
 
+import re
+
 import numpy as np
 import pytest
 
 from quad_ftc_gym import dynamics as D
 from quad_ftc_gym._cache import kernel
-from quad_ftc_gym.controllers import COMPILED_LAWS, CONTROLLERS, NPFTC, NSMPDC
+from quad_ftc_gym.controllers import COMPILED_LAWS, CONTROLLERS, NPFTC, NSMPDC, NoState
+from quad_ftc_gym.controllers.nsmpdc import NSMPDCParams
 from quad_ftc_gym.envs import QuadAttitudeFaultEnv
 from quad_ftc_gym.rollout import closed_loop, simulate
 from quad_ftc_gym.scenarios import make_scenario
@@ -44,26 +47,31 @@ def test_both_paths_record_the_same_true_state_and_hold_it_after_the_end(episode
 
 
 def test_an_unknown_compiled_law_raises():
-    with pytest.raises(
-        ValueError, match=r"unknown compiled law 'lqr'; the compiled laws are \['npftc', 'nsmpdc', 'pid'\]"
-    ):
+    names = re.escape(str(sorted(COMPILED_LAWS)))
+    with pytest.raises(ValueError, match=f"unknown compiled law 'lqr'; the compiled laws are {names}"):
         closed_loop("lqr")
 
 
-@kernel()
-def _zero_law(obs, p, g, centers, state_a, state_b, dt, adapt, u_out, s_out):
+@kernel(inline="always")
+def _zero_core(obs, prm, st, dt, adapt, u_out, s_out):
     u_out[:] = 0.0
     s_out[:] = 0.0
 
 
+@kernel()
+def _zero_law(obs, p, g, dt, adapt, u_out, s_out):
+    _zero_core(obs, NSMPDCParams(p, g), NoState(), dt, adapt, u_out, s_out)
+
+
 class _Unlisted(NSMPDC):
     law = staticmethod(_zero_law)
+    core = staticmethod(_zero_core)
 
 
 def test_a_compiled_controller_outside_the_table_is_an_error_not_a_slow_path():
     scen = make_scenario("nominal").replace(horizon=0.01)
     with pytest.raises(
-        TypeError, match=r"_Unlisted's compiled law '_zero_law' is not in quad_ftc_gym.controllers.CONTROLLERS"
+        TypeError, match=r"_Unlisted's compiled law '_zero_core' is not in quad_ftc_gym.controllers.CONTROLLERS"
     ):
         simulate(_Unlisted(scen.nominal, scen.control_dt), scen)
     c = _Unlisted(scen.nominal, scen.control_dt)

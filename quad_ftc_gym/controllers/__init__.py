@@ -9,16 +9,17 @@ line in ``CONTROLLERS`` (docs/design.md, "How to add").
 
 from typing import Any
 
-from quad_ftc_gym.controllers.base import CompiledController, Controller
+from quad_ftc_gym.controllers.base import CompiledController, Controller, NoState
 from quad_ftc_gym.controllers.npftc import NPFTC, NPFTCGains
 from quad_ftc_gym.controllers.nsmpdc import NSMPDC, NSMPDCGains
 from quad_ftc_gym.controllers.pid import PID, PIDGains
 
 CONTROLLERS: dict[str, type[Controller]] = {"npftc": NPFTC, "nsmpdc": NSMPDC, "pid": PID}
 
-#: The compiled law of each compiled controller in ``CONTROLLERS``, by the controller's name.
+#: The compiled law (its bundle entry ``core``) of each compiled controller in ``CONTROLLERS``,
+#: by the controller's name.
 COMPILED_LAWS: dict[str, Any] = {
-    name: cls.law for name, cls in CONTROLLERS.items() if issubclass(cls, CompiledController)
+    name: cls.core for name, cls in CONTROLLERS.items() if issubclass(cls, CompiledController)
 }
 
 
@@ -34,10 +35,10 @@ def compiled_law_name(controller: Controller) -> str | None:
     if not isinstance(controller, CompiledController):
         return None
     for name, law in COMPILED_LAWS.items():
-        if law is controller.law:
+        if law is controller.core:
             return name
     raise TypeError(
-        f"{type(controller).__name__}'s compiled law {getattr(controller.law, '__name__', controller.law)!r} is not "
+        f"{type(controller).__name__}'s compiled law {getattr(controller.core, '__name__', controller.core)!r} is not "
         f"in quad_ftc_gym.controllers.CONTROLLERS (compiled laws: {sorted(COMPILED_LAWS)}); add the controller "
         "there, or derive it from Controller to run it through the Python path"
     )
@@ -51,6 +52,7 @@ __all__ = [
     "PID",
     "CompiledController",
     "Controller",
+    "NoState",
     "NPFTCGains",
     "NSMPDCGains",
     "PIDGains",

@@ -10,7 +10,7 @@ controllers and agents alike.
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from typing_extensions import Self
@@ -19,15 +19,14 @@ from quad_ftc_gym.actuators import ActionMap
 from quad_ftc_gym.dynamics import OBS_DIM
 from quad_ftc_gym.params import QuadParams
 
-__all__ = ["CompiledController", "Controller"]
+__all__ = ["CompiledController", "Controller", "NoState"]
 
 
 class Controller(ABC):
     """Base class of the fixed controllers (a policy with internal state per episode)."""
 
     name: str = "controller"
-    #: A compiled batch law ``law(obs, p_nom, gains, centers, state_a, state_b, dt, adapt, u, s)``
-    #: that ``rollout.simulate`` runs inside its compiled loop; None: Python path only.
+    #: The flat entry of a compiled law (see ``CompiledController``); None: Python path only.
     law: Any = None
     adapt: bool = True
 
@@ -93,11 +92,6 @@ class Controller(ABC):
             self.reset(n, np.atleast_1d(np.asarray(episode_start, dtype=np.bool_)))
         return self.act(o).astype(np.float32 if o.dtype == np.float32 else np.float64), state
 
-    def law_args(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """(nominal params, gains, centers, state_a, state_b) for ``law``, in the order of its
-        parameters after ``obs``, after ``reset``."""
-        raise NotImplementedError(f"{type(self).__name__} has no compiled law")
-
     @abstractmethod
     def command(self, obs: np.ndarray) -> np.ndarray:
         """Virtual inputs (N, 4) [N, N m] for observations (N, 30); advances internal state."""
@@ -107,16 +101,30 @@ class Controller(ABC):
         """Reset internal state where ``mask``; ``fresh``: (re)allocate for ``self.n_envs``."""
 
 
-class CompiledController(Controller):
-    """A controller whose law is a compiled batch function with the common signature
-    ``law(obs, p_nom, gains, centers, state_a, state_b, dt, adapt, u_out, s_out)``.
+class NoState(NamedTuple):
+    """The state bundle of a law without per-episode state."""
 
-    Per-episode state lives in ``state_a`` (N, 4, width) and ``state_b`` (N, 4), reset to the
-    values of :meth:`_initial_state`; ``s`` (N, 4) holds the law's last sliding variables (or
-    errors). ``rollout.simulate`` runs the shipped laws inside its compiled loop with exactly
-    these arrays, so both paths share one state. A compiled controller is listed in
-    ``quad_ftc_gym.controllers.CONTROLLERS``; ``rollout.simulate`` refuses one that is not.
+
+class CompiledController(Controller):
+    """A controller whose law is compiled, in two entries over two bundles of arrays:
+
+    - ``core(obs, params, state, dt, adapt, u_out, s_out)``: the law on its bundles, typed named
+      tuples of arrays of the controller's own classes ``Params`` (fixed: nominal airframe,
+      packed gains, ...) and ``State`` (per episode, (N, ...) each). ``rollout``'s compiled loops
+      call it, one loop per law of the table, so each law keeps whatever state it needs;
+    - ``law(obs, *params, *state, dt, adapt, u_out, s_out)``: its flat entry for calls from
+      Python, since passing named tuples into numba costs microseconds per call. Its parameters
+      are the bundles' fields in order (``tests/test_controllers.py`` checks every law's).
+
+    ``s_out`` (N, 4) receives the law's sliding variables (or errors). ``rollout.simulate`` runs
+    the law inside its compiled loop with exactly these arrays, so both paths share one state. A
+    compiled controller is listed in ``quad_ftc_gym.controllers.CONTROLLERS``; ``rollout``
+    refuses one that is not.
     """
+
+    core: Any = None
+    Params: type = NoState
+    State: type = NoState
 
     def __init__(
         self, nominal: QuadParams, dt: float, action_map: ActionMap | None, gains: Any, adapt: bool = True
@@ -124,38 +132,37 @@ class CompiledController(Controller):
         super().__init__(nominal, dt, action_map)
         self.gains = gains
         self.adapt = adapt
-        self._g = gains.pack()
-        self._p = nominal.pack()
-        self._centers = self._law_centers()
-        self.state_a = np.zeros((0, 4, self._state_width()))
-        self.state_b = np.zeros((0, 4))
+        self.params = self._params()
+        self.state = self._new_state(0)
         self.s = np.zeros((0, 4))
 
-    def _law_centers(self) -> np.ndarray:
-        return np.zeros(1)
+    @abstractmethod
+    def _params(self) -> tuple[np.ndarray, ...]:
+        """The ``Params`` bundle."""
 
-    def _state_width(self) -> int:
-        return 1
+    def _new_state(self, n: int) -> tuple[np.ndarray, ...]:
+        """A ``State`` bundle for ``n`` episodes (values set by ``_initial_state``)."""
+        return NoState()
 
-    def _initial_state(self) -> tuple[float, float]:
-        return 0.0, 0.0
+    def _initial_state(self, mask: np.ndarray) -> None:
+        """Set the state of the episodes where ``mask`` to its initial values (default zero)."""
+        for arr in self.state:
+            arr[mask] = 0.0
 
     def _reset_state(self, mask: np.ndarray, fresh: bool) -> None:
         if fresh:
-            self.state_a = np.zeros((self.n_envs, 4, self._state_width()))
-            self.state_b = np.zeros((self.n_envs, 4))
+            self.state = self._new_state(self.n_envs)
             self.s = np.zeros((self.n_envs, 4))
-        a0, b0 = self._initial_state()
-        self.state_a[mask] = a0
-        self.state_b[mask] = b0
+        self._initial_state(mask)
         self.s[mask] = 0.0
 
-    def law_args(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        return self._p, self._g, self._centers, self.state_a, self.state_b
+    def law_args(self) -> tuple[tuple[np.ndarray, ...], tuple[np.ndarray, ...]]:
+        """The (params, state) bundles ``core`` takes, after ``reset``."""
+        return self.params, self.state
 
     def command(self, obs: np.ndarray) -> np.ndarray:
         u = np.empty((obs.shape[0], 4))
-        self.law(obs, self._p, self._g, self._centers, self.state_a, self.state_b, self.dt, self.adapt, u, self.s)
+        self.law(obs, *self.params, *self.state, self.dt, self.adapt, u, self.s)
         return u
 
     def act_where(self, obs: np.ndarray, mask: np.ndarray) -> np.ndarray:
@@ -168,10 +175,13 @@ class CompiledController(Controller):
         if m.all():
             return self.act(o)
         idx = np.flatnonzero(m)
-        a, b, s = self.state_a[idx], self.state_b[idx], self.s[idx]  # copies; the law runs on them
+        part = [arr[idx] for arr in self.state]  # copies; the law runs on them
+        s = self.s[idx]
         u = np.empty((idx.size, 4))
-        self.law(o[idx], self._p, self._g, self._centers, a, b, self.dt, self.adapt, u, s)
-        self.state_a[idx], self.state_b[idx], self.s[idx] = a, b, s
+        self.law(o[idx], *self.params, *part, self.dt, self.adapt, u, s)
+        for arr, new in zip(self.state, part):
+            arr[idx] = new
+        self.s[idx] = s
         out = np.zeros((o.shape[0], 4))
         out[idx] = (u - self._center) / self._half
         return out

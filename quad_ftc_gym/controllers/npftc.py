@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -200,13 +201,29 @@ def reaching_rate(e, ed, g):
     return out
 
 
-@kernel()
-def npftc_law(obs, p, g, centers, W, Phi, dt, adapt, u_out, s_out):
-    """Batched NPFTC: virtual inputs (N, 4) from observations (N, 30); updates W (N, 4, n), Phi (N, 4).
+class NPFTCParams(NamedTuple):
+    """What the law reads: the *nominal* packed airframe, the packed gains, the RBF centers (n,)."""
 
-    ``p`` is the *nominal* packed airframe; ``adapt`` False freezes both adaptive laws (their
+    p: np.ndarray
+    g: np.ndarray
+    centers: np.ndarray
+
+
+class NPFTCState(NamedTuple):
+    """Per episode: the RBF weights W_hat (N, 4, n), eq. (16), and the anti-fault estimates
+    Phi_hat (N, 4), eq. (17)."""
+
+    W: np.ndarray
+    Phi: np.ndarray
+
+
+@kernel(inline="always")
+def npftc_core(obs, prm, st, dt, adapt, u_out, s_out):
+    """Batched NPFTC: virtual inputs (N, 4) from observations (N, 30); advances ``st``
+    (:class:`NPFTCState`) unless ``adapt`` is False, which freezes both adaptive laws (their
     current values still act). ``s_out`` (N, 4) receives the sliding variables.
     """
+    p, g, centers, W, Phi = prm.p, prm.g, prm.centers, st.W, st.Phi
     n_rbf = centers.shape[0]
     zeta2 = g[_ZETA] * g[_ZETA]
     w = g[_W]
@@ -229,6 +246,12 @@ def npftc_law(obs, p, g, centers, W, Phi, dt, adapt, u_out, s_out):
             s_out[i, ch] = s
 
 
+@kernel()
+def npftc_law(obs, p, g, centers, W, Phi, dt, adapt, u_out, s_out):
+    """Flat entry of :func:`npftc_core` (bundle fields in order), for calls from Python."""
+    npftc_core(obs, NPFTCParams(p, g, centers), NPFTCState(W, Phi), dt, adapt, u_out, s_out)
+
+
 class NPFTC(CompiledController):
     """The paper's controller as a fixed policy (see the module docstring for the law).
 
@@ -248,27 +271,31 @@ class NPFTC(CompiledController):
 
     name = "npftc"
     law = staticmethod(npftc_law)
+    core = staticmethod(npftc_core)
+    Params, State = NPFTCParams, NPFTCState
     gains: NPFTCGains
+    state: NPFTCState
 
     def __init__(self, nominal: QuadParams, dt: float, action_map: ActionMap | None = None,
                  gains: NPFTCGains | None = None, adapt: bool = True) -> None:  # fmt: skip
         super().__init__(nominal, dt, action_map, gains if gains is not None else NPFTCGains(), adapt)
 
-    def _law_centers(self) -> np.ndarray:
-        return self.gains.centers
+    def _params(self) -> NPFTCParams:
+        return NPFTCParams(self.nominal.pack(), self.gains.pack(), self.gains.centers)
 
-    def _state_width(self) -> int:
-        return self.gains.n
+    def _new_state(self, n: int) -> NPFTCState:
+        return NPFTCState(np.zeros((n, 4, self.gains.n)), np.zeros((n, 4)))
 
-    def _initial_state(self) -> tuple[float, float]:
-        return self.gains.W0, self.gains.Phi0
+    def _initial_state(self, mask: np.ndarray) -> None:
+        self.state.W[mask] = self.gains.W0
+        self.state.Phi[mask] = self.gains.Phi0
 
     @property
     def W(self) -> np.ndarray:
         """RBF weights W_hat (N, 4, n), eq. (16)."""
-        return self.state_a
+        return self.state.W
 
     @property
     def Phi(self) -> np.ndarray:
         """Anti-fault estimates Phi_hat (N, 4), eq. (17)."""
-        return self.state_b
+        return self.state.Phi

@@ -24,12 +24,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass
+from typing import NamedTuple
 
 import numpy as np
 
 from quad_ftc_gym._cache import kernel
 from quad_ftc_gym.actuators import ActionMap
-from quad_ftc_gym.controllers.base import CompiledController
+from quad_ftc_gym.controllers.base import CompiledController, NoState
 from quad_ftc_gym.dynamics import O_E, O_ED, O_RDD, _affine_obs
 from quad_ftc_gym.params import QuadParams
 
@@ -102,10 +103,18 @@ def surface_function(e, p, tc, eps):
     return a1 * e + a3 * e * e * e, a1 + 3.0 * a3 * e * e
 
 
-@kernel()
-def nsmpdc_law(obs, p, g, centers, state_a, state_b, dt, adapt, u_out, s_out):
-    """Batched NSMPDC: virtual inputs (N, 4) from observations (N, 30). No internal state: the
-    arguments after ``g`` exist for the common compiled-law signature (``rollout``)."""
+class NSMPDCParams(NamedTuple):
+    """What the law reads: the *nominal* packed airframe and the packed gains."""
+
+    p: np.ndarray
+    g: np.ndarray
+
+
+@kernel(inline="always")
+def nsmpdc_core(obs, prm, st, dt, adapt, u_out, s_out):
+    """Batched NSMPDC: virtual inputs (N, 4) from observations (N, 30); no state (``st`` is a
+    :class:`~quad_ftc_gym.controllers.base.NoState`)."""
+    p, g = prm.p, prm.g
     p1, p2, tc1, tc2, eps, k, w = g[0], g[1], g[2], g[3], g[4], g[5], g[6]
     for i in range(obs.shape[0]):
         f, b = _affine_obs(obs, i, p)
@@ -121,13 +130,24 @@ def nsmpdc_law(obs, p, g, centers, state_a, state_b, dt, adapt, u_out, s_out):
             s_out[i, ch] = s
 
 
+@kernel()
+def nsmpdc_law(obs, p, g, dt, adapt, u_out, s_out):
+    """Flat entry of :func:`nsmpdc_core` (bundle fields in order), for calls from Python."""
+    nsmpdc_core(obs, NSMPDCParams(p, g), NoState(), dt, adapt, u_out, s_out)
+
+
 class NSMPDC(CompiledController):
     """The NSMPDC reconstruction as a fixed policy (see the module docstring); no internal state."""
 
     name = "nsmpdc"
     law = staticmethod(nsmpdc_law)
+    core = staticmethod(nsmpdc_core)
+    Params = NSMPDCParams
     gains: NSMPDCGains
 
     def __init__(self, nominal: QuadParams, dt: float, action_map: ActionMap | None = None,
                  gains: NSMPDCGains | None = None) -> None:  # fmt: skip
         super().__init__(nominal, dt, action_map, gains if gains is not None else NSMPDCGains(), adapt=False)
+
+    def _params(self) -> NSMPDCParams:
+        return NSMPDCParams(self.nominal.pack(), self.gains.pack())

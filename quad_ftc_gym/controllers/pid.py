@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -61,10 +62,23 @@ class PIDGains:
         return asdict(self)
 
 
-@kernel()
-def pid_law(obs, p, g, centers, state_a, state_b, dt, adapt, u_out, s_out):
-    """Batched PID: virtual inputs (N, 4); ``state_b`` (N, 4) holds the error integrals
-    (advanced when ``adapt``). ``g`` = (kp(4), kd(4), ki(4), i_max(4), acc_max(4))."""
+class PIDParams(NamedTuple):
+    """The *nominal* packed airframe and ``g`` = (kp(4), kd(4), ki(4), i_max(4), acc_max(4))."""
+
+    p: np.ndarray
+    g: np.ndarray
+
+
+class PIDState(NamedTuple):
+    """Per episode: the error integrals (N, 4)."""
+
+    integral: np.ndarray
+
+
+@kernel(inline="always")
+def pid_core(obs, prm, st, dt, adapt, u_out, s_out):
+    """Batched PID: virtual inputs (N, 4); advances the integrals of ``st`` when ``adapt``."""
+    p, g, state_b = prm.p, prm.g, st.integral
     for i in range(obs.shape[0]):
         f, b = _affine_obs(obs, i, p)
         for ch in range(4):
@@ -82,12 +96,21 @@ def pid_law(obs, p, g, centers, state_a, state_b, dt, adapt, u_out, s_out):
                 state_b[i, ch] = min(lim, max(-lim, integral + dt * e))
 
 
+@kernel()
+def pid_law(obs, p, g, integral, dt, adapt, u_out, s_out):
+    """Flat entry of :func:`pid_core` (bundle fields in order), for calls from Python."""
+    pid_core(obs, PIDParams(p, g), PIDState(integral), dt, adapt, u_out, s_out)
+
+
 class PID(CompiledController):
     """The classical baseline as a fixed policy (see the module docstring)."""
 
     name = "pid"
     law = staticmethod(pid_law)
+    core = staticmethod(pid_core)
+    Params, State = PIDParams, PIDState
     gains: PIDGains
+    state: PIDState
 
     def __init__(self, nominal: QuadParams, dt: float, action_map: ActionMap | None = None,
                  gains: PIDGains | None = None) -> None:  # fmt: skip
@@ -96,4 +119,10 @@ class PID(CompiledController):
     @property
     def integral(self) -> np.ndarray:
         """Error integrals (N, 4)."""
-        return self.state_b
+        return self.state.integral
+
+    def _params(self) -> PIDParams:
+        return PIDParams(self.nominal.pack(), self.gains.pack())
+
+    def _new_state(self, n: int) -> PIDState:
+        return PIDState(np.zeros((n, 4)))
