@@ -21,7 +21,7 @@ r of every case before repeat r + 1, so that differences between cases are fair)
   4384 calls), so the reset waves count at their real frequency. The issue's vector target is
   judged on the whole-episode case; the short repeats of the other at 4096 envs fall between waves.
 * ``kernel``: ``dynamics.step_batch`` / ``step_batch_parallel`` called directly on a
-  :class:`~quad_ftc_gym.envs._batch.SimBatch`'s arrays; the state is restored every
+  :class:`~quad_ftc_gym.batch.SimBatch`'s arrays; the state is restored every
   ``RESTART_EVERY`` calls so it never leaves the flight envelope (zero actions hit the ground at
   step 2191). ``simbatch`` is the same through ``SimBatch.step``.
 * ``dispatch``: the kernel with every env inactive: the cost of calling it at all.
@@ -60,7 +60,7 @@ import numpy as np
 
 import quad_ftc_gym
 from quad_ftc_gym import dynamics as D
-from quad_ftc_gym.envs._batch import PARALLEL_THRESHOLD, SimBatch
+from quad_ftc_gym.batch import PARALLEL_THRESHOLD, SimBatch
 from quad_ftc_gym.scenarios import DIGITAL_SUBSTEPS
 
 ENV_ID = "QuadAttitudeFault-v0"
@@ -418,11 +418,7 @@ def kernel_runner(sim: SimBatch, parallel: bool, active: bool = True) -> Runner:
     """
     kernel = D.step_batch_parallel if parallel else D.step_batch
     mask = sim.active if active else np.zeros(sim.n, dtype=np.bool_)
-    args = (
-        sim.steps, sim.x, sim.actions, sim.plant, sim.cfg, sim.events, sim.dist_off, sim.dist_sin,
-        sim.ref_off, sim.ref_sin, sim.ref_step, sim.dt, sim.nsub, mask, sim.obs, sim.rew, sim.info,
-        sim.reason, sim.ebuf,
-    )  # fmt: skip
+    args = (*sim.sim_state(), sim.actions, mask, *sim.episode(), sim.dt, sim.nsub, *sim.step_out())
 
     return restarting_runner(sim, lambda: kernel(*args))
 

@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 
 from quad_ftc_gym import dynamics as D
-from quad_ftc_gym.envs._batch import SimBatch
+from quad_ftc_gym.batch import SimBatch
 from quad_ftc_gym.scenarios import Scenario, make_scenario
 
 __all__ = ["ContinuousTrajectory", "simulate_continuous"]

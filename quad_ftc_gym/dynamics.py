@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from numba import prange
@@ -41,6 +42,10 @@ __all__ = [
     "observe",
     "step_batch",
     "step_batch_parallel",
+    "advance",
+    "Episode",
+    "SimState",
+    "StepOut",
     "eval_signal",
     "OBS_DIM",
     "OBS_LAYOUT",
@@ -54,7 +59,7 @@ __all__ = [
 # Indices into the packed parameter vector (QuadParams.pack).
 P_M, P_L, P_IX, P_IY, P_IZ, P_KT, P_KR, P_G, P_BT, P_CD, P_IR = range(11)
 
-# Indices into the per-env config vector (built by envs._batch).
+# Indices into the per-env config vector (built by quad_ftc_gym.batch).
 C_CENTER = 0  # 4 entries: action-map centre [N, N m]
 C_HALF = 4  # 4 entries: action-map half range [N, N m]
 C_WMIN = 8  # lower bound of w [rad^2/s^2]
@@ -500,11 +505,50 @@ def observe(x, t, ref_off, ref_sin, ref_step, omega_t, obs, ebuf):
         _observe(x, i, t[i], ref_off, ref_sin, ref_step, omega_t[i], obs, ebuf)
 
 
+class Episode(NamedTuple):
+    """What a reset fixes, per env along axis 0 (packed by ``quad_ftc_gym.batch``)."""
+
+    plant: np.ndarray  # (N, 11) packed plant parameters
+    cfg: np.ndarray  # (N, 20) actuators, limits, reward weights (``C_*``)
+    events: np.ndarray  # (N, E, 8) fault events (``EV_*``)
+    dist_off: np.ndarray  # (N, 4) disturbance offsets
+    dist_sin: np.ndarray  # (N, 4, K, 3) disturbance sines
+    ref_off: np.ndarray  # (N, 4) reference offsets
+    ref_sin: np.ndarray  # (N, 4, K, 3) reference sines
+    ref_step: np.ndarray  # (N, 4, J, 3) reference smooth steps
+    max_steps: np.ndarray  # (N,) int64 horizon in control steps (truncation)
+
+
+class SimState(NamedTuple):
+    """What a step advances, per env along axis 0."""
+
+    steps: np.ndarray  # (N,) int64 control steps taken
+    x: np.ndarray  # (N, 8) true state
+    ebuf: np.ndarray  # (N, 13) true (e, edot) of the last observation, cached disturbance (``E_*``)
+
+
+class StepOut(NamedTuple):
+    """What a step returns, per env along axis 0; written for the envs it steps."""
+
+    obs: np.ndarray  # (N, 30) float32 observation
+    rew: np.ndarray  # (N, 4) reward terms and their sum
+    info: np.ndarray  # (N, 31) info row (``I_*``)
+    reason: np.ndarray  # (N,) int8 termination reason (index into ``REASONS``)
+    terminated: np.ndarray  # (N,) bool: ``reason != 0``
+    truncated: np.ndarray  # (N,) bool: not terminated and the horizon ``max_steps`` reached
+
+
 @kernel()
 def _step_one(
-    i, steps, x, actions, plant, cfg, events, dist_off, dist_sin, ref_off, ref_sin, ref_step,
-    dt, nsub, obs, rew, info, reason, ebuf,
+    i, steps, x, ebuf, actions, plant, cfg, events, dist_off, dist_sin, ref_off, ref_sin, ref_step, dt, nsub,
+    obs, rew, info, reason,
 ):  # fmt: skip
+    """One control period of env ``i`` (its termination reason in ``reason[i]``).
+
+    The one function of the hot path that takes the bundles' fields rather than the bundles:
+    passing named tuples to it cost 25-35 % per env step at one substep (measured: 2,650 vs
+    1,950 us per call of 4096 envs), and inlining it instead trips numba's parfor analysis.
+    """
     p = (
         plant[i, 0], plant[i, 1], plant[i, 2], plant[i, 3], plant[i, 4], plant[i, 5],
         plant[i, 6], plant[i, 7], plant[i, 8], plant[i, 9], plant[i, 10],
@@ -623,14 +667,16 @@ def _step_one(
 
 
 def _step_batch(
-    steps, x, actions, plant, cfg, events, dist_off, dist_sin, ref_off, ref_sin, ref_step,
-    dt, nsub, active, obs, rew, info, reason, ebuf,
+    steps, x, ebuf, actions, active, plant, cfg, events, dist_off, dist_sin, ref_off, ref_sin, ref_step,
+    max_steps, dt, nsub, obs, rew, info, reason, terminated, truncated,
 ):  # fmt: skip
     """Advance every active env of a batch by one control period ``dt`` (``nsub`` RK4 substeps).
 
-    Arrays are per env along axis 0 and updated in place: ``steps`` (N,) int64, ``x`` (N, 8),
-    ``obs`` (N, 30) float32, ``rew`` (N, 4) reward terms and their sum, ``info`` (N, 31), ``reason`` (N,) int8
-    (index into ``REASONS``). ``actions`` (N, 4) are normalised actions, mapped by ``cfg``.
+    The flat entry (one call per step from Python): its arguments are the fields of
+    :class:`SimState`, the normalised actions (N, 4) (mapped by ``cfg``), the mask ``active``
+    (N,), the fields of :class:`Episode`, ``dt``, ``nsub`` and the fields of :class:`StepOut`,
+    in that order (``tests/test_dynamics.py`` checks it). Arrays are updated in place; envs
+    outside ``active`` are left as they are and read as neither terminated nor truncated.
 
     Returns False, having stepped nothing, if an active env's action is not finite (its
     ``reason`` is then ``R_BAD_ACTION``), so a bad batch leaves every env as it was.
@@ -642,14 +688,18 @@ def _step_batch(
                 if not math.isfinite(actions[i, k]):
                     reason[i] = R_BAD_ACTION
                     bad = True
+        else:
+            terminated[i] = False
+            truncated[i] = False
     if bad:
         return False
     for i in prange(x.shape[0]):
         if active[i]:
-            _step_one(
-                i, steps, x, actions, plant, cfg, events, dist_off, dist_sin, ref_off, ref_sin,
-                ref_step, dt, nsub, obs, rew, info, reason, ebuf,
-            )  # fmt: skip
+            _step_one(i, steps, x, ebuf, actions, plant, cfg, events, dist_off, dist_sin, ref_off, ref_sin,
+                      ref_step, dt, nsub, obs, rew, info, reason)  # fmt: skip
+            # How an episode ends, decided here once: a reason, or the horizon.
+            terminated[i] = reason[i] != R_NONE
+            truncated[i] = reason[i] == R_NONE and steps[i] >= max_steps[i]
     return True
 
 
@@ -657,3 +707,19 @@ def _step_batch(
 step_batch = kernel()(_step_batch)
 #: The same code with the env loop spread over the cores (large batches).
 step_batch_parallel = kernel(parallel=True)(specialize(_step_batch, "_step_batch_parallel"))
+
+
+@kernel(inline="always")
+def advance(ep, st, out, actions, active, dt, nsub, parallel):
+    """:func:`step_batch` (or its parallel copy) on bundles, for compiled callers (``rollout``)."""
+    if parallel:
+        return step_batch_parallel(
+            st.steps, st.x, st.ebuf, actions, active, ep.plant, ep.cfg, ep.events, ep.dist_off, ep.dist_sin,
+            ep.ref_off, ep.ref_sin, ep.ref_step, ep.max_steps, dt, nsub, out.obs, out.rew, out.info, out.reason,
+            out.terminated, out.truncated,
+        )  # fmt: skip
+    return step_batch(
+        st.steps, st.x, st.ebuf, actions, active, ep.plant, ep.cfg, ep.events, ep.dist_off, ep.dist_sin,
+        ep.ref_off, ep.ref_sin, ep.ref_step, ep.max_steps, dt, nsub, out.obs, out.rew, out.info, out.reason,
+        out.terminated, out.truncated,
+    )  # fmt: skip

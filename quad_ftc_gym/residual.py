@@ -27,9 +27,11 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
-from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector import AutoresetMode, VectorWrapper
+from gymnasium.vector.utils import batch_space
 
 from quad_ftc_gym import dynamics as D
+from quad_ftc_gym.batch import action_space
 from quad_ftc_gym.controllers import CONTROLLERS
 from quad_ftc_gym.controllers.base import Controller
 from quad_ftc_gym.envs.vector import QuadAttitudeFaultVectorEnv
@@ -51,6 +53,11 @@ __all__ = [
 DEFAULT_BETA = (0.05, 0.2, 0.2, 0.05)
 DEFAULT_AGENT_PERIOD = 10
 AGENT_OBS_DIM = D.OBS_DIM + 4
+
+
+def agent_observation_space() -> spaces.Box:
+    """The agent's observation space: the env's observation and the base action, float32."""
+    return spaces.Box(-np.inf, np.inf, shape=(AGENT_OBS_DIM,), dtype=np.float32)
 
 
 def validate_beta(beta: Sequence[float]) -> np.ndarray:
@@ -123,8 +130,8 @@ class ResidualWrapper(gym.Wrapper):
         self.beta = validate_beta(beta)
         self.agent_period = _validate_period(agent_period)
         self.base = make_base(base, env)
-        self.action_space = spaces.Box(-1.0, 1.0, shape=(4,), dtype=np.float32)
-        self.observation_space = spaces.Box(-np.inf, np.inf, shape=(AGENT_OBS_DIM,), dtype=np.float32)
+        self.action_space = action_space()
+        self.observation_space = agent_observation_space()
         self._obs = np.zeros(D.OBS_DIM, dtype=np.float32)
         self._base_action = np.zeros(4)
         self._clip = bool(env.unwrapped.scenario.actuator.limited)
@@ -171,8 +178,13 @@ def make_residual_env(
     return ResidualWrapper(QuadAttitudeFaultEnv(scenario=scenario, **env_kwargs), base, beta, agent_period)
 
 
-class ResidualVectorEnv(VectorEnv):
+class ResidualVectorEnv(VectorWrapper):
     """``num_envs`` residual envs in one batch (same-step autoreset; see the module docstring).
+
+    A Gymnasium ``VectorWrapper`` over a :class:`~quad_ftc_gym.envs.QuadAttitudeFaultVectorEnv`
+    that it builds, which it steps through that env's batch interface (``advance``, ``restart``
+    and the read-only ``observations``, ``rewards``, ``times``, ``reasons``): agent steps of
+    ``agent_period`` control steps end at different control steps in different sub-envs.
 
     Seeding and reset options are those of
     :class:`~quad_ftc_gym.envs.QuadAttitudeFaultVectorEnv`: ``reset(seed=s)`` seeds sub-env ``i``
@@ -198,14 +210,15 @@ class ResidualVectorEnv(VectorEnv):
         self.venv = QuadAttitudeFaultVectorEnv(
             num_envs, scenario, setting, autoreset_mode=AutoresetMode.SAME_STEP, parallel=parallel
         )
+        super().__init__(self.venv)
+        self.metadata = {**self.venv.metadata, "autoreset_mode": AutoresetMode.SAME_STEP}
         self.scenario = self.venv.scenario
-        self.num_envs = self.venv.num_envs
         self.autoreset_mode = AutoresetMode.SAME_STEP
         self.base = make_base(base, self.venv)
-        self.single_action_space = spaces.Box(-1.0, 1.0, shape=(4,), dtype=np.float32)
-        self.single_observation_space = spaces.Box(-np.inf, np.inf, shape=(AGENT_OBS_DIM,), dtype=np.float32)
-        self.action_space = spaces.Box(-1.0, 1.0, shape=(self.num_envs, 4), dtype=np.float32)
-        self.observation_space = spaces.Box(-np.inf, np.inf, shape=(self.num_envs, AGENT_OBS_DIM), dtype=np.float32)
+        self.single_action_space = action_space()
+        self.single_observation_space = agent_observation_space()
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self._clip = bool(self.scenario.actuator.limited)
         self._base_action = np.zeros((self.num_envs, 4))
         self._reasons = np.array(D.REASONS, dtype=object)
@@ -215,35 +228,35 @@ class ResidualVectorEnv(VectorEnv):
         return self.venv.dt
 
     def _agent_obs(self) -> np.ndarray:
-        return agent_observation(self.venv.sim.obs, self._base_action)
+        return agent_observation(self.venv.observations, self._base_action)
 
     def reset(self, *, seed: int | Sequence[int | None] | None = None, options: dict[str, Any] | None = None):
         _, info = self.venv.reset(seed=seed, options=options)
         mask = np.asarray((options or {}).get("reset_mask", np.ones(self.num_envs, dtype=np.bool_)), dtype=np.bool_)
         self.base.reset(self.num_envs, None if mask.all() else mask)
-        self._base_action[mask] = self.base.act_where(self.venv.sim.obs, mask)[mask]
+        self._base_action[mask] = self.base.act_where(self.venv.observations, mask)[mask]
         return self._agent_obs(), info
 
     def step(self, actions: np.ndarray):
         a = _residual(actions, (self.num_envs, 4))
-        sim = self.venv.sim
+        venv = self.venv
         live = np.ones(self.num_envs, dtype=np.bool_)
         reward = np.zeros(self.num_envs)
         terminated = np.zeros(self.num_envs, dtype=np.bool_)
         truncated = np.zeros(self.num_envs, dtype=np.bool_)
         for _ in range(self.agent_period):
             te, tr = self.venv.advance(env_action(self._base_action, self.beta, a, self._clip), live)
-            reward[live] += sim.rew[live, 3]
+            reward[live] += venv.rewards[live]
             # Also at the last observation of episodes that just ended (they are frozen from now).
-            self._base_action[live] = self.base.act_where(sim.obs, live)[live]
+            self._base_action[live] = self.base.act_where(venv.observations, live)[live]
             terminated |= te
             truncated |= tr
             live &= ~(te | tr)
             if not live.any():
                 break
         info: dict[str, Any] = {
-            "t": sim.info[:, D.I_T_OBS].copy(),
-            "termination_reason": self._reasons[np.where(terminated, sim.reason, 0)],
+            "t": venv.times.copy(),
+            "termination_reason": self._reasons[np.where(terminated, venv.reasons, 0)],
             "_t": np.ones(self.num_envs, dtype=np.bool_),
             "_termination_reason": np.ones(self.num_envs, dtype=np.bool_),
         }
@@ -260,7 +273,7 @@ class ResidualVectorEnv(VectorEnv):
             info["_final_info"] = ended.copy()
             info = self.venv.restart(ended, info)
             self.base.reset(self.num_envs, ended)
-            self._base_action[ended] = self.base.act_where(sim.obs, ended)[ended]
+            self._base_action[ended] = self.base.act_where(venv.observations, ended)[ended]
             info["termination_reason"][ended] = ""  # the new episodes' (restart wrote t = 0)
         info["base_action"] = self._base_action.copy()
         info["_base_action"] = np.ones(self.num_envs, dtype=np.bool_)

@@ -13,15 +13,15 @@ from __future__ import annotations
 import functools
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from tqdm.auto import tqdm
 
 from quad_ftc_gym import dynamics as D
 from quad_ftc_gym._cache import kernel, specialize
+from quad_ftc_gym.batch import SimBatch
 from quad_ftc_gym.controllers import COMPILED_LAWS, compiled_law_name
-from quad_ftc_gym.envs._batch import SimBatch
 from quad_ftc_gym.scenarios import Scenario, make_scenario
 
 __all__ = ["Trajectory", "closed_loop", "simulate"]
@@ -68,51 +68,70 @@ class Trajectory:
 _LAW: Any = None  # the compiled law: bound in each copy of the loop (closed_loop)
 
 
+class Recording(NamedTuple):
+    """What the compiled loop records on its grid (row 0: the reset)."""
+
+    obs: np.ndarray  # (N, R, 30) float32 observations
+    x: np.ndarray  # (N, R, 8) true states
+    e: np.ndarray  # (N, R, 8) true (e, edot)
+    info: np.ndarray  # (N, R, 31) info rows
+    end_step: np.ndarray  # (N,) int64 control steps each episode ran
+    end_reason: np.ndarray  # (N,) int8 its termination reason
+
+
+class LawCall(NamedTuple):
+    """The law and the action map between it and the env, apart from the law's own bundles."""
+
+    adapt: bool
+    center: np.ndarray  # (4,) action-map centre
+    half: np.ndarray  # (4,) action-map half range
+    u: np.ndarray  # (N, 4) the law's virtual inputs
+    s: np.ndarray  # (N, 4) its sliding variables
+
+
 @kernel(inline="always")
-def _record(r, obs, x, ebuf, rec_obs, rec_x, rec_e):
+def _record(r, out, st, rec):
     """Row ``r`` of the recording: the observation, the true state and the true (e, edot)."""
-    for i in range(x.shape[0]):
-        for j in range(obs.shape[1]):
-            rec_obs[i, r, j] = obs[i, j]
+    for i in range(st.x.shape[0]):
+        for j in range(out.obs.shape[1]):
+            rec.obs[i, r, j] = out.obs[i, j]
         for j in range(8):
-            rec_x[i, r, j] = x[i, j]
-            rec_e[i, r, j] = ebuf[i, j]
+            rec.x[i, r, j] = st.x[i, j]
+            rec.e[i, r, j] = st.ebuf[i, j]
 
 
 def _closed_loop(
-    n_steps, rec_every, steps, x, actions, plant, cfg, events, dist_off, dist_sin, ref_off, ref_sin,
-    ref_step, dt, nsub, active, obs, rew, info, reason, ebuf, law_params, law_state,
-    adapt, center, half, u, s, rec_obs, rec_x, rec_e, rec_info, end_step, end_reason, parallel, max_steps,
-):  # fmt: skip
-    """Template of the compiled loop: law ``_LAW``, env kernel, recording, for ``n_steps``."""
-    n = x.shape[0]
-    _record(0, obs, x, ebuf, rec_obs, rec_x, rec_e)
+    n_steps, rec_every, parallel, dt, nsub, ep, st, out, actions, active, call, law_params, law_state, rec
+):
+    """Template of the compiled loop: law ``_LAW``, env kernel, recording, for ``n_steps``.
+
+    Called once per ``simulate`` with bundles (``dynamics.Episode``, ``SimState``, ``StepOut``,
+    :class:`LawCall`, the law's own params and state, :class:`Recording`): a named tuple costs
+    about 2 us to pass in, once per run, against a flat list of 38 same-typed arrays.
+    """
+    n = st.x.shape[0]
+    _record(0, out, st, rec)
     r = 1
     for k in range(n_steps):
-        _LAW(obs, law_params, law_state, dt, adapt, u, s)
+        _LAW(out.obs, law_params, law_state, dt, call.adapt, call.u, call.s)
         for i in range(n):
             for ch in range(4):
-                actions[i, ch] = (u[i, ch] - center[ch]) / half[ch]
-        if parallel:
-            D.step_batch_parallel(steps, x, actions, plant, cfg, events, dist_off, dist_sin, ref_off, ref_sin,
-                                  ref_step, dt, nsub, active, obs, rew, info, reason, ebuf)  # fmt: skip
-        else:
-            D.step_batch(steps, x, actions, plant, cfg, events, dist_off, dist_sin, ref_off, ref_sin, ref_step,
-                         dt, nsub, active, obs, rew, info, reason, ebuf)  # fmt: skip
+                actions[i, ch] = (call.u[i, ch] - call.center[ch]) / call.half[ch]
+        D.advance(ep, st, out, actions, active, dt, nsub, parallel)
         for i in range(n):
-            if active[i] and (reason[i] != 0 or steps[i] >= max_steps[i]):
-                active[i] = False  # terminated, or its own horizon reached
-                end_step[i] = k + 1
-                end_reason[i] = reason[i]
+            if active[i] and (out.terminated[i] or out.truncated[i]):  # as the kernel decided
+                active[i] = False
+                rec.end_step[i] = k + 1
+                rec.end_reason[i] = out.reason[i]
         if (k + 1) % rec_every == 0:
-            _record(r, obs, x, ebuf, rec_obs, rec_x, rec_e)
+            _record(r, out, st, rec)
             for i in range(n):
-                for j in range(info.shape[1]):
-                    rec_info[i, r, j] = info[i, j]
+                for j in range(out.info.shape[1]):
+                    rec.info[i, r, j] = out.info[i, j]
             r += 1
         if not active.any():
-            for rr in range(r, rec_obs.shape[1]):
-                _record(rr, obs, x, ebuf, rec_obs, rec_x, rec_e)
+            for rr in range(r, rec.obs.shape[1]):
+                _record(rr, out, st, rec)
             break
 
 
@@ -178,16 +197,15 @@ def simulate(
     controller.reset(n)
     law = compiled_law_name(controller) if policy is None else None
     if law is not None:
-        center = np.asarray(controller.action_map.center)
-        half = np.asarray(controller.action_map.half)
-        u = np.zeros((n, 4))
-        s = np.zeros((n, 4))
+        call = LawCall(
+            adapt=bool(controller.adapt), center=np.asarray(controller.action_map.center, dtype=np.float64),
+            half=np.asarray(controller.action_map.half, dtype=np.float64), u=np.zeros((n, 4)), s=np.zeros((n, 4)),
+        )  # fmt: skip
+        rec = Recording(obs=rec_obs, x=rec_x, e=rec_e, info=rec_info, end_step=end_step, end_reason=end_reason)
         law_params, law_state = controller.law_args()
         closed_loop(law)(
-            n_steps, record_every, sim.steps, sim.x, sim.actions, sim.plant, sim.cfg, sim.events, sim.dist_off,
-            sim.dist_sin, sim.ref_off, sim.ref_sin, sim.ref_step, sim.dt, sim.nsub, sim.active, sim.obs, sim.rew,
-            sim.info, sim.reason, sim.ebuf, law_params, law_state, controller.adapt, center, half, u, s,
-            rec_obs, rec_x, rec_e, rec_info, end_step, end_reason, sim.parallel, sim.max_steps,
+            n_steps, record_every, sim.parallel, sim.dt, sim.nsub, sim.episode(), sim.sim_state(), sim.step_out(),
+            sim.actions, sim.active, call, law_params, law_state, rec,
         )  # fmt: skip
     else:
         act = policy if policy is not None else controller.act
@@ -201,7 +219,7 @@ def simulate(
         r = 1
         for k in tqdm(range(n_steps), disable=not progress, desc=f"{scen.id}", unit="step", mininterval=0.5):
             sim.step(act(sim.obs))
-            ended = sim.active & ((sim.reason != 0) | (sim.steps >= sim.max_steps))
+            ended = sim.active & (sim.terminated | sim.truncated)  # as the kernel decided
             if ended.any():
                 end_step[ended] = k + 1
                 end_reason[ended] = sim.reason[ended]

@@ -308,3 +308,18 @@ def test_the_observation_layout_is_contiguous_and_its_fields_mean_what_they_say(
     assert field["t"][0] == np.float32(info["t"])
     om = info["rotor_speed"]
     assert field["omega_t"][0] == pytest.approx(-om[0] + om[1] - om[2] + om[3], rel=1e-6)
+
+
+def test_the_flat_step_entry_takes_the_bundles_fields_in_order():
+    """``step_batch`` is the one flat entry (per step, from Python); its parameters are the
+    bundles' fields in the documented order, so ``SimBatch`` (which passes the bundles' fields)
+    and ``dynamics.advance`` (which unpacks them) cannot disagree with it silently."""
+    import inspect
+
+    params = list(inspect.signature(D._step_batch).parameters)
+    expected = [*D.SimState._fields, "actions", "active", *D.Episode._fields, "dt", "nsub", *D.StepOut._fields]
+    assert params == expected
+    src = inspect.getsource(D.advance)
+    unpacked = [f"st.{f}" for f in D.SimState._fields] + ["actions", "active"]
+    unpacked += [f"ep.{f}" for f in D.Episode._fields] + ["dt", "nsub"] + [f"out.{f}" for f in D.StepOut._fields]
+    assert " ".join(src.split()).count(", ".join(unpacked)) == 2  # the serial and the parallel call

@@ -316,3 +316,37 @@ def test_same_step_top_level_info_of_an_ended_env_is_its_reset_info_only():
     assert info["final_info"]["termination_reason"][0] == "ground"
     assert info["_fault_schedule"][0]  # the new episode's reset info
     assert info["t"][0] == 0.0 and info["_t"][0]
+
+
+def test_the_kernel_decides_the_end_and_leaves_unstepped_envs_unended():
+    """``terminated`` and ``truncated`` come from the step kernel (reason, horizon); a sub-env
+    the step did not advance reads as neither, whatever it read before."""
+    vec = QuadAttitudeFaultVectorEnv(num_envs=3, scenario=make_scenario("nominal").replace(horizon=0.004))
+    vec.reset(seed=0)
+    falling = np.array([vec.scenario.z_floor + 1e-4, 0, 0, 0, -5.0, 0, 0, 0])
+    vec.reset(options={"initial_state": falling, "reset_mask": np.array([True, False, False])})
+    term, trunc = vec.advance(np.zeros((3, 4)), np.array([True, True, False]))
+    assert term.tolist() == [True, False, False] and not trunc.any()
+    assert vec.reasons[0] != 0 and vec.sim.terminated.tolist() == term.tolist()
+    for _ in range(3):
+        term, trunc = vec.advance(np.zeros((3, 4)), np.array([False, True, True]))
+    assert trunc.tolist() == [False, True, False] and not term.any()  # sub-env 1: 4 steps = 4 ms
+    with pytest.raises(ValueError, match="read-only"):
+        vec.observations[0, 0] = 1.0
+
+
+def test_spaces_are_defined_once_and_batched_by_gymnasium():
+    from gymnasium.vector.utils import batch_space
+
+    from quad_ftc_gym.batch import action_space, observation_space
+    from quad_ftc_gym.residual import ResidualVectorEnv, agent_observation_space
+
+    env, vec = QuadAttitudeFaultEnv(), QuadAttitudeFaultVectorEnv(num_envs=5)
+    assert env.observation_space == vec.single_observation_space == observation_space()
+    assert env.action_space == vec.single_action_space == action_space()
+    assert vec.observation_space == batch_space(observation_space(), 5)
+    assert vec.action_space == batch_space(action_space(), 5)
+    res = ResidualVectorEnv(5, "pid")
+    assert isinstance(res, gym.vector.VectorWrapper) and isinstance(res.unwrapped, QuadAttitudeFaultVectorEnv)
+    assert res.observation_space == batch_space(agent_observation_space(), 5)
+    assert res.action_space == vec.action_space and res.num_envs == 5

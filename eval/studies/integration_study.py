@@ -27,10 +27,10 @@ from pathlib import Path
 import numpy as np
 
 from quad_ftc_gym import dynamics as D
+from quad_ftc_gym.batch import SimBatch
 from quad_ftc_gym.channels import CHANNELS
 from quad_ftc_gym.continuous import simulate_continuous
 from quad_ftc_gym.controllers import NPFTC
-from quad_ftc_gym.envs._batch import SimBatch
 from quad_ftc_gym.metrics import convergence_time, itae
 from quad_ftc_gym.rollout import Trajectory, simulate
 from quad_ftc_gym.scenarios import Scenario, make_scenario

@@ -6,11 +6,10 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
-from gymnasium import spaces
 
 from quad_ftc_gym import dynamics as D
 from quad_ftc_gym.actuators import ActionMap
-from quad_ftc_gym.envs._batch import SimBatch, info_fields
+from quad_ftc_gym.batch import SimBatch, action_space, info_fields, observation_space
 from quad_ftc_gym.scenarios import Scenario, make_scenario
 
 __all__ = ["QuadAttitudeFaultEnv", "OBS_LAYOUT", "step_info"]
@@ -150,8 +149,8 @@ class QuadAttitudeFaultEnv(gym.Env[np.ndarray, np.ndarray]):
             raise ValueError(f"render_mode {render_mode!r} is not supported; valid: {self.metadata['render_modes']}")
         self.render_mode = render_mode
         self.scenario = make_scenario(scenario, setting)
-        self.action_space = spaces.Box(-1.0, 1.0, shape=(4,), dtype=np.float32)
-        self.observation_space = spaces.Box(-np.inf, np.inf, shape=(D.OBS_DIM,), dtype=np.float32)
+        self.action_space = action_space()
+        self.observation_space = observation_space()
         self.action_map = ActionMap.for_airframe(self.scenario.nominal)
         self._sim = SimBatch(1, self.scenario, parallel=False)
         self._needs_reset = True
@@ -193,8 +192,7 @@ class QuadAttitudeFaultEnv(gym.Env[np.ndarray, np.ndarray]):
         sim = self._sim
         sim.step(a)
         reason = int(sim.reason[0])
-        terminated = reason != 0
-        truncated = bool(not terminated and sim.steps[0] >= sim.max_steps[0])
+        terminated, truncated = bool(sim.terminated[0]), bool(sim.truncated[0])  # the kernel decides
         self._needs_reset = terminated or truncated
         rew = sim.rew[0]
         info = step_info(sim.info[0], rew, reason)

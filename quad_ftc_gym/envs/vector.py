@@ -6,16 +6,22 @@ from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
-from gymnasium import spaces
 from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
 
 from quad_ftc_gym import dynamics as D
-from quad_ftc_gym.envs._batch import SimBatch, info_fields
+from quad_ftc_gym.batch import SimBatch, action_space, info_fields, observation_space
 from quad_ftc_gym.envs.quad_attitude_fault import QuadAttitudeFaultEnv
 from quad_ftc_gym.scenarios import Scenario, make_scenario
 
 __all__ = ["QuadAttitudeFaultVectorEnv"]
+
+
+def _readonly(arr: np.ndarray) -> np.ndarray:
+    view = arr.view()
+    view.flags.writeable = False
+    return view
 
 
 class QuadAttitudeFaultVectorEnv(VectorEnv):
@@ -63,12 +69,11 @@ class QuadAttitudeFaultVectorEnv(VectorEnv):
         self.autoreset_mode = mode
         self.num_envs = int(num_envs)
         self.scenario = make_scenario(scenario, setting)
-        self._sim = SimBatch(self.num_envs, self.scenario, parallel)
-        self._max_episode_steps = max_episode_steps
-        self.single_action_space = spaces.Box(-1.0, 1.0, shape=(4,), dtype=np.float32)
-        self.single_observation_space = spaces.Box(-np.inf, np.inf, shape=(D.OBS_DIM,), dtype=np.float32)
-        self.action_space = spaces.Box(-1.0, 1.0, shape=(self.num_envs, 4), dtype=np.float32)
-        self.observation_space = spaces.Box(-np.inf, np.inf, shape=(self.num_envs, D.OBS_DIM), dtype=np.float32)
+        self._sim = SimBatch(self.num_envs, self.scenario, parallel, limit=max_episode_steps)
+        self.single_action_space = action_space()
+        self.single_observation_space = observation_space()
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self._rngs: list[np.random.Generator] = [seeding.np_random()[0] for _ in range(self.num_envs)]
         self._autoreset = np.zeros(self.num_envs, dtype=np.bool_)
         self._all = np.ones(self.num_envs, dtype=np.bool_)
@@ -84,13 +89,31 @@ class QuadAttitudeFaultVectorEnv(VectorEnv):
 
     @property
     def sim(self) -> SimBatch:
-        """The packed batch (read-only use: states, schedules, scenarios per sub-env)."""
+        """The engine (``quad_ftc_gym.batch.SimBatch``): states, schedules, scenarios per sub-env."""
         return self._sim
 
-    def _episode_limit(self) -> np.ndarray:
-        if self._max_episode_steps is None:
-            return self._sim.max_steps
-        return np.minimum(self._sim.max_steps, self._max_episode_steps)
+    # -- The batch interface for wrappers that step sub-envs unevenly (``residual.ResidualVectorEnv``):
+    # ``advance`` and ``restart`` below, and these read-only views of the last step's results,
+    # valid until the next call that steps or restarts.
+    @property
+    def observations(self) -> np.ndarray:
+        """Current observations (N, 30), float32."""
+        return _readonly(self._sim.obs)
+
+    @property
+    def rewards(self) -> np.ndarray:
+        """Rewards (N,) of the sub-envs the last ``advance`` stepped."""
+        return _readonly(self._sim.rew[:, 3])
+
+    @property
+    def times(self) -> np.ndarray:
+        """Time (N,) of the current observations [s]."""
+        return _readonly(self._sim.info[:, D.I_T_OBS])
+
+    @property
+    def reasons(self) -> np.ndarray:
+        """Termination reason codes (N,) (index into ``dynamics.REASONS``; 0: none)."""
+        return _readonly(self._sim.reason)
 
     def reset(self, *, seed: int | Sequence[int | None] | None = None, options: dict[str, Any] | None = None):
         opts = dict(options or {})
@@ -152,17 +175,15 @@ class QuadAttitudeFaultVectorEnv(VectorEnv):
         return out
 
     def advance(self, actions: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Low level: one control period for the sub-envs where ``mask``, no autoreset, no info
-        dicts (results in ``sim.obs``, ``sim.rew``, ``sim.info``). Returns (terminated, truncated),
-        False outside ``mask``. For wrappers that step sub-envs unevenly (residual agents)."""
+        """Batch interface: one control period for the sub-envs where ``mask``, no autoreset, no
+        info dicts (results in ``observations``, ``rewards``, ``times``, ``reasons``). Returns
+        (terminated, truncated) as the kernel decided them, False outside ``mask``."""
         sim = self._sim
         sim.step(actions, mask)
-        terminated = (sim.reason != 0) & mask
-        truncated = ~terminated & mask & (sim.steps >= self._episode_limit())
-        return terminated, truncated
+        return sim.terminated.copy(), sim.truncated.copy()  # the kernel decides; False outside mask
 
     def restart(self, mask: np.ndarray, infos: dict[str, Any] | None = None) -> dict[str, Any]:
-        """Low level: start the next episode of every sub-env where ``mask``, each from its own
+        """Batch interface: start the next episode of every sub-env where ``mask``, each from its own
         generator (as autoreset does); their reset infos are merged, in the batched form, into
         ``infos`` (a new dict if None), which is returned."""
         out: dict[str, Any] = {} if infos is None else infos

@@ -1,7 +1,15 @@
-"""The simulation state of N episodes in packed arrays, stepped by one compiled kernel.
+"""The engine: N episodes in packed arrays, stepped by one compiled kernel.
 
-The single env is a batch of one; the vector env a batch of N. Both call this class, so they
-cannot disagree (tests/test_vector_env.py checks it anyway).
+:class:`SimBatch` holds the arrays of ``dynamics``' three bundles (:class:`~quad_ftc_gym.dynamics.Episode`,
+:class:`~quad_ftc_gym.dynamics.SimState`, :class:`~quad_ftc_gym.dynamics.StepOut`), draws and packs
+episodes (``reset_one``) and steps them (``step``). The kernel decides how an episode ends
+(``terminated``: a termination reason; ``truncated``: the horizon, ``max_steps``); the single env,
+the vector env and ``rollout`` only read it. The single env is a batch of one, the vector env a
+batch of N, ``rollout.simulate`` a batch of its episodes, so they cannot disagree
+(``tests/test_vector_env.py`` and ``tests/test_rollout.py`` check it anyway).
+
+The envs' spaces are defined here once (:func:`observation_space`, :func:`action_space`); the
+batched ones are ``gymnasium.vector.utils.batch_space`` of these.
 """
 
 from __future__ import annotations
@@ -10,6 +18,7 @@ from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
+from gymnasium import spaces
 
 from quad_ftc_gym import dynamics as D
 from quad_ftc_gym.actuators import ActionMap
@@ -24,6 +33,28 @@ RESET_OPTIONS = frozenset(
 
 #: Batches at least this large use the multi-core kernel.
 PARALLEL_THRESHOLD = 64
+
+
+__all__ = [
+    "PARALLEL_THRESHOLD",
+    "RESET_OPTIONS",
+    "SimBatch",
+    "action_space",
+    "config_row",
+    "info_fields",
+    "observation_space",
+    "validate_options",
+]
+
+
+def observation_space() -> spaces.Box:
+    """One env's observation space: ``dynamics.OBS_LAYOUT``, float32, unbounded."""
+    return spaces.Box(-np.inf, np.inf, shape=(D.OBS_DIM,), dtype=np.float32)
+
+
+def action_space() -> spaces.Box:
+    """One env's action space: normalised inputs (z, phi, theta, psi) in [-1, 1]."""
+    return spaces.Box(-1.0, 1.0, shape=(4,), dtype=np.float32)
 
 
 def validate_options(options: Mapping[str, Any] | None) -> dict[str, Any]:
@@ -76,11 +107,19 @@ def info_fields(inf: np.ndarray, rew: np.ndarray) -> dict[str, Any]:
 
 
 class SimBatch:
-    """Packed state, schedules and signals of ``n`` episodes sharing one control period."""
+    """Packed state, schedules and signals of ``n`` episodes sharing one control period.
 
-    def __init__(self, n: int, scenario: Scenario, parallel: bool | None = None) -> None:
+    ``limit`` (control steps) caps every episode's horizon, ``max_steps``, below its scenario's
+    (the vector env's ``max_episode_steps``). After :meth:`step`, ``terminated`` and ``truncated``
+    (N,) say which stepped episodes ended.
+    """
+
+    def __init__(self, n: int, scenario: Scenario, parallel: bool | None = None, limit: int | None = None) -> None:
         if n < 1:
             raise ValueError(f"number of envs must be >= 1, got {n}")
+        if limit is not None and not (isinstance(limit, (int, np.integer)) and limit >= 1):
+            raise ValueError(f"an episode step limit must be an integer >= 1, got {limit!r}")
+        self.limit = limit
         self.n = n
         self.base = scenario
         self.scenarios: list[Scenario] = [scenario] * n
@@ -105,12 +144,40 @@ class SimBatch:
         self.rew = np.zeros((n, 4))
         self.info = np.zeros((n, D.INFO_DIM))
         self.reason = np.zeros(n, dtype=np.int8)
+        self.terminated = np.zeros(n, dtype=np.bool_)
+        self.truncated = np.zeros(n, dtype=np.bool_)
         self.ebuf = np.zeros((n, D.EBUF_DIM))
         self.ebuf[:, D.E_DCACHE_T] = np.nan
-        self.max_steps = np.full(n, scenario.max_steps, dtype=np.int64)
+        self.max_steps = np.full(n, self._horizon(scenario), dtype=np.int64)
         self.schedules: list[FaultSchedule] = [FaultSchedule.none()] * n
         self.disturbances: list[Disturbance] = [Disturbance.none()] * n
         self._cache: dict[tuple[int, ...], tuple[Any, Any]] = {}
+        self._flat: tuple[tuple[Any, ...], tuple[Any, ...], tuple[Any, ...]] | None = None
+
+    def _horizon(self, scen: Scenario) -> int:
+        return scen.max_steps if self.limit is None else min(scen.max_steps, self.limit)
+
+    # The kernel's bundles, as views of the packed arrays (rebuilt when an array grows).
+    def episode(self) -> D.Episode:
+        return D.Episode(
+            plant=self.plant, cfg=self.cfg, events=self.events, dist_off=self.dist_off, dist_sin=self.dist_sin,
+            ref_off=self.ref_off, ref_sin=self.ref_sin, ref_step=self.ref_step, max_steps=self.max_steps,
+        )  # fmt: skip
+
+    def sim_state(self) -> D.SimState:
+        return D.SimState(steps=self.steps, x=self.x, ebuf=self.ebuf)
+
+    def step_out(self) -> D.StepOut:
+        return D.StepOut(
+            obs=self.obs, rew=self.rew, info=self.info, reason=self.reason, terminated=self.terminated,
+            truncated=self.truncated,
+        )  # fmt: skip
+
+    def _flat_args(self) -> tuple[tuple[Any, ...], tuple[Any, ...], tuple[Any, ...]]:
+        """``step_batch``'s arguments around (actions, active), from the bundles by field name."""
+        if self._flat is None:
+            self._flat = (tuple(self.sim_state()), (*self.episode(), self.dt, self.nsub), tuple(self.step_out()))
+        return self._flat
 
     # ---------------------------------------------------------------------------------------------
     def _grow(self, name: str, axis: int, size: int, pad_inf: bool = False) -> None:
@@ -128,6 +195,7 @@ class SimBatch:
         index = tuple(slice(0, s) for s in arr.shape)
         new[index] = arr
         setattr(self, name, new)
+        self._flat = None
 
     def _cached(self, obj: Any, extra: tuple[int, ...], make: Any) -> Any:
         """``make(obj)``, computed once per (object, array capacities): scenarios, schedules and
@@ -143,7 +211,7 @@ class SimBatch:
 
     def _pack(self, i: int, scen: Scenario, sched: FaultSchedule, dist: Disturbance) -> None:
         """Write episode ``i``'s scenario, schedule and disturbance into the packed arrays."""
-        plant, cfg, max_steps = self._cached(scen, (), lambda s: (s.plant.pack(), config_row(s), s.max_steps))
+        plant, cfg, max_steps = self._cached(scen, (), lambda s: (s.plant.pack(), config_row(s), self._horizon(s)))
         self.plant[i] = plant
         self.cfg[i] = cfg
         self.max_steps[i] = max_steps
@@ -185,6 +253,7 @@ class SimBatch:
         self.steps[i] = 0
         self.x[i] = x0
         self.reason[i] = 0
+        self.terminated[i] = self.truncated[i] = False
         self.rew[i] = 0.0
         self.ebuf[i, D.E_DCACHE_T] = np.nan  # new disturbance: no cached value
         self.info[i] = 0.0
@@ -199,14 +268,12 @@ class SimBatch:
         }
 
     def step(self, actions: np.ndarray, active: np.ndarray | None = None) -> None:
-        """Advance the active episodes by one control period (results in obs, rew, info, reason)."""
+        """Advance the active episodes by one control period (results in obs, rew, info, reason,
+        terminated and truncated; the episodes outside ``active`` read as neither)."""
         self.actions[:] = actions
         act = self.active if active is None else active
-        ok = self._kernel(
-            self.steps, self.x, self.actions, self.plant, self.cfg, self.events, self.dist_off, self.dist_sin,
-            self.ref_off, self.ref_sin, self.ref_step, self.dt, self.nsub, act, self.obs, self.rew, self.info,
-            self.reason, self.ebuf,
-        )  # fmt: skip
+        state, episode, out = self._flat_args()
+        ok = self._kernel(*state, self.actions, act, *episode, *out)
         if not ok:  # nothing was stepped
             self._raise_bad_action(act)
 
