@@ -16,7 +16,7 @@ from quad_ftc_gym.metrics import BAND
 from quad_ftc_gym.settings import make_setting, setting_names
 
 if TYPE_CHECKING:
-    from eval.evaluate import Run
+    from eval.runs import Run
 
 COLORS = {"npftc": "tab:blue", "nsmpdc": "tab:orange", "pid": "tab:green"}
 LABELS = {"npftc": "NPFTC", "nsmpdc": "NSMPDC (reconstruction)", "pid": "PID"}

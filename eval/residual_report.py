@@ -24,7 +24,7 @@ GOAL_ENERGY = 10.0  # per cent
 
 def checkpoint_specs(eval_run: Path) -> dict[str, dict[str, Any]]:
     """Table label -> the checkpoint's spec, for every checkpoint policy of an evaluation run."""
-    from eval.evaluate import policy_label
+    from eval.runs import policy_label
 
     cfg = json.loads((eval_run / "config.json").read_text())
     specs = {}
@@ -47,7 +47,7 @@ def changes(
 ) -> dict[str, Any]:
     """Per channel: ITAE and energy change [%] of ``agent`` over ``base``
     (:func:`eval.evaluate.paired_channel`) and the failure counts."""
-    from eval.evaluate import paired_channel
+    from eval.tables import paired_channel
 
     pcs = [paired_channel(rows, agent, base, scenario, setting, ch) for ch in CHANNELS]
     if any(pc is None for pc in pcs):

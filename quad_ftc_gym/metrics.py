@@ -21,6 +21,7 @@ __all__ = [
     "BAND",
     "EPISODE_METRICS",
     "EpisodeSamples",
+    "episode_samples",
     "control_energy",
     "convergence_time",
     "episode_metrics",
@@ -135,6 +136,16 @@ class EpisodeSamples:
         return sorted(on for on, _ in self.windows)
 
 
+def episode_samples(
+    t: np.ndarray, e: np.ndarray, u: np.ndarray, end_time: float, windows: Iterable[tuple[Any, ...]]
+) -> EpisodeSamples:
+    """One episode of a recording on the grid ``t`` (R,): its samples at times up to its end
+    ``end_time`` (later ones repeat the last observation), ``e`` and ``u`` (R, 4) transposed, and
+    the (t_on, t_off) of its fault ``windows`` (``FaultSchedule.windows``: (target, t_on, t_off))."""
+    keep = t <= end_time + 1e-12
+    return EpisodeSamples(t[keep], e[keep].T, u[keep].T, [(w[-2], w[-1]) for w in windows])
+
+
 def _convergence(ep: EpisodeSamples) -> np.ndarray:
     """Table I's convergence time: into the band for good before the first fault onset."""
     onsets = ep.onsets
@@ -181,8 +192,6 @@ def trajectory_metrics(traj: Any, names: Iterable[str] | None = None) -> dict[st
     per_episode = []
     error, u = traj.error, traj.u_applied
     for i in range(len(traj.end_step)):
-        keep = traj.t <= traj.end_step[i] * traj.dt + 1e-12
-        windows = [(a, b) for _, a, b in traj.schedules[i].windows]
-        ep = EpisodeSamples(traj.t[keep], error[i, keep].T, u[i, keep].T, windows)
+        ep = episode_samples(traj.t, error[i], u[i], traj.end_step[i] * traj.dt, traj.schedules[i].windows)
         per_episode.append(episode_metrics(ep, names))
     return {name: np.array([m[name] for m in per_episode]) for name in per_episode[0]}

@@ -2,10 +2,12 @@
 
 import csv
 import json
+import re
 
 import pytest
 
 from eval.evaluate import PAPER_TABLE_I, main, parse_args
+from quad_ftc_gym.controllers import CONTROLLERS
 
 
 def test_a_small_evaluation_writes_a_complete_run_folder(tmp_path):
@@ -36,12 +38,12 @@ def test_an_interrupted_run_leaves_no_folder_and_keeps_earlier_runs(tmp_path, mo
     earlier = tmp_path / "20200101-000000"
     earlier.mkdir()
     (earlier / "table.md").write_text("done")
-    import eval.evaluate as ev
+    import eval.runs
 
     def boom(*args, **kwargs):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(ev, "run_one", boom)
+    monkeypatch.setattr(eval.runs, "run_one", boom)
     with pytest.raises(KeyboardInterrupt):
         main(["--policies", "npftc", "--scenarios", "nominal", "--out", str(tmp_path), "--no-figures"])
     assert [p.name for p in tmp_path.iterdir()] == ["20200101-000000"]
@@ -51,7 +53,7 @@ def test_an_interrupted_run_leaves_no_folder_and_keeps_earlier_runs(tmp_path, mo
 @pytest.mark.parametrize(
     ("argv", "match"),
     [
-        (["--policies", "lqr"], r"unknown policy 'lqr'.*valid policies: \['npftc', 'nsmpdc', 'pid'\]"),
+        (["--policies", "lqr"], "unknown policy 'lqr'.*valid policies: " + re.escape(str(sorted(CONTROLLERS)))),
         (["--policies", "runs/agent.zip"], r"policy 'runs/agent.zip': no checkpoint at .*Fixed controllers"),
         (["--scenarios", "mars"], r"unknown scenario 'mars'.*valid scenarios"),
     ],

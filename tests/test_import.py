@@ -59,3 +59,15 @@ def test_the_namespaced_id_imports_the_package_on_demand():
         "print(type(env.unwrapped).__name__)\n"
     )
     assert run_python(code).strip() == "QuadAttitudeFaultEnv"
+
+
+def test_evaluation_modules_import_one_way():
+    """The command (eval.evaluate) imports the runs, tables and figures; none of them, nor the
+    studies, imports the command or the training package back."""
+    code = (
+        "import json, sys\n"
+        "import eval.runs, eval.tables, eval.paper, eval.figures, eval.residual_report\n"
+        "import eval.studies.residual_authority, eval.studies.actuator_authority, eval.studies.integration_study\n"
+        "print(json.dumps(sorted(m for m in ('eval.evaluate', 'train', 'train.train') if m in sys.modules)))\n"
+    )
+    assert json.loads(run_python(code)) == []

@@ -100,7 +100,8 @@ def test_unknown_and_duplicate_settings_name_the_registry():
 
 
 def test_a_registered_setting_reaches_the_cli_and_the_table_order(third_setting):
-    from eval.evaluate import parse_args, table_i
+    from eval.evaluate import parse_args
+    from eval.tables import table_i
 
     assert setting_names()[-1] == "slow-computer"
     scen = make_scenario("paper-tracking", setting="slow-computer")

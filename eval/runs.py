@@ -1,0 +1,219 @@
+"""Evaluation runs: one policy x scenario x setting on its episodes, and their per-episode rows.
+
+A policy is a fixed controller's name (``quad_ftc_gym.controllers.CONTROLLERS``) or a checkpoint
+folder. :func:`run_one` simulates one policy on the episodes of one scenario in one setting
+(:class:`Run`, the true errors and states on a common grid); :func:`metric_rows` turns a run into
+the rows of ``results.csv`` (``quad_ftc_gym.metrics.EPISODE_METRICS`` per episode and channel);
+:func:`run_all` runs many on a process pool. ``eval.evaluate`` is the command around them.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from tqdm.auto import tqdm
+
+from quad_ftc_gym import dynamics as D
+from quad_ftc_gym.channels import CHANNELS
+from quad_ftc_gym.continuous import simulate_continuous
+from quad_ftc_gym.controllers import CONTROLLERS
+from quad_ftc_gym.metrics import EPISODE_METRICS, episode_metrics, episode_samples
+from quad_ftc_gym.rollout import simulate
+from quad_ftc_gym.scenarios import make_scenario
+from quad_ftc_gym.settings import make_setting
+
+__all__ = [
+    "METRICS",
+    "Run",
+    "episodes",
+    "load_policy_checkpoint",
+    "metric_rows",
+    "policy_label",
+    "run_all",
+    "run_one",
+    "skip_reason",
+]
+
+METRICS = tuple(EPISODE_METRICS)  # results.csv columns, in the table's order
+
+
+_LOADED: dict[str, Any] = {}
+
+
+def load_policy_checkpoint(path: str) -> Any:
+    """A checkpoint policy (cached per path for the run)."""
+    if path not in _LOADED:
+        try:
+            from agents.residual import load_checkpoint
+        except ImportError as e:
+            raise ImportError(f"checkpoint policies need the rl extra: pip install -e '.[rl]' ({e})") from None
+        _LOADED[path] = load_checkpoint(path)
+    return _LOADED[path]
+
+
+def policy_label(name: str) -> str:
+    """Table name of a policy: the controller's name, or the checkpoint's folder (with its run's
+    name for best/final/latest folders of a training run)."""
+    if name in CONTROLLERS:
+        return name
+    folder = Path(name)
+    folder = folder.parent if folder.name == "checkpoint.json" else folder
+    folder = folder.resolve()
+    if folder.name in ("best", "final", "latest") or folder.name.startswith("step_"):
+        parent = folder.parent.parent if folder.parent.name == "checkpoints" else folder.parent
+        return f"{parent.name}/{folder.name}"
+    return folder.name
+
+
+def episodes(scenario: str, seeds: Sequence[int], heldout: int = 0) -> list[tuple[int, dict[str, Any]]]:
+    """(seed, reset options) of every episode of ``scenario``: one per seed (and per fixed initial
+    state), or held-out schedules ``0..heldout-1`` for ``heldout-faults`` when ``heldout > 0``."""
+    scen = make_scenario(scenario)
+    if scenario == "heldout-faults" and heldout > 0:
+        return [(k, {"fault_index": k}) for k in range(heldout)]
+    states = getattr(scen.initial_state, "states", None)
+    if states is not None and len(states) > 1:
+        return [(s, {"initial_index": k}) for s in seeds for k in range(len(states))]
+    return [(s, {"fault_index": s} if scenario == "heldout-faults" else {}) for s in seeds]
+
+
+@dataclass
+class Run:
+    """One policy x scenario x setting: its episodes on a common grid."""
+
+    policy: str
+    scenario: str
+    setting: str
+    t: np.ndarray
+    error: np.ndarray  # (E, R, 4)
+    state: np.ndarray  # (E, R, 8)
+    reference: np.ndarray  # (E, R, 4)
+    u: np.ndarray  # (E, R, 4) applied inputs (nan where not recorded)
+    saturated: np.ndarray  # (E,) fraction of steps
+    reason: list[str]
+    end_time: np.ndarray  # (E,)
+    windows: list[list[tuple[str, float, float]]]
+    episodes: list[tuple[int, dict[str, Any]]]
+    wall: float
+
+
+def skip_reason(policy: str, scenario: str, setting: str) -> str | None:
+    """Why a checkpoint policy is not evaluated on ``scenario`` in ``setting`` (None: it is)."""
+    if policy in CONTROLLERS:
+        return None
+    if load_policy_checkpoint(policy).spec.setting != setting:
+        return "trained in the other setting (a checkpoint runs only in its training setting)"
+    if _yardstick(scenario, setting):
+        return f"{setting} paper-regulation runs the continuous-time yardstick, which takes fixed controllers only"
+    return None
+
+
+def _yardstick(scenario: str, setting: str) -> bool:
+    """``paper-regulation`` (initial errors up to 1 rad and 1.5 m) in a setting that stands for
+    continuous time runs ``simulate_continuous``: no fixed step resolves those transients."""
+    return scenario == "paper-regulation" and make_setting(setting).continuous_time
+
+
+def run_one(policy: str, scenario: str, setting: str, seeds: Sequence[int], heldout: int = 0) -> Run | None:
+    """Evaluate one policy on the ``episodes`` of one scenario and setting; None where
+    ``skip_reason`` gives one."""
+    if skip_reason(policy, scenario, setting) is not None:
+        return None
+    scen = make_scenario(scenario, setting)
+    eps = episodes(scenario, seeds, heldout)
+    t0 = time.perf_counter()
+    agent = None
+    if policy not in CONTROLLERS:
+        agent = load_policy_checkpoint(policy).policy(scen, name=policy_label(policy))
+    if agent is None and _yardstick(scenario, setting):
+        ctrl_cls = CONTROLLERS[policy]
+        trajs = [simulate_continuous(ctrl_cls(scen.nominal, scen.control_dt), scen, seed=s, options=o) for s, o in eps]
+        t = trajs[0].t
+        x = np.stack([tr.x for tr in trajs])
+        err = np.stack([tr.error for tr in trajs])
+        ref = x[:, :, :4] - err
+        u = np.full(err.shape, np.nan)
+        sat = np.zeros(len(eps))
+        reason = [""] * len(eps)
+        end_time = np.full(len(eps), t[-1])
+        sched = [make_scenario(scenario).faults.sample(np.random.default_rng(s)) for s, _ in eps]
+    else:
+        every = max(1, round(1e-4 / scen.control_dt))  # 0.1 ms grid in the ideal setting
+        tr = simulate(
+            agent if agent is not None else CONTROLLERS[policy](scen.nominal, scen.control_dt),
+            scen,
+            seeds=[s for s, _ in eps],
+            options=[o for _, o in eps],
+            record_every=every,
+            policy=agent.act if agent is not None else None,
+        )
+        t = tr.t
+        x = tr.state  # the true state and errors, not the observation (a measurement in general)
+        err = tr.error
+        ref = x[:, :, :4] - err
+        u = tr.u_applied
+        sat = tr.info[:, 1:, D.I_SAT].mean(axis=1)
+        reason = tr.reason
+        end_time = tr.end_step * scen.control_dt
+        sched = tr.schedules
+    return Run(policy_label(policy), scenario, setting, t, err, x, ref, u, sat, reason, end_time,
+               [s.windows for s in sched], eps, time.perf_counter() - t0)  # fmt: skip
+
+
+def metric_rows(run: Run) -> list[dict[str, Any]]:
+    """One row per episode and channel: ``EPISODE_METRICS`` on the episode's grid up to its end."""
+    rows = []
+    for k, (seed, opts) in enumerate(run.episodes):
+        end = run.end_time[k]
+        vals = episode_metrics(episode_samples(run.t, run.error[k], run.u[k], end, run.windows[k]))
+        for ch, name in enumerate(CHANNELS):
+            rows.append({
+                "policy": run.policy, "scenario": run.scenario, "setting": run.setting, "seed": seed,
+                "episode": k, "options": json.dumps(opts), "channel": name,
+                **{m: float(vals[m][ch]) for m in METRICS},
+                "saturated_fraction": float(run.saturated[k]), "failed": bool(run.reason[k]),
+                "reason": run.reason[k], "end_time": float(end),
+            })  # fmt: skip
+    return rows
+
+
+#: Runs with at least this many jobs use one worker process per core by default.
+PARALLEL_FROM = 8
+
+
+def _init_worker() -> None:
+    try:
+        import torch
+
+        torch.set_num_threads(1)  # one process per core already
+    except ImportError:
+        pass
+
+
+def run_all(
+    jobs: list[tuple[str, str, str]], seeds: Sequence[int], heldout: int = 0, processes: int = 0
+) -> list[Run | None]:
+    """``run_one`` for every (policy, scenario, setting) job, in job order, on ``processes``
+    worker processes (0: one per core for PARALLEL_FROM jobs or more, else 1; a progress bar
+    counts finished jobs). Workers are spawned, not forked: the parent may hold torch threads."""
+    n = processes or ((os.cpu_count() or 1) if len(jobs) >= PARALLEL_FROM else 1)
+    if n <= 1:
+        return [run_one(p, s, st, seeds, heldout) for p, s, st in tqdm(jobs, desc="evaluating", unit="run")]
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    # The slow jobs (short control periods, the continuous-time yardstick) go first.
+    order = sorted(range(len(jobs)), key=lambda i: make_setting(jobs[i][2]).control_dt)
+    results: list[Run | None] = [None] * len(jobs)
+    with ProcessPoolExecutor(n, mp_context=mp.get_context("spawn"), initializer=_init_worker) as pool:
+        futures = {pool.submit(run_one, *jobs[i], list(seeds), heldout): i for i in order}
+        for fut in tqdm(as_completed(futures), total=len(jobs), desc=f"evaluating ({n} processes)", unit="run"):
+            results[futures[fut]] = fut.result()
+    return results

@@ -1,0 +1,161 @@
+"""The tables of an evaluation run, from its rows (``eval.runs.metric_rows``): Table I beside the
+paper's numbers, the Monte Carlo summary, and every residual agent against its base (paired)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from eval.paper import PAPER_TABLE_I
+from quad_ftc_gym.channels import CHANNELS
+from quad_ftc_gym.settings import setting_names
+
+__all__ = ["Paired", "monte_carlo", "paired_channel", "residual_vs_base", "table_i"]
+
+
+def _setting_order(name: str) -> tuple[int, str]:
+    """Registered settings in registry order, any other name after them."""
+    names = setting_names()
+    return (names.index(name), "") if name in names else (len(names), name)
+
+
+def table_i(rows: list[dict[str, Any]]) -> str:
+    """Table I's layout for paper-tracking: ours per setting beside the paper's numbers."""
+    pick = [r for r in rows if r["scenario"] == "paper-tracking"]
+    if not pick:
+        return "(paper-tracking not evaluated)\n"
+    settings = sorted({r["setting"] for r in pick}, key=_setting_order)
+    policies = list(dict.fromkeys(r["policy"] for r in pick))
+    head = (
+        "| state | scheme | " + " | ".join(f"T {s} [s] | ITAE {s}" for s in settings) + " | T paper [s] | ITAE paper |"
+    )
+    lines = [head, "|---|---|" + "---|---|" * len(settings) + "---|---|"]
+    for ch in ("phi", "theta", "psi", "z"):
+        for pol in policies:
+            cells = []
+            for s in settings:
+                sel = [r for r in pick if r["channel"] == ch and r["policy"] == pol and r["setting"] == s]
+                if not sel:
+                    cells.append("- | -")
+                    continue
+                conv = np.mean([r["convergence_time"] for r in sel])
+                it = np.mean([r["itae"] for r in sel])
+                cells.append(f"{conv:.4f} | {it:.5f}")
+            paper = PAPER_TABLE_I.get((ch, pol))
+            ref = f"{paper[0]:.4f} | {paper[1]:.5f}" if paper else "- | -"
+            lines.append(f"| {ch} | {pol} | " + " | ".join(cells) + f" | {ref} |")
+    note = ("\nConvergence time: first time after which abs(e) <= 0.01 holds until the first fault onset; "
+            "ITAE: integral of t abs(e) over the 35 s episode (trapezoid rule). The paper's z rows repeat "
+            "its psi convergence times (NOTES section 3).\n")  # fmt: skip
+    return "\n".join(lines) + "\n" + note
+
+
+def monte_carlo(rows: list[dict[str, Any]]) -> str:
+    """Mean +- std and worst case over the episodes of every policy x scenario x setting with more
+    than one episode. Episodes are paired: every policy ran the same seeds and schedules."""
+    groups: dict[tuple[str, str, str], list[dict[str, Any]]] = {}
+    for r in rows:
+        groups.setdefault((r["scenario"], r["setting"], r["policy"]), []).append(r)
+    lines: list[str] = []
+    for (scen, setting, pol), rs in groups.items():
+        n = len({r["episode"] for r in rs})
+        if n < 2:
+            continue
+        if not lines:
+            lines = ["| scenario | setting | policy | channel | episodes | failed | ITAE mean +- std | ITAE worst "
+                     "| T conv mean +- std [s] | max abs(e) in faults, worst | recovery worst [s] | energy mean |",
+                     "|---|---|---|---|--:|--:|---|--:|---|--:|--:|--:|"]  # fmt: skip
+        for ch in CHANNELS:
+            sel = [r for r in rs if r["channel"] == ch]
+            ok = [r for r in sel if not r["failed"]]
+
+            def stat(key: str, pool: list[dict[str, Any]] = ok) -> np.ndarray:
+                return np.array([r[key] for r in pool], dtype=float)
+
+            it, conv = stat("itae"), stat("convergence_time")
+            worst_fault = (
+                np.nanmax(stat("max_abs_in_faults"))
+                if ok and np.isfinite(stat("max_abs_in_faults")).any()
+                else math.nan
+            )
+            rec = stat("recovery_time")
+            worst_rec = "not recovered" if np.isnan(rec).any() else f"{rec.max():.3f}" if rec.size else "-"
+            lines.append(
+                f"| {scen} | {setting} | {pol} | {ch} | {n} | {n - len(ok)} | {it.mean():.4f} +- {it.std():.4f} | {it.max():.4f} "
+                f"| {np.nanmean(conv):.3f} +- {np.nanstd(conv):.3f} | {worst_fault:.4f} | {worst_rec} | {stat('control_energy').mean():.1f} |"
+            )
+    if not lines:
+        return ""
+    return "\n".join(lines) + "\n\nFailed episodes are left out of the statistics and counted in 'failed'.\n"
+
+
+@dataclass
+class Paired:
+    """An agent against its base on the same episodes of one scenario, setting and channel."""
+
+    episodes: int
+    failed: int
+    base_failed: int
+    itae: np.ndarray  # (K,) agent, on the K episodes neither failed
+    base_itae: np.ndarray
+    energy: np.ndarray
+    base_energy: np.ndarray
+
+    def itae_change(self) -> float:
+        """Mean ITAE of the agent over the base's, minus 1, in per cent."""
+        return 100 * (self.itae.mean() / self.base_itae.mean() - 1) if self.itae.size else math.nan
+
+    def energy_change(self) -> float:
+        return 100 * (self.energy.mean() / self.base_energy.mean() - 1) if self.energy.size else math.nan
+
+
+def paired_channel(
+    rows: list[dict[str, Any]], agent: str, base: str, scenario: str, setting: str, channel: str
+) -> Paired | None:
+    """``agent`` against ``base`` on the episodes both ran (None if there are none); episodes
+    where either failed are counted and left out of the arrays."""
+    theirs = {r["episode"]: r for r in rows
+              if (r["policy"], r["scenario"], r["setting"], r["channel"]) == (base, scenario, setting, channel)}  # fmt: skip
+    pairs = [(r, theirs[r["episode"]]) for r in rows
+             if (r["policy"], r["scenario"], r["setting"], r["channel"]) == (agent, scenario, setting, channel)
+             and r["episode"] in theirs]  # fmt: skip
+    if not pairs:
+        return None
+    ok = [(a, b) for a, b in pairs if not a["failed"] and not b["failed"]]
+
+    def col(key: str, side: int) -> np.ndarray:
+        return np.array([pair[side][key] for pair in ok], dtype=float)
+
+    return Paired(len(pairs), sum(a["failed"] for a, _ in pairs), sum(b["failed"] for _, b in pairs),
+                  col("itae", 0), col("itae", 1), col("control_energy", 0), col("control_energy", 1))  # fmt: skip
+
+
+def residual_vs_base(rows: list[dict[str, Any]], bases: dict[str, str]) -> str:
+    """Every residual agent against its base controller on the same episodes (paired): mean ITAE
+    and control energy of both, the change, and on how many episodes the agent's ITAE is lower.
+    Episodes where either failed are left out of the means and counted."""
+    lines = ["| scenario | setting | agent | base | channel | episodes | failed agent / base | ITAE agent | ITAE base "
+             "| ITAE change | agent better | energy change |",
+             "|---|---|---|---|---|--:|--:|--:|--:|--:|--:|--:|"]  # fmt: skip
+    for agent, base in bases.items():
+        for scen, setting in sorted({(r["scenario"], r["setting"]) for r in rows if r["policy"] == agent}):
+            for ch in CHANNELS:
+                pc = paired_channel(rows, agent, base, scen, setting, ch)
+                if pc is None:
+                    continue
+                if pc.itae.size:
+                    cells = (f"{pc.itae.mean():.4f} | {pc.base_itae.mean():.4f} | {pc.itae_change():+.1f} % "
+                             f"| {int((pc.itae < pc.base_itae).sum())}/{pc.itae.size} | {pc.energy_change():+.1f} %")  # fmt: skip
+                else:
+                    cells = "- | - | - | - | -"
+                lines.append(f"| {scen} | {setting} | {agent} | {base} | {ch} | {pc.episodes} "
+                             f"| {pc.failed} / {pc.base_failed} | {cells} |")  # fmt: skip
+    if len(lines) == 2:
+        return ""
+    return "\n".join(lines) + (
+        "\n\nITAE change: mean ITAE of the agent over the base's, minus 1, on the episodes neither failed; "
+        "'agent better': episodes with lower ITAE; energy: integral of u^2 of that channel.\n"
+    )
