@@ -23,7 +23,15 @@ import numpy as np
 from quad_ftc_gym.channels import CHANNELS, ROTORS
 from quad_ftc_gym.dynamics import EV_DIM
 
-__all__ = ["FaultEvent", "FaultSchedule", "FaultSource", "RandomFaults", "HeldOutFaults", "make_fault_source"]
+__all__ = [
+    "FAULT_PRESETS",
+    "FaultEvent",
+    "FaultSchedule",
+    "FaultSource",
+    "HeldOutFaults",
+    "RandomFaults",
+    "make_fault_source",
+]
 
 TARGETS: tuple[str, ...] = CHANNELS + ROTORS
 
@@ -334,23 +342,26 @@ class HeldOutFaults:
         return self.schedule(k)
 
 
+#: Fault sources by name (``make_fault_source``, the ``fault_schedule`` reset option).
+FAULT_PRESETS: dict[str, Callable[[], Any]] = {
+    "paper": FaultSchedule.paper,
+    "none": FaultSchedule.none,
+    "random": RandomFaults,
+    "heldout": HeldOutFaults,
+}
+
+
 def make_fault_source(spec: Any) -> FaultSchedule | RandomFaults | HeldOutFaults | FaultSource:
     """A fault source from a preset name (``"paper"``, ``"none"``), a JSON-like dict or list of
     events, a JSON string, or an instance."""
     if isinstance(spec, (FaultSchedule, RandomFaults, HeldOutFaults)):
         return spec
     if isinstance(spec, str):
-        presets: dict[str, Callable[[], Any]] = {
-            "paper": FaultSchedule.paper,
-            "none": FaultSchedule.none,
-            "random": RandomFaults,
-            "heldout": HeldOutFaults,
-        }
-        if spec in presets:
-            return presets[spec]()
+        if spec in FAULT_PRESETS:
+            return FAULT_PRESETS[spec]()
         if spec.lstrip().startswith(("{", "[")):
             return FaultSchedule.from_json(spec)
-        raise ValueError(f"unknown fault schedule {spec!r}; valid presets: {sorted(presets)} (or pass JSON)")
+        raise ValueError(f"unknown fault schedule {spec!r}; valid presets: {sorted(FAULT_PRESETS)} (or pass JSON)")
     if isinstance(spec, Mapping) or (isinstance(spec, Iterable) and not isinstance(spec, (bytes, str))):
         return FaultSchedule.from_dict(spec)  # type: ignore[arg-type]
     if hasattr(spec, "sample"):

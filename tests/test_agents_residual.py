@@ -96,10 +96,9 @@ def test_a_checkpoint_records_its_whole_setting_and_refuses_another_at_the_same_
         ckpt.policy(digital.replace(rate_limit=2 * digital.rate_limit))
 
 
-@pytest.fixture(scope="module")
-def checkpoint(tmp_path_factory):
-    spec, model, env = trained("ppo", steps=64)
-    return save_checkpoint(tmp_path_factory.mktemp("ck") / "good", model, env, spec)
+@pytest.fixture
+def checkpoint(tiny_checkpoint):
+    return tiny_checkpoint
 
 
 def copy(src, dst):

@@ -4,10 +4,12 @@ band, RMS, determinism) and the constructors' errors."""
 from __future__ import annotations
 
 import math
+import re
 
 import numpy as np
 import pytest
 
+from quad_ftc_gym import disturbances
 from quad_ftc_gym import dynamics as D
 from quad_ftc_gym.disturbances import (
     BandLimitedNoise,
@@ -148,7 +150,7 @@ def test_make_disturbance():
     assert make_disturbance(d) == Disturbance((Signal(sines=(Sine(1.0, 2.0),)), Signal(), Signal(), Signal()))
     with pytest.raises(
         ValueError,
-        match=r"unknown disturbance 'wind'; valid names: \['band-limited', 'none', 'paper', 'random-sinusoids'\]",
+        match=re.escape(f"unknown disturbance 'wind'; valid names: {sorted(disturbances._NAMED)}"),
     ):
         make_disturbance("wind")
     with pytest.raises(TypeError, match="cannot make a disturbance"):

@@ -8,20 +8,14 @@ import pytest
 
 pytest.importorskip("stable_baselines3")
 
-from agents.hyperparams import load_hyperparams
-from agents.residual import ResidualSpec, build_agent, make_train_env, save_checkpoint
 from eval.evaluate import main
 from quad_ftc_gym import make_scenario
+from quad_ftc_gym.controllers import CONTROLLERS
 
 
-@pytest.fixture(scope="module")
-def checkpoint(tmp_path_factory):
-    spec = ResidualSpec("ppo", "nsmpdc", agent_period=10)
-    hp = {**load_hyperparams("ppo"), "n_steps": 32, "batch_size": 64, "n_epochs": 1}
-    env = make_train_env(spec, 2, hp["normalize"], scenario=make_scenario("random-faults").replace(horizon=0.5))
-    model = build_agent("ppo", env, hp, seed=0)
-    model.learn(128)
-    return save_checkpoint(tmp_path_factory.mktemp("ck") / "ppo-nsmpdc", model, env, spec)
+@pytest.fixture
+def checkpoint(tiny_checkpoint):
+    return tiny_checkpoint
 
 
 def test_a_checkpoint_is_evaluated_beside_its_base_on_the_same_episodes(tmp_path, checkpoint):
@@ -51,7 +45,7 @@ def test_missing_and_corrupt_checkpoints_are_refused_before_anything_runs(tmp_pa
     with pytest.raises(SystemExit):
         main(["--policies", str(tmp_path / "nope"), "--out", str(tmp_path / "runs")])
     err = capsys.readouterr().err
-    assert "no checkpoint at" in err and "Fixed controllers: ['npftc', 'nsmpdc', 'pid']" in err
+    assert "no checkpoint at" in err and f"Fixed controllers: {sorted(CONTROLLERS)}" in err
     bad = shutil.copytree(checkpoint, tmp_path / "bad")
     (bad / "model.zip").write_bytes(b"PK\x03\x04 not really a zip")
     with pytest.raises(SystemExit):

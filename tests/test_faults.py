@@ -5,12 +5,14 @@ from __future__ import annotations
 
 import json
 import math
+import re
 
 import numpy as np
 import pytest
 
 from quad_ftc_gym import dynamics as D
 from quad_ftc_gym.faults import (
+    FAULT_PRESETS,
     FaultEvent,
     FaultSchedule,
     HeldOutFaults,
@@ -364,7 +366,7 @@ def test_make_fault_source_from_names_json_and_instances():
     src = RandomFaults(n_events=(0, 1))
     assert make_fault_source(src) is src
     with pytest.raises(
-        ValueError, match=r"unknown fault schedule 'papr'; valid presets: \['heldout', 'none', 'paper', 'random'\]"
+        ValueError, match=re.escape(f"unknown fault schedule 'papr'; valid presets: {sorted(FAULT_PRESETS)}")
     ):
         make_fault_source("papr")
     with pytest.raises(TypeError, match="cannot make a fault schedule"):

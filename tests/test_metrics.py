@@ -1,5 +1,7 @@
 """Metrics against analytic answers."""
 
+import re
+
 import numpy as np
 import pytest
 
@@ -107,7 +109,9 @@ def test_energy_is_nan_where_the_inputs_were_not_recorded():
 
 
 def test_an_unknown_metric_names_the_table():
-    with pytest.raises(ValueError, match=r"unknown metrics \['itea'\]; the metrics are \['convergence_time', 'itae'"):
+    with pytest.raises(
+        ValueError, match=re.escape(f"unknown metrics ['itea']; the metrics are {list(EPISODE_METRICS)}")
+    ):
         episode_metrics(synthetic_episode(), ["itae", "itea"])
 
 

@@ -31,8 +31,8 @@ def test_compiled_and_python_paths_agree_bit_for_bit(name, episodes):
 
 
 @pytest.mark.parametrize("episodes", [2, 64], ids=["serial", "parallel"])
-def test_both_paths_record_the_same_true_state_and_hold_it_after_the_end(episodes):
-    scen = make_scenario("nominal").replace(horizon=0.4)
+def test_both_paths_record_the_same_true_state_and_hold_it_after_the_end(episodes, short_scenario):
+    scen = short_scenario("nominal", 0.4)
     start = {"initial_state": np.array([scen.z_floor + 0.05, 0, 0, 0, -5.0, 0, 0, 0])}  # ends early
     opts = [start if i % 2 == 0 else {} for i in range(episodes)]
     c = NPFTC(scen.nominal, scen.control_dt)
@@ -68,8 +68,8 @@ class _Unlisted(NSMPDC):
     core = staticmethod(_zero_core)
 
 
-def test_a_compiled_controller_outside_the_table_is_an_error_not_a_slow_path():
-    scen = make_scenario("nominal").replace(horizon=0.01)
+def test_a_compiled_controller_outside_the_table_is_an_error_not_a_slow_path(short_scenario):
+    scen = short_scenario("nominal", 0.01)
     with pytest.raises(
         TypeError, match=r"_Unlisted's compiled law '_zero_core' is not in quad_ftc_gym.controllers.CONTROLLERS"
     ):
@@ -78,8 +78,8 @@ def test_a_compiled_controller_outside_the_table_is_an_error_not_a_slow_path():
     assert simulate(c, scen, policy=c.act).reason == [""]  # an explicit Python policy still runs
 
 
-def test_simulate_equals_the_gymnasium_env_loop():
-    scen = make_scenario("random-faults").replace(horizon=0.2)
+def test_simulate_equals_the_gymnasium_env_loop(short_scenario):
+    scen = short_scenario("random-faults", 0.2)
     tr = simulate(NPFTC(scen.nominal, scen.control_dt), scen, seeds=7)
     env = QuadAttitudeFaultEnv(scen)
     ctrl = NPFTC.for_env(env)
@@ -92,8 +92,8 @@ def test_simulate_equals_the_gymnasium_env_loop():
     assert np.array_equal(tr.obs[0], np.array(rows))
 
 
-def test_an_episode_that_ends_early_is_recorded_with_its_reason():
-    scen = make_scenario("nominal").replace(horizon=1.0)
+def test_an_episode_that_ends_early_is_recorded_with_its_reason(short_scenario):
+    scen = short_scenario("nominal", 1.0)
     start = np.array([scen.z_floor + 0.05, 0, 0, 0, -5.0, 0, 0, 0])  # falling through the floor
     tr = simulate(NPFTC(scen.nominal, scen.control_dt), scen, seeds=[0, 0], options=[{"initial_state": start}, {}])
     assert tr.reason == ["ground", ""]
@@ -103,8 +103,8 @@ def test_an_episode_that_ends_early_is_recorded_with_its_reason():
     assert np.all(tr.obs[0, k:] == tr.obs[0, k])  # the last observation is held after the end
 
 
-def test_each_episode_stops_at_its_own_scenarios_horizon():
-    base = make_scenario("nominal").replace(horizon=0.5)
+def test_each_episode_stops_at_its_own_scenarios_horizon(short_scenario):
+    base = short_scenario("nominal", 0.5)
     short = base.replace(name="nominal-short", horizon=0.1)
     tr = simulate(NPFTC(base.nominal, base.control_dt), base, seeds=[0, 0], options=[{"scenario": short}, {}])
     assert list(tr.end_step) == [100, 500]

@@ -16,6 +16,7 @@ import argparse
 
 import numpy as np
 
+from eval.studies import DOCS, write_blocks
 from quad_ftc_gym import dynamics as D
 from quad_ftc_gym.actuators import DEFAULT_MAX_ROTOR_SPEED
 from quad_ftc_gym.disturbances import Disturbance
@@ -38,9 +39,11 @@ def required_thrusts(params: QuadParams, schedule: FaultSchedule, t: np.ndarray)
     return thrust
 
 
-def main(argv: list[str] | None = None) -> None:
+def main(argv: list[str] | None = None) -> dict[str, str]:
+    """Print the study; return its doc blocks (``--write-docs`` writes them into docs/actuators.md)."""
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--omega-max", type=float, default=DEFAULT_MAX_ROTOR_SPEED, help="rotor speed limit [rad/s]")
+    parser.add_argument("--write-docs", action="store_true", help="write the table into docs/actuators.md")
     args = parser.parse_args(argv)
     params = QuadParams()
     t = np.arange(0.0, 35.0, 1e-3)
@@ -48,10 +51,10 @@ def main(argv: list[str] | None = None) -> None:
     print(f"airframe: m={params.m} kg, l={params.l} m, I=({params.Ix}, {params.Iy}, {params.Iz}) kg m^2, "
           f"cD/bT={params.yaw_arm:g} m; hover {params.hover_rotor_speed:.0f} rad/s, {params.hover_thrust / 4:.2f} N per rotor")  # fmt: skip
     print(f"rotor limit {args.omega_max:.0f} rad/s -> |thrust| <= {t_max:.2f} N per rotor\n")
-    print(
-        "| case | min rotor thrust [N] | max rotor thrust [N] | conventional rotors (T >= 0) | reversible, margin T_max / max abs(T) |"
-    )
-    print("|---|---|---|---|---|")
+    table = [
+        "| case | min rotor thrust [N] | max rotor thrust [N] | conventional rotors (T >= 0) | reversible, margin T_max / max abs(T) |",
+        "|---|---|---|---|---|",
+    ]
     for label, sched in (
         ("disturbance only", FaultSchedule.none()),
         ("disturbance + paper faults", FaultSchedule.paper()),
@@ -61,9 +64,14 @@ def main(argv: list[str] | None = None) -> None:
         conv = (
             "feasible" if lo >= 0 and hi <= t_max else "infeasible (needs negative thrust)" if lo < 0 else "infeasible"
         )
-        print(f"| {label} | {lo:.2f} | {hi:.2f} | {conv} | {t_max / np.abs(thr).max():.2f} |")
+        table.append(f"| {label} | {lo:.2f} | {hi:.2f} | {conv} | {t_max / np.abs(thr).max():.2f} |")
+    print("\n".join(table))
     print("\nyaw arm cD/bT needed for the yaw disturbance alone at hover with conventional rotors: "
           f"{params.Iz * 3.2 / params.hover_thrust:.2f} m (real propellers: 0.01-0.05 m)")  # fmt: skip
+    blocks = {"rotor thrusts": "\n".join(table)}
+    if args.write_docs:
+        write_blocks(DOCS / "actuators.md", "actuator_authority", blocks)
+    return blocks
 
 
 if __name__ == "__main__":

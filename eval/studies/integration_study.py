@@ -26,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
+from eval.studies import DOCS, write_blocks
 from quad_ftc_gym import dynamics as D
 from quad_ftc_gym.batch import SimBatch
 from quad_ftc_gym.channels import CHANNELS
@@ -38,6 +39,8 @@ from quad_ftc_gym.scenarios import Scenario, make_scenario
 SAMPLE = 1e-4  # [s] common sampling grid of the errors
 IDEAL_STEPS = (2e-4, 1e-4, 5e-5, 2e-5, 1e-5, 5e-6, 2.5e-6)
 DIGITAL_SUBSTEPS = (1, 2, 5, 10, 20, 50)
+#: Regulation from the largest errors needs finer steps still (docs/integration.md).
+REGULATION_FINER = (1.25e-6, 6.25e-7)
 REGULATION_INDEX = 4  # (z, phi, theta, psi)(0) = (2.5, -1, -1, -1): the largest errors of Fig. 2
 
 
@@ -130,60 +133,87 @@ def replay(scen: Scenario, actions: np.ndarray) -> np.ndarray:
     return xs
 
 
-def main(argv: list[str] | None = None) -> None:
+def main(argv: list[str] | None = None) -> dict[str, str]:
+    """Print the study's tables; return them by doc block (``--write-docs`` writes them into
+    docs/integration.md)."""
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--horizon", type=float, default=35.0, help="simulated time of paper-tracking [s]")
+    parser.add_argument("--regulation-horizon", type=float, default=None, help="of paper-regulation [s] (default 8)")
+    parser.add_argument("--ideal-steps", type=float, nargs="+", default=list(IDEAL_STEPS), help="ideal steps [s]")
+    parser.add_argument("--substeps", type=int, nargs="+", default=list(DIGITAL_SUBSTEPS), help="digital substeps")
     parser.add_argument("--out", type=Path, default=None, help="write all rows as JSON here")
+    parser.add_argument("--write-docs", action="store_true", help="write the tables into docs/integration.md")
     args = parser.parse_args(argv)
+    if args.write_docs and (args.horizon, args.ideal_steps, args.substeps) != (
+        35.0,
+        list(IDEAL_STEPS),
+        list(DIGITAL_SUBSTEPS),
+    ):
+        parser.error("--write-docs writes the documented grid only: drop --horizon, --ideal-steps and --substeps")
     out: dict[str, list[dict]] = {}
+    blocks: dict[str, str] = {}
 
     tracking = make_scenario("paper-tracking").replace(horizon=args.horizon)
     regulation = make_scenario("paper-regulation")
-    for name, base, opts, steps in (
-        ("ideal / paper-tracking", tracking, None, IDEAL_STEPS),
+    if args.regulation_horizon is not None:
+        regulation = regulation.replace(horizon=args.regulation_horizon)
+    default_grid = args.ideal_steps == list(IDEAL_STEPS)
+    for block, name, base, opts, steps in (
+        ("ideal tracking", "ideal / paper-tracking", tracking, None, args.ideal_steps),
         (
+            "ideal regulation",
             f"ideal / paper-regulation, initial state {REGULATION_INDEX}",
             regulation,
             {"initial_index": REGULATION_INDEX},
-            (*IDEAL_STEPS, 1.25e-6, 6.25e-7),
+            (*IDEAL_STEPS, *REGULATION_FINER) if default_grid else args.ideal_steps,
         ),
     ):
         ideal = base.with_setting("ideal")
         rows = [closed_loop(ideal.replace(control_dt=h), opts)[0] for h in steps]
         ref = continuous(ideal, opts)
         print(f"\n{name}: NPFTC, step = control = physics step [s]\n")
-        print(table(rows, "step [s]", ref))
+        blocks[block] = table(rows, "step [s]", ref)
+        print(blocks[block])
         out[name] = [dataclasses.asdict(r) for r in [*rows, ref]]
 
-    runs = [closed_loop(tracking.replace(n_substeps=n)) for n in DIGITAL_SUBSTEPS]
+    substeps = args.substeps
+    runs = [closed_loop(tracking.replace(n_substeps=n)) for n in substeps]
     rows = [r for r, _ in runs]
     trajs = [t for _, t in runs]
     print("\ndigital / paper-tracking: NPFTC closed loop, 1 kHz control, step = physics substep [s]\n")
-    print(table(rows, "substep [s]"))
+    blocks["digital closed loop"] = table(rows, "substep [s]")
+    print(blocks["digital closed loop"])
     out["digital / closed loop"] = [dataclasses.asdict(r) for r in rows]
 
     finest = trajs[-1]
     u_cmd = finest.info[0, 1:, D.I_UCMD : D.I_UCMD + 4]
     amap = NPFTC(tracking.nominal, tracking.control_dt).action_map
     actions = (u_cmd - np.asarray(amap.center)) / np.asarray(amap.half)
-    ref_states = replay(tracking.replace(n_substeps=DIGITAL_SUBSTEPS[-1]), actions)
+    ref_states = replay(tracking.replace(n_substeps=substeps[-1]), actions)
     print("\ndigital / paper-tracking: the finest run's commands replayed open loop\n")
-    print("| substeps | substep [s] | max abs error vs finest: z [m] | phi | theta | psi [rad] | rates [m/s, rad/s] |")
-    print("|---|---|---|---|---|---|---|")
+    lines = [
+        "| substeps | substep [s] | max abs error vs finest: z [m] | phi | theta | psi [rad] | rates [m/s, rad/s] |",
+        "|---|---|---|---|---|---|---|",
+    ]
     replay_rows = []
-    for n in DIGITAL_SUBSTEPS[:-1]:
+    for n in substeps[:-1]:
         err = np.abs(replay(tracking.replace(n_substeps=n), actions) - ref_states).max(axis=0)
         replay_rows.append({"substeps": n, "max_error": err.tolist()})
-        print(
+        lines.append(
             f"| {n} | {tracking.control_dt / n:.1e} | "
             + " | ".join(f"{v:.2e}" for v in err[:4])
             + f" | {err[4:].max():.2e} |"
         )
+    blocks["digital replay"] = "\n".join(lines)
+    print(blocks["digital replay"])
     out["digital / open-loop replay"] = replay_rows
     if args.out is not None:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         args.out.write_text(json.dumps(out, indent=1))
         print(f"\nwrote {args.out}")
+    if args.write_docs:
+        write_blocks(DOCS / "integration.md", "integration_study", blocks)
+    return blocks
 
 
 if __name__ == "__main__":

@@ -16,6 +16,7 @@ import itertools
 
 import numpy as np
 
+from eval.studies import DOCS, write_blocks
 from quad_ftc_gym import dynamics as D
 from quad_ftc_gym.channels import CHANNELS
 from quad_ftc_gym.controllers import CONTROLLERS
@@ -39,6 +40,7 @@ def main(argv: list[str] | None = None) -> str:
     p.add_argument("--gains", nargs="+", type=float, default=[20.0, 50.0, 100.0])
     p.add_argument("--periods", nargs="+", type=int, default=[1, 10, 20])
     p.add_argument("--episodes", type=int, default=4)
+    p.add_argument("--write-docs", action="store_true", help="write the table into docs/residual.md")
     a = p.parse_args(argv)
     scen = make_scenario("heldout-faults").replace(n_substeps=1)
     idx = list(range(VALIDATION_START, VALIDATION_START + a.episodes))
@@ -59,6 +61,8 @@ def main(argv: list[str] | None = None) -> str:
             lines.append(f"| {base} | {beta} | {gain:g} | {period} | {it} | {en} | {m['failures']} |")
     table = "\n".join(lines) + "\n\nRatios to the base controller alone on the same schedules (1 = no change).\n"
     print(table)
+    if a.write_docs:
+        write_blocks(DOCS / "residual.md", "residual_authority", {"ratios": table})
     return table
 
 
