@@ -32,11 +32,12 @@ from quad_ftc_gym.batch import SimBatch
 from quad_ftc_gym.channels import CHANNELS
 from quad_ftc_gym.continuous import simulate_continuous
 from quad_ftc_gym.controllers import NPFTC
-from quad_ftc_gym.metrics import convergence_time, itae
+from quad_ftc_gym.metrics import EpisodeSamples, episode_metrics, trajectory_metrics
 from quad_ftc_gym.rollout import Trajectory, simulate
 from quad_ftc_gym.scenarios import Scenario, make_scenario
 
 SAMPLE = 1e-4  # [s] common sampling grid of the errors
+TABLE_METRICS = ("convergence_time", "itae")  # of metrics.EPISODE_METRICS
 IDEAL_STEPS = (2e-4, 1e-4, 5e-5, 2e-5, 1e-5, 5e-6, 2.5e-6)
 DIGITAL_SUBSTEPS = (1, 2, 5, 10, 20, 50)
 #: Regulation from the largest errors needs finer steps still (docs/integration.md).
@@ -61,15 +62,15 @@ def closed_loop(scen: Scenario, options: dict | None = None) -> tuple[Row, Traje
     t0 = time.perf_counter()
     tr = simulate(ctrl, scen, seeds=0, options=options, record_every=record_every)
     wall = time.perf_counter() - t0
-    e = tr.error[0].T  # (4, R)
     ok = tr.reason[0] == ""
     nan = [float("nan")] * 4
+    m = trajectory_metrics(tr, TABLE_METRICS)
     row = Row(
         step=scen.physics_dt,
         ok=ok,
         end=tr.reason[0] or f"ran {tr.end_step[0] * scen.control_dt:.4f} s",
-        conv=convergence_time(tr.t, e, until=tr.schedules[0].first_onset).tolist() if ok else nan,
-        itae=itae(tr.t, e).tolist() if ok else nan,
+        conv=m["convergence_time"][0].tolist() if ok else nan,
+        itae=m["itae"][0].tolist() if ok else nan,
         max_rate=float(np.abs(tr.state[0, :, 4:8]).max()),
         wall=wall,
     )
@@ -80,13 +81,14 @@ def continuous(scen: Scenario, options: dict | None = None) -> Row:
     """The same episode in continuous time (law inside the ODE, LSODA): the yardstick."""
     t0 = time.perf_counter()
     tr = simulate_continuous(NPFTC(scen.nominal, scen.control_dt), scen, options=options, sample=SAMPLE)
-    onset = make_scenario(scen).faults.sample(np.random.default_rng(0)).first_onset
+    windows = [(on, off) for _, on, off in make_scenario(scen).faults.sample(np.random.default_rng(0)).windows]
+    m = episode_metrics(EpisodeSamples(tr.t, tr.error.T, np.full_like(tr.error.T, np.nan), windows), TABLE_METRICS)
     return Row(
         step=0.0,
         ok=True,
         end="time limit",
-        conv=convergence_time(tr.t, tr.error.T, until=onset).tolist(),
-        itae=itae(tr.t, tr.error.T).tolist(),
+        conv=m["convergence_time"].tolist(),
+        itae=m["itae"].tolist(),
         max_rate=float(np.abs(tr.x[:, 4:]).max()),
         wall=time.perf_counter() - t0,
     )
