@@ -152,7 +152,7 @@ class SimBatch:
         self.schedules: list[FaultSchedule] = [FaultSchedule.none()] * n
         self.disturbances: list[Disturbance] = [Disturbance.none()] * n
         self._cache: dict[tuple[int, ...], tuple[Any, Any]] = {}
-        self._flat: tuple[tuple[Any, ...], tuple[Any, ...], tuple[Any, ...]] | None = None
+        self._flat: tuple[Any, ...] | None = None
 
     def _horizon(self, scen: Scenario) -> int:
         return scen.max_steps if self.limit is None else min(scen.max_steps, self.limit)
@@ -173,10 +173,13 @@ class SimBatch:
             truncated=self.truncated,
         )  # fmt: skip
 
-    def _flat_args(self) -> tuple[tuple[Any, ...], tuple[Any, ...], tuple[Any, ...]]:
-        """``step_batch``'s arguments around (actions, active), from the bundles by field name."""
+    def _flat_args(self) -> tuple[Any, ...]:
+        """``step_batch``'s arguments, from the bundles by field name, with this batch's own
+        ``actions`` and ``active`` arrays (built once: a step only unpacks the tuple)."""
         if self._flat is None:
-            self._flat = (tuple(self.sim_state()), (*self.episode(), self.dt, self.nsub), tuple(self.step_out()))
+            self._flat = (
+                *self.sim_state(), self.actions, self.active, *self.episode(), self.dt, self.nsub, *self.step_out()
+            )  # fmt: skip
         return self._flat
 
     # ---------------------------------------------------------------------------------------------
@@ -272,8 +275,11 @@ class SimBatch:
         terminated and truncated; the episodes outside ``active`` read as neither)."""
         self.actions[:] = actions
         act = self.active if active is None else active
-        state, episode, out = self._flat_args()
-        ok = self._kernel(*state, self.actions, act, *episode, *out)
+        args = self._flat_args()
+        if active is not None:  # another mask in the place of self.active
+            k = len(D.SimState._fields) + 1
+            args = (*args[:k], act, *args[k + 1 :])
+        ok = self._kernel(*args)
         if not ok:  # nothing was stepped
             self._raise_bad_action(act)
 
