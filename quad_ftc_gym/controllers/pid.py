@@ -78,13 +78,13 @@ class PIDState(NamedTuple):
 @kernel(inline="always")
 def pid_core(obs, prm, st, dt, adapt, u_out, s_out):
     """Batched PID: virtual inputs (N, 4); advances the integrals of ``st`` when ``adapt``."""
-    p, g, state_b = prm.p, prm.g, st.integral
+    p, g, integrals = prm.p, prm.g, st.integral
     for i in range(obs.shape[0]):
         f, b = _affine_obs(obs, i, p)
         for ch in range(4):
             e = float(obs[i, O_E + ch])
             ed = float(obs[i, O_ED + ch])
-            integral = state_b[i, ch]
+            integral = integrals[i, ch]
             lim_a = g[16 + ch]
             acc = float(obs[i, O_RDD + ch]) + min(
                 lim_a, max(-lim_a, -g[ch] * e - g[4 + ch] * ed - g[8 + ch] * integral)
@@ -93,7 +93,7 @@ def pid_core(obs, prm, st, dt, adapt, u_out, s_out):
             s_out[i, ch] = e
             if adapt:
                 lim = g[12 + ch]
-                state_b[i, ch] = min(lim, max(-lim, integral + dt * e))
+                integrals[i, ch] = min(lim, max(-lim, integral + dt * e))
 
 
 @kernel()
