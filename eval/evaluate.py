@@ -38,7 +38,7 @@ from typing import Any
 
 from eval.paper import PAPER_TABLE_I
 from eval.runs import METRICS, Run, load_policy_checkpoint, metric_rows, policy_label, run_all, skip_reason
-from eval.tables import monte_carlo, residual_vs_base, table_i
+from eval.tables import monte_carlo, residual_vs_base, table_i, table_i_extended
 from quad_ftc_gym.controllers import CONTROLLERS
 from quad_ftc_gym.scenarios import scenario_names
 from quad_ftc_gym.settings import setting_names
@@ -175,6 +175,9 @@ def main(argv: list[str] | None = None) -> Path:
         write_csv(tmp / "results.csv", rows)
         (tmp / "results.json").write_text(json.dumps(rows, indent=1))
         table = table_i(rows)
+        extended = table_i_extended(rows)
+        if extended:
+            table += "\n## Table I, extended: what the inputs cost\n\n" + extended
         (tmp / "table.md").write_text(table)
         mc = monte_carlo(rows)
         if mc:

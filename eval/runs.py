@@ -20,7 +20,6 @@ from typing import Any
 import numpy as np
 from tqdm.auto import tqdm
 
-from quad_ftc_gym import dynamics as D
 from quad_ftc_gym.channels import CHANNELS
 from quad_ftc_gym.continuous import simulate_continuous
 from quad_ftc_gym.controllers import CONTROLLERS
@@ -96,7 +95,7 @@ class Run:
     state: np.ndarray  # (E, R, 8)
     reference: np.ndarray  # (E, R, 4)
     u: np.ndarray  # (E, R, 4) applied inputs (nan where not recorded)
-    saturated: np.ndarray  # (E,) fraction of steps
+    saturated: np.ndarray  # (E, R) rotor-limit flag of each sample's step (nan where not recorded)
     reason: list[str]
     end_time: np.ndarray  # (E,)
     windows: list[list[tuple[str, float, float]]]
@@ -140,7 +139,7 @@ def run_one(policy: str, scenario: str, setting: str, seeds: Sequence[int], held
         err = np.stack([tr.error for tr in trajs])
         ref = x[:, :, :4] - err
         u = np.full(err.shape, np.nan)
-        sat = np.zeros(len(eps))
+        sat = np.full((len(eps), t.size), np.nan)
         reason = [""] * len(eps)
         end_time = np.full(len(eps), t[-1])
         sched = [make_scenario(scenario).faults.sample(np.random.default_rng(s)) for s, _ in eps]
@@ -159,7 +158,7 @@ def run_one(policy: str, scenario: str, setting: str, seeds: Sequence[int], held
         err = tr.error
         ref = x[:, :, :4] - err
         u = tr.u_applied
-        sat = tr.info[:, 1:, D.I_SAT].mean(axis=1)
+        sat = tr.saturated
         reason = tr.reason
         end_time = tr.end_step * scen.control_dt
         sched = tr.schedules
@@ -172,13 +171,14 @@ def metric_rows(run: Run) -> list[dict[str, Any]]:
     rows = []
     for k, (seed, opts) in enumerate(run.episodes):
         end = run.end_time[k]
-        vals = episode_metrics(episode_samples(run.t, run.error[k], run.u[k], end, run.windows[k]))
+        sat = run.saturated[k] if np.isfinite(run.saturated[k]).all() else None
+        vals = episode_metrics(episode_samples(run.t, run.error[k], run.u[k], end, run.windows[k], sat))
         for ch, name in enumerate(CHANNELS):
             rows.append({
                 "policy": run.policy, "scenario": run.scenario, "setting": run.setting, "seed": seed,
                 "episode": k, "options": json.dumps(opts), "channel": name,
                 **{m: float(vals[m][ch]) for m in METRICS},
-                "saturated_fraction": float(run.saturated[k]), "failed": bool(run.reason[k]),
+                "failed": bool(run.reason[k]),
                 "reason": run.reason[k], "end_time": float(end),
             })  # fmt: skip
     return rows

@@ -11,15 +11,59 @@ import numpy as np
 
 from eval.paper import PAPER_TABLE_I
 from quad_ftc_gym.channels import CHANNELS
+from quad_ftc_gym.metrics import HF_CUTOFF
 from quad_ftc_gym.settings import setting_names
 
-__all__ = ["Paired", "monte_carlo", "paired_channel", "residual_vs_base", "table_i"]
+__all__ = ["CHATTER_NOTE", "Paired", "monte_carlo", "paired_channel", "residual_vs_base", "table_i", "table_i_extended"]
 
 
 def _setting_order(name: str) -> tuple[int, str]:
     """Registered settings in registry order, any other name after them."""
     names = setting_names()
     return (names.index(name), "") if name in names else (len(names), name)
+
+
+#: What the chatter columns measure (tables and docs quote it).
+CHATTER_NOTE = (
+    "Input TV/s: total variation of the applied input per second [N/s, N m/s]; HF share: share of its "
+    f"power above {HF_CUTOFF:g} Hz; saturated: steps with a rotor at its limit (all on the recorded grid: "
+    "every step in the digital setting, every 0.1 ms in the ideal one).\n"
+)
+
+
+def _g(v: float) -> str:
+    return "-" if not np.isfinite(v) else f"{v:,.0f}" if abs(v) >= 100 else f"{v:.3g}"
+
+
+def _pct(v: float) -> str:
+    return "-" if not np.isfinite(v) else f"{100 * v:.1f} %"
+
+
+def table_i_extended(rows: list[dict[str, Any]]) -> str:
+    """paper-tracking per setting, channel and policy: ITAE beside what it costs in input (energy,
+    total variation per second, power above HF_CUTOFF, rotor saturation)."""
+    pick = [r for r in rows if r["scenario"] == "paper-tracking"]
+    if not pick:
+        return ""
+    lines = [
+        "| setting | state | scheme | ITAE | energy | input TV/s | HF share | saturated |",
+        "|---|---|---|--:|--:|--:|--:|--:|",
+    ]
+    for s in sorted({r["setting"] for r in pick}, key=_setting_order):
+        for ch in ("phi", "theta", "psi", "z"):
+            for pol in dict.fromkeys(r["policy"] for r in pick):
+                sel = [r for r in pick if (r["setting"], r["channel"], r["policy"]) == (s, ch, pol)]
+                if not sel:
+                    continue
+
+                def mean(key: str, sel: list[dict[str, Any]] = sel) -> float:
+                    return float(np.mean([r[key] for r in sel]))
+
+                lines.append(
+                    f"| {s} | {ch} | {pol} | {mean('itae'):.5f} | {_g(mean('control_energy'))} "
+                    f"| {_g(mean('input_tv_rate'))} | {mean('input_hf_share'):.3f} | {_pct(mean('saturated_fraction'))} |"
+                )
+    return "\n".join(lines) + "\n\n" + CHATTER_NOTE
 
 
 def table_i(rows: list[dict[str, Any]]) -> str:
@@ -66,8 +110,9 @@ def monte_carlo(rows: list[dict[str, Any]]) -> str:
             continue
         if not lines:
             lines = ["| scenario | setting | policy | channel | episodes | failed | ITAE mean +- std | ITAE worst "
-                     "| T conv mean +- std [s] | max abs(e) in faults, worst | recovery worst [s] | energy mean |",
-                     "|---|---|---|---|--:|--:|---|--:|---|--:|--:|--:|"]  # fmt: skip
+                     "| T conv mean +- std [s] | max abs(e) in faults, worst | recovery worst [s] | energy mean "
+                     "| input TV/s mean | HF share mean | saturated mean |",
+                     "|---|---|---|---|--:|--:|---|--:|---|--:|--:|--:|--:|--:|--:|"]  # fmt: skip
         for ch in CHANNELS:
             sel = [r for r in rs if r["channel"] == ch]
             ok = [r for r in sel if not r["failed"]]
@@ -85,11 +130,14 @@ def monte_carlo(rows: list[dict[str, Any]]) -> str:
             worst_rec = "not recovered" if np.isnan(rec).any() else f"{rec.max():.3f}" if rec.size else "-"
             lines.append(
                 f"| {scen} | {setting} | {pol} | {ch} | {n} | {n - len(ok)} | {it.mean():.4f} +- {it.std():.4f} | {it.max():.4f} "
-                f"| {np.nanmean(conv):.3f} +- {np.nanstd(conv):.3f} | {worst_fault:.4f} | {worst_rec} | {stat('control_energy').mean():.1f} |"
+                f"| {np.nanmean(conv):.3f} +- {np.nanstd(conv):.3f} | {worst_fault:.4f} | {worst_rec} | {stat('control_energy').mean():.1f} "
+                f"| {_g(stat('input_tv_rate').mean())} | {stat('input_hf_share').mean():.3f} | {_pct(stat('saturated_fraction').mean())} |"
             )
     if not lines:
         return ""
-    return "\n".join(lines) + "\n\nFailed episodes are left out of the statistics and counted in 'failed'.\n"
+    return (
+        "\n".join(lines) + "\n\nFailed episodes are left out of the statistics and counted in 'failed'. " + CHATTER_NOTE
+    )
 
 
 @dataclass

@@ -30,6 +30,9 @@ __all__ = [
     "max_abs_within",
     "recovery_time",
     "rmse",
+    "total_variation_rate",
+    "high_frequency_share",
+    "HF_CUTOFF",
     "trajectory_metrics",
 ]
 
@@ -117,19 +120,57 @@ def control_energy(t: np.ndarray, u: np.ndarray) -> np.ndarray:
     return np.trapezoid(u**2, t, axis=-1)
 
 
+def total_variation_rate(t: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """Total variation of ``u`` per second, ``sum abs(u[k+1] - u[k]) / (t[-1] - t[0])``: how much
+    the input moves, whatever its frequency (a bang-bang input between the limits every step has
+    ``2 u_max / dt``; a smooth one about ``4 A f`` for a sine of amplitude A and frequency f)."""
+    t, u = _check(t, u)
+    span = t[-1] - t[0]
+    if span <= 0:
+        raise ValueError("total_variation_rate needs at least two distinct times")
+    return np.abs(np.diff(u, axis=-1)).sum(axis=-1) / span
+
+
+#: Input power above this frequency counts as chatter [Hz] (``high_frequency_share``).
+HF_CUTOFF = 50.0
+
+
+def high_frequency_share(t: np.ndarray, u: np.ndarray, cutoff: float = HF_CUTOFF) -> np.ndarray:
+    """Share of the power of ``u`` (its mean removed) at frequencies above ``cutoff`` [Hz], from
+    the periodogram on the uniform grid ``t``: 0 for an input slower than ``cutoff``, near 1 for
+    one that switches every sample. 0 for a constant input; nan if the grid's Nyquist frequency
+    is not above ``cutoff``."""
+    t, u = _check(t, u)
+    if t.size < 3:
+        raise ValueError("high_frequency_share needs at least three samples")
+    dt = np.diff(t)
+    if not np.allclose(dt, dt[0], rtol=1e-6, atol=0.0):
+        raise ValueError("high_frequency_share needs a uniform time grid")
+    if 0.5 / dt[0] <= cutoff:
+        return np.full(u.shape[:-1], np.nan)
+    x = u - u.mean(axis=-1, keepdims=True)
+    power = np.abs(np.fft.rfft(x, axis=-1)) ** 2
+    freq = np.fft.rfftfreq(t.size, dt[0])
+    total = power[..., 1:].sum(axis=-1)
+    high = power[..., freq > cutoff].sum(axis=-1)
+    return np.divide(high, total, out=np.zeros_like(total), where=total > 0)
+
+
 @dataclass(frozen=True)
 class EpisodeSamples:
     """One episode on its own grid, up to its end.
 
     ``t`` (R,) [s]; ``e`` (4, R) tracking errors per channel; ``u`` (4, R) applied inputs [N, N m]
     (nan where not recorded, e.g. the continuous-time yardstick); ``windows`` the fault windows
-    ``[(t_on, t_off), ...]``.
+    ``[(t_on, t_off), ...]``; ``saturated`` (R,) the rotor-limit flag of each sample's step.
     """
 
     t: np.ndarray
     e: np.ndarray
     u: np.ndarray
     windows: list[tuple[float, float]] = field(default_factory=list)
+    saturated: np.ndarray | None = None
+    """(R,) 1 where a rotor was at its limit during the step of that sample (None: not recorded)."""
 
     @property
     def onsets(self) -> list[float]:
@@ -137,13 +178,20 @@ class EpisodeSamples:
 
 
 def episode_samples(
-    t: np.ndarray, e: np.ndarray, u: np.ndarray, end_time: float, windows: Iterable[tuple[Any, ...]]
+    t: np.ndarray,
+    e: np.ndarray,
+    u: np.ndarray,
+    end_time: float,
+    windows: Iterable[tuple[Any, ...]],
+    saturated: np.ndarray | None = None,
 ) -> EpisodeSamples:
     """One episode of a recording on the grid ``t`` (R,): its samples at times up to its end
-    ``end_time`` (later ones repeat the last observation), ``e`` and ``u`` (R, 4) transposed, and
-    the (t_on, t_off) of its fault ``windows`` (``FaultSchedule.windows``: (target, t_on, t_off))."""
+    ``end_time`` (later ones repeat the last observation), ``e`` and ``u`` (R, 4) transposed, the
+    (t_on, t_off) of its fault ``windows`` (``FaultSchedule.windows``: (target, t_on, t_off)) and
+    the rotor-limit flags ``saturated`` (R,)."""
     keep = t <= end_time + 1e-12
-    return EpisodeSamples(t[keep], e[keep].T, u[keep].T, [(w[-2], w[-1]) for w in windows])
+    sat = None if saturated is None else np.asarray(saturated, dtype=float)[keep]
+    return EpisodeSamples(t[keep], e[keep].T, u[keep].T, [(w[-2], w[-1]) for w in windows], sat)
 
 
 def _convergence(ep: EpisodeSamples) -> np.ndarray:
@@ -165,6 +213,25 @@ def _energy(ep: EpisodeSamples) -> np.ndarray:
     return control_energy(ep.t, ep.u) if np.isfinite(ep.u).all() else np.full(ep.u.shape[0], np.nan)
 
 
+def _on_inputs(metric: Callable[[np.ndarray, np.ndarray], np.ndarray]) -> Callable[[EpisodeSamples], np.ndarray]:
+    """``metric(t, u)`` of the applied inputs after the reset sample (which repeats the first
+    step's input); nan where the inputs were not recorded."""
+
+    def of(ep: EpisodeSamples) -> np.ndarray:
+        if not np.isfinite(ep.u).all() or ep.t.size < 4:
+            return np.full(ep.u.shape[0], np.nan)
+        return metric(ep.t[1:], ep.u[:, 1:])
+
+    return of
+
+
+def _saturated(ep: EpisodeSamples) -> np.ndarray:
+    """Fraction of the episode's steps with a rotor at its limit (the same for every channel)."""
+    if ep.saturated is None or ep.saturated.size < 2:
+        return np.full(ep.e.shape[0], np.nan)
+    return np.full(ep.e.shape[0], float(np.mean(ep.saturated[1:] != 0)))
+
+
 #: Per-episode metrics (4,) per channel, by the name of their results.csv column.
 EPISODE_METRICS: dict[str, Callable[[EpisodeSamples], np.ndarray]] = {
     "convergence_time": _convergence,
@@ -174,6 +241,9 @@ EPISODE_METRICS: dict[str, Callable[[EpisodeSamples], np.ndarray]] = {
     "max_abs_in_faults": lambda ep: max_abs_within(ep.t, ep.e, ep.windows),
     "recovery_time": _recovery,
     "control_energy": _energy,
+    "input_tv_rate": _on_inputs(total_variation_rate),
+    "input_hf_share": _on_inputs(high_frequency_share),
+    "saturated_fraction": _saturated,
 }
 
 
@@ -190,8 +260,8 @@ def trajectory_metrics(traj: Any, names: Iterable[str] | None = None) -> dict[st
     """``episode_metrics`` of every episode of a ``rollout.Trajectory``, each on its own grid up
     to its end (the samples at times <= its last step's end): (E, 4) per metric."""
     per_episode = []
-    error, u = traj.error, traj.u_applied
+    error, u, sat = traj.error, traj.u_applied, traj.saturated
     for i in range(len(traj.end_step)):
-        ep = episode_samples(traj.t, error[i], u[i], traj.end_step[i] * traj.dt, traj.schedules[i].windows)
+        ep = episode_samples(traj.t, error[i], u[i], traj.end_step[i] * traj.dt, traj.schedules[i].windows, sat[i])
         per_episode.append(episode_metrics(ep, names))
     return {name: np.array([m[name] for m in per_episode]) for name in per_episode[0]}

@@ -56,6 +56,14 @@ class Trajectory:
         return self.tracking[:, :, :4]
 
     @property
+    def saturated(self) -> np.ndarray:
+        """Rotor-limit flags (N, R) of each sample's step (the reset row holds the first step's)."""
+        sat = self.info[:, :, D.I_SAT].copy()
+        if sat.shape[1] > 1:
+            sat[:, 0] = sat[:, 1]
+        return sat
+
+    @property
     def u_applied(self) -> np.ndarray:
         """Applied inputs (N, R, 4), a copy; the reset row, which has none, holds the first step's
         (so ``metrics.control_energy`` integrates over the whole grid)."""

@@ -8,6 +8,7 @@ import pytest
 
 from eval.evaluate import PAPER_TABLE_I, main, parse_args
 from quad_ftc_gym.controllers import CONTROLLERS
+from quad_ftc_gym.metrics import EPISODE_METRICS
 
 
 def test_a_small_evaluation_writes_a_complete_run_folder(tmp_path):
@@ -30,6 +31,12 @@ def test_a_small_evaluation_writes_a_complete_run_folder(tmp_path):
     assert all(r["failed"] == "False" for r in rows)
     table = (out / "table.md").read_text()
     assert f"{PAPER_TABLE_I[('phi', 'npftc')][1]:.5f}" in table  # the paper's number beside ours
+    # Every metric of the table is a column, the chatter ones too, and the extended Table I shows them.
+    assert set(EPISODE_METRICS) <= set(rows[0])
+    chatter = {(r["policy"], r["channel"]): float(r["input_tv_rate"]) for r in rows}
+    assert all(v > 0 for v in chatter.values())
+    assert 0.0 <= float(rows[0]["saturated_fraction"]) <= 1.0
+    assert "## Table I, extended" in table and "| digital | z | nsmpdc |" in table
     assert json.loads((out / "config.json").read_text())["policies"] == ["npftc", "nsmpdc"]
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".incomplete")]
 

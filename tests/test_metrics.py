@@ -11,11 +11,13 @@ from quad_ftc_gym.metrics import (
     control_energy,
     convergence_time,
     episode_metrics,
+    high_frequency_share,
     iae,
     itae,
     max_abs_within,
     recovery_time,
     rmse,
+    total_variation_rate,
 )
 
 
@@ -99,6 +101,36 @@ def test_every_episode_metric_against_its_closed_form():
     np.testing.assert_allclose(mc["itae"], amp * (1 - 11 * np.exp(-10.0)), rtol=1e-7)
     np.testing.assert_allclose(mc["iae"], amp * (1 - np.exp(-10.0)), rtol=1e-7)
     np.testing.assert_allclose(mc["rmse"], amp * np.sqrt((1 - np.exp(-20.0)) / 20.0), rtol=1e-6)
+    np.testing.assert_allclose(m["input_tv_rate"], 0.0)  # constant inputs
+    np.testing.assert_allclose(m["input_hf_share"], 0.0)
+    assert np.isnan(m["saturated_fraction"]).all()  # not recorded
+    sat = np.zeros(ep.t.size)
+    sat[1:2501] = 1.0  # the first quarter of the steps (sample 0 is the reset)
+    ms = episode_metrics(EpisodeSamples(ep.t, ep.e, ep.u, [], sat), ["saturated_fraction"])
+    np.testing.assert_allclose(ms["saturated_fraction"], 0.25)
+
+
+def test_chatter_metrics_against_closed_forms():
+    # 1 kHz grid over 2 s: a 5 Hz sine of amplitude 2 and a 250 Hz one of amplitude 0.5 (whole
+    # periods, sampled at their peaks): total variation 4 A f per second, power A^2 / 2 each.
+    t = np.arange(2001) * 1e-3
+    slow, fast = 2.0 * np.sin(2 * np.pi * 5 * t), 0.5 * np.sin(2 * np.pi * 250 * t + np.pi / 2)
+    u = np.stack([slow, fast, slow + fast, np.where(np.arange(t.size) % 2 == 0, 3.0, -3.0)])
+    tv = total_variation_rate(t, u)
+    np.testing.assert_allclose(tv[:2], [4 * 2.0 * 5, 4 * 0.5 * 250], rtol=1e-9)
+    assert tv[3] == pytest.approx(6.0 * 2000 / 2.0)  # bang-bang every step: 2 u_max / dt
+    hf = high_frequency_share(t[:-1], u[:, :-1])  # 2000 samples: whole periods of both
+    np.testing.assert_allclose(hf[:2], [0.0, 1.0], atol=1e-12)
+    assert hf[2] == pytest.approx(0.5**2 / (2.0**2 + 0.5**2), rel=1e-9)
+    assert hf[3] == pytest.approx(1.0)
+    assert np.isnan(high_frequency_share(t[::20], u[:, ::20])).all()  # 50 Hz grid: Nyquist 25 Hz
+    with pytest.raises(ValueError, match="uniform time grid"):
+        high_frequency_share(np.array([0.0, 1.0, 3.0, 4.0]), np.zeros((1, 4)))
+    # On an episode: the metrics skip the reset sample (which repeats the first step's input).
+    ep = EpisodeSamples(t, np.zeros((4, t.size)), np.concatenate([u[:, :1], u[:, :-1]], axis=1))
+    m = episode_metrics(ep, ["input_tv_rate", "input_hf_share"])
+    np.testing.assert_allclose(m["input_tv_rate"], total_variation_rate(t[1:], u[:, :-1]), rtol=1e-12)
+    np.testing.assert_allclose(m["input_hf_share"], hf, rtol=1e-9, atol=1e-12)
 
 
 def test_energy_is_nan_where_the_inputs_were_not_recorded():
@@ -148,3 +180,20 @@ def test_metrics_read_the_true_state_not_the_observation():
         np.testing.assert_array_equal(after[name], before[name])
     e = tr.error[0].T
     np.testing.assert_allclose(before["itae"][0], itae(tr.t, e), rtol=1e-12)
+
+
+def test_the_saturation_metric_reads_the_kernels_flags():
+    """``saturated_fraction`` of a trajectory is the share of its steps whose info row says a rotor
+    was at its limit, up to the episode's end."""
+    import quad_ftc_gym
+    from quad_ftc_gym import dynamics as D
+    from quad_ftc_gym.controllers import NPFTC
+    from quad_ftc_gym.metrics import trajectory_metrics
+    from quad_ftc_gym.rollout import simulate
+
+    scen = quad_ftc_gym.make_scenario("paper-tracking").replace(horizon=3.0)
+    tr = simulate(NPFTC(scen.nominal, scen.control_dt), scen, seeds=[0])
+    m = trajectory_metrics(tr, ["saturated_fraction"])["saturated_fraction"][0]
+    flags = tr.info[0, 1:, D.I_SAT]
+    assert 0.0 < flags.mean() < 1.0  # NPFTC saturates on many steps, not all
+    np.testing.assert_allclose(m, flags.mean())
