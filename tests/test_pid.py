@@ -12,11 +12,12 @@ from quad_ftc_gym.scenarios import make_scenario
 
 
 def test_error_dynamics_are_the_placed_third_order_poles():
-    """On the nominal plant, eddot = -kp e - kd edot - ki int(e) exactly (gravity, tilt and coupling cancelled)."""
+    """On the nominal plant, eddot = -kp e - kd edot - ki int(e) exactly (gravity, tilt and coupling
+    cancelled), inside the feedback clip (none here)."""
     p = QuadParams()
-    gains = PIDGains()
+    gains = PIDGains(acc_max=(np.inf,) * 4)
     w = np.asarray(gains.omega)
-    ctrl = PID(p, 1e-3)
+    ctrl = PID(p, 1e-3, gains=gains)
     ctrl.reset(1)
     ctrl.integral[:] = [0.05, -0.02, 0.01, 0.03]
     integral = ctrl.integral[0].copy()
@@ -46,3 +47,37 @@ def test_regulates_the_nominal_plant_and_clamps_its_integral():
 def test_gains_are_validated(kwargs, match):
     with pytest.raises(ValueError, match=match):
         PIDGains(**kwargs)
+
+
+def test_the_clip_holds_and_the_integral_does_not_wind_up_into_it():
+    """A large constant error: the feedback acceleration is the clip, and the integral only moves
+    in the direction that brings the feedback back inside it."""
+    p = QuadParams()
+    ctrl = PID(p, 1e-3, gains=PIDGains(acc_max=(5.0, 5.0, 5.0, 5.0)))
+    ctrl.reset(1)
+    obs = np.zeros((1, D.OBS_DIM))
+    obs[0, D.O_E : D.O_E + 4] = [-1.0, 0.5, -0.5, 0.5]  # raw feedback far beyond +-5 on every channel
+    f, b = D.control_affine(np.zeros(8), 0.0, p.pack())
+    for _ in range(50):
+        u = ctrl.command(obs.astype(np.float32))[0]
+        np.testing.assert_allclose(b * u + f, [5.0, -5.0, 5.0, -5.0], rtol=1e-12)  # +-acc_max
+    np.testing.assert_array_equal(ctrl.integral, 0.0)  # e pushes raw further into the clip: frozen
+    # A small positive error with an integral that drives the feedback into the upper clip:
+    # integrating the error lowers the feedback, so it goes on.
+    obs[0, D.O_E : D.O_E + 4] = 0.01
+    ctrl.integral[:] = -0.05
+    ctrl.command(obs.astype(np.float32))
+    np.testing.assert_allclose(ctrl.integral[0], -0.05 + 1e-3 * 0.01, rtol=1e-9)
+
+
+@pytest.mark.parametrize("setting", ["digital", "ideal"])
+def test_every_channel_enters_the_band_on_paper_tracking(setting):
+    """Issue 11: with the default gains the PID converges on every channel before the first fault
+    (altitude and yaw never did with the first defaults)."""
+    from quad_ftc_gym.metrics import trajectory_metrics
+
+    scen = make_scenario("paper-tracking", setting)
+    tr = simulate(PID(scen.nominal, scen.control_dt), scen, record_every=1 if setting == "digital" else 10)
+    assert tr.reason == [""]
+    conv = trajectory_metrics(tr, ["convergence_time"])["convergence_time"][0]
+    assert np.isfinite(conv).all() and conv.max() < 2.0, conv

@@ -9,14 +9,22 @@ Per channel::
 coupling and, in the z channel, the tilt of the thrust (``b1 = cos(phi) cos(theta) / m``).
 Gains come from placing all three closed-loop poles of the error dynamics at ``-omega``:
 ``kp = 3 omega^2``, ``kd = 3 omega``, ``ki = omega^3``; the error then answers a disturbance d as
-``e = d s / (s + omega)^3``. Defaults omega = (5, 12, 12, 10) rad/s for (z, phi, theta, psi),
-chosen on the digital setting (1 kHz, rotor limits): faster poles reject the paper's 1 Hz
-disturbance better (``w_d / |j w_d + omega|^3``, ``w_d = 2 pi``), but at 15 rad/s on roll and
-pitch the loop loses the vehicle once the rotors saturate (checked on ``paper-tracking`` and 20
-held-out schedules; 14 still holds), so 12 keeps a margin. No limit on the commanded error
-acceleration by default (``acc_max`` = inf). The integral is clamped to
-``|int(e)| <= i_max`` (anti-windup against saturation and during faults) and integrated by forward
-Euler at the control rate.
+``e = d s / (s + omega)^3``. The reference acceleration is fed forward (``rddot``).
+
+Defaults, chosen on the digital setting (1 kHz, rotor limits; docs/controllers.md has the numbers):
+
+- ``omega = 12 rad/s`` on every channel. The paper's 1 Hz disturbance (up to 3.2 m/s^2 or
+  rad/s^2) then leaves at most ``3.2 * 2 pi / |2 pi j + 12|^3 = 8 mm`` (or mrad) of ripple, inside
+  Table I's 0.01 band; 5 rad/s on altitude and 10 on yaw (the old defaults) left 30 and 12, so
+  those channels never entered the band. At 15 rad/s roll and pitch lose the vehicle once the
+  rotors saturate.
+- ``acc_max = (30, 60, 60, 60)``: the commanded error acceleration is clipped [m/s^2, rad/s^2].
+  Without it the 1 m altitude step asks for 300 m/s^2 at 12 rad/s, which takes every rotor to its
+  limit and loses the attitude. 30 m/s^2 still holds hover through a thrust loss to sigma = 0.3
+  (``g / 0.3 - g = 23 m/s^2``); 10 m/s^2 did not (held-out schedule 71).
+- The integral is clamped to ``|int(e)| <= i_max`` and integrated by forward Euler at the control
+  rate only while the clipped feedback is not pushed further into its clip (conditional
+  integration: anti-windup against ``acc_max`` and through faults).
 """
 
 from __future__ import annotations
@@ -40,9 +48,9 @@ __all__ = ["PID", "PIDGains", "pid_law"]
 class PIDGains:
     """Pole location ``omega`` [rad/s] per channel (z, phi, theta, psi) and the integral clamp."""
 
-    omega: tuple[float, float, float, float] = (5.0, 12.0, 12.0, 10.0)
+    omega: tuple[float, float, float, float] = (12.0, 12.0, 12.0, 12.0)
     i_max: tuple[float, float, float, float] = (0.5, 0.1, 0.1, 0.1)
-    acc_max: tuple[float, float, float, float] = (math.inf, math.inf, math.inf, math.inf)
+    acc_max: tuple[float, float, float, float] = (30.0, 60.0, 60.0, 60.0)
 
     def __post_init__(self) -> None:
         if len(self.omega) != 4 or not all(math.isfinite(w) and w > 0 for w in self.omega):
@@ -86,12 +94,13 @@ def pid_core(obs, prm, st, dt, adapt, u_out, s_out):
             ed = float(obs[i, O_ED + ch])
             integral = integrals[i, ch]
             lim_a = g[16 + ch]
-            acc = float(obs[i, O_RDD + ch]) + min(
-                lim_a, max(-lim_a, -g[ch] * e - g[4 + ch] * ed - g[8 + ch] * integral)
-            )
-            u_out[i, ch] = (acc - f[ch]) / b[ch]
+            raw = -g[ch] * e - g[4 + ch] * ed - g[8 + ch] * integral
+            fb = min(lim_a, max(-lim_a, raw))
+            u_out[i, ch] = (float(obs[i, O_RDD + ch]) + fb - f[ch]) / b[ch]
             s_out[i, ch] = e
-            if adapt:
+            # Conditional integration (anti-windup): while the feedback is clipped, integrate only
+            # in the direction that brings it back inside (d int / dt = e lowers raw when e > 0).
+            if adapt and (raw == fb or (raw > fb and e > 0.0) or (raw < fb and e < 0.0)):
                 lim = g[12 + ch]
                 integrals[i, ch] = min(lim, max(-lim, integral + dt * e))
 
