@@ -1,6 +1,6 @@
 """Evaluate fixed controllers and trained residual agents: tidy metrics, Table I, figures.
 
-    python -m eval                       # the paper evaluation: NPFTC, NSMPDC, PID and the shipped
+    python -m eval                       # the paper evaluation: every fixed controller and the shipped
                                          # residual agents (checkpoints/); ideal and digital
     python -m eval --policies npftc --scenarios heldout-faults --settings digital --seeds 0 1 2
     python -m eval --policies runs/train/<run>/best --scenarios heldout-faults --heldout 100
@@ -63,7 +63,7 @@ def shipped_checkpoints() -> list[str]:
 
 @dataclass
 class EvalConfig:
-    policies: list[str] = field(default_factory=lambda: ["npftc", "nsmpdc", "pid", *shipped_checkpoints()])
+    policies: list[str] = field(default_factory=lambda: [*CONTROLLERS, *shipped_checkpoints()])
     """Fixed controllers by name (quad_ftc_gym.controllers.CONTROLLERS) or checkpoint folders."""
     scenarios: list[str] = field(default_factory=lambda: ["paper-tracking", "paper-regulation"])
     """Registered scenario names."""

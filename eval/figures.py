@@ -18,8 +18,8 @@ from quad_ftc_gym.settings import make_setting, setting_names
 if TYPE_CHECKING:
     from eval.runs import Run
 
-COLORS = {"npftc": "tab:blue", "nsmpdc": "tab:orange", "pid": "tab:green"}
-LABELS = {"npftc": "NPFTC", "nsmpdc": "NSMPDC (reconstruction)", "pid": "PID"}
+COLORS = {"npftc": "tab:blue", "nsmpdc": "tab:orange", "pid": "tab:green", "indi": "tab:purple"}
+LABELS = {"npftc": "NPFTC", "nsmpdc": "NSMPDC (reconstruction)", "pid": "PID", "indi": "INDI"}
 
 
 def _prefer(continuous_time: bool) -> list[str]:

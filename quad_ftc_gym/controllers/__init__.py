@@ -10,11 +10,12 @@ line in ``CONTROLLERS`` (docs/design.md, "How to add").
 from typing import Any
 
 from quad_ftc_gym.controllers.base import CompiledController, Controller, NoState
+from quad_ftc_gym.controllers.indi import INDI, INDIGains
 from quad_ftc_gym.controllers.npftc import NPFTC, NPFTCGains
 from quad_ftc_gym.controllers.nsmpdc import NSMPDC, NSMPDCGains
 from quad_ftc_gym.controllers.pid import PID, PIDGains
 
-CONTROLLERS: dict[str, type[Controller]] = {"npftc": NPFTC, "nsmpdc": NSMPDC, "pid": PID}
+CONTROLLERS: dict[str, type[Controller]] = {"npftc": NPFTC, "nsmpdc": NSMPDC, "pid": PID, "indi": INDI}
 
 #: The compiled law (its bundle entry ``core``) of each compiled controller in ``CONTROLLERS``,
 #: by the controller's name.
@@ -47,6 +48,8 @@ def compiled_law_name(controller: Controller) -> str | None:
 __all__ = [
     "COMPILED_LAWS",
     "CONTROLLERS",
+    "INDI",
+    "INDIGains",
     "NPFTC",
     "NSMPDC",
     "PID",

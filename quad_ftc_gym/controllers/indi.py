@@ -1,0 +1,205 @@
+"""INDI: incremental nonlinear dynamic inversion, the practitioners' fault-tolerant baseline.
+
+Smeur, Chu & de Croon 2016 (JGCD 39(3), doi 10.2514/1.G001490); for rotor faults, Sun, Wang, Chu &
+de Visser 2020. Per channel i (z, phi, theta, psi), every control step::
+
+    nu      = rddot - kp e - kd edot                       desired acceleration (PD on the error)
+    acc_f   = (y_k - y_{k-1}) / dt,  y = LPF(measured rate) the acceleration, estimated
+    u_f     = LPF(u applied at the previous step)           the input that produced it, same filter
+    u       = u_f + (nu - acc_f) / b_i(x)                   the increment
+
+``b`` is the nominal control effectiveness of eq. (3) (``cos(phi) cos(theta) / m`` for thrust,
+``1 / I`` for the torques). Nothing else of the model is used: gravity, drag, the coupling, the
+disturbance and any fault are all in the measured ``acc_f``. So a loss of effectiveness sigma
+only slows the increment loop (``acc_{k+1} - nu ~ (1 - sigma)(acc_k - nu)``, stable for
+0 < sigma < 2) and a bias is measured and cancelled: no fault model, no fault detection.
+
+Both filters are the same second-order Butterworth low-pass (bilinear transform, prewarped to
+``f_cut``), so ``acc_f`` and ``u_f`` carry the same delay (synchronised filtering, Smeur et al.).
+The applied input is estimated as the command clipped to the action box (``center +- half``, the
+authority of each channel, which the digital env enforces); the controller does not see the
+rotors. Defaults: ``f_cut = 15 Hz`` (Indiflight's 2nd-order 15 Hz sync filter), poles
+``omega = 15 rad/s``, ``zeta = 0.8`` (Paparazzi's flown attitude gains are 7-17 rad/s with zeta
+0.8-1.0; ``../shared/paper/DIGITAL.md``, section 2.2).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+from typing import NamedTuple
+
+import numpy as np
+
+from quad_ftc_gym._cache import kernel
+from quad_ftc_gym.actuators import ActionMap
+from quad_ftc_gym.controllers.base import CompiledController
+from quad_ftc_gym.dynamics import O_E, O_ED, O_QD, O_RDD, _affine_obs
+from quad_ftc_gym.params import QuadParams
+
+__all__ = ["INDI", "INDIGains", "butterworth2", "indi_law"]
+
+
+@dataclass(frozen=True)
+class INDIGains:
+    """Design parameters of INDI.
+
+    Attributes
+    ----------
+    omega : 4 floats
+        Natural frequency of the error dynamics ``eddot + 2 zeta omega edot + omega^2 e = 0``
+        per channel (z, phi, theta, psi) [rad/s].
+    zeta : float
+        Their damping ratio.
+    f_cut : float
+        Cut-off of the synchronised 2nd-order Butterworth filters [Hz]; below the Nyquist
+        frequency of the control rate.
+    """
+
+    omega: tuple[float, float, float, float] = (20.0, 20.0, 20.0, 20.0)
+    zeta: float = 0.8
+    f_cut: float = 15.0
+
+    def __post_init__(self) -> None:
+        if len(self.omega) != 4 or not all(
+            isinstance(w, (int, float)) and math.isfinite(w) and w > 0 for w in self.omega
+        ):
+            raise ValueError(f"INDIGains.omega = {self.omega!r} must be 4 finite numbers > 0 [rad/s]")
+        if not (isinstance(self.zeta, (int, float)) and math.isfinite(self.zeta) and self.zeta > 0):
+            raise ValueError(f"INDIGains.zeta = {self.zeta!r} must be a finite number > 0")
+        if not (isinstance(self.f_cut, (int, float)) and math.isfinite(self.f_cut) and self.f_cut > 0):
+            raise ValueError(f"INDIGains.f_cut = {self.f_cut!r} must be a finite number > 0 [Hz]")
+
+    def pack(self) -> np.ndarray:
+        """(kp(4), kd(4)) for the compiled law."""
+        w = np.asarray(self.omega, dtype=float)
+        return np.concatenate([w**2, 2 * self.zeta * w])
+
+    def to_dict(self) -> dict[str, object]:
+        return asdict(self)
+
+
+def butterworth2(f_cut: float, dt: float) -> np.ndarray:
+    """``(b0, b1, b2, a1, a2)`` of the 2nd-order Butterworth low-pass at ``f_cut`` [Hz] sampled at
+    ``dt`` [s] (bilinear transform with prewarping; unit DC gain):
+    ``y_k = b0 x_k + b1 x_{k-1} + b2 x_{k-2} - a1 y_{k-1} - a2 y_{k-2}``."""
+    if not (0 < f_cut < 0.5 / dt):
+        raise ValueError(
+            f"INDI filter cut-off {f_cut} Hz must be in (0, {0.5 / dt:g}) Hz, below the Nyquist frequency of dt={dt} s"
+        )
+    k = math.tan(math.pi * f_cut * dt)
+    q = math.sqrt(2.0)
+    norm = 1.0 / (1.0 + q * k + k * k)
+    b0 = k * k * norm
+    return np.array([b0, 2 * b0, b0, 2 * (k * k - 1) * norm, (1 - q * k + k * k) * norm])
+
+
+class INDIParams(NamedTuple):
+    """What the law reads: the *nominal* packed airframe, the packed gains, the filter
+    coefficients (5,) and the action box (centre (4,), half range (4,))."""
+
+    p: np.ndarray
+    g: np.ndarray
+    filt: np.ndarray
+    center: np.ndarray
+    half: np.ndarray
+
+
+class INDIState(NamedTuple):
+    """Per episode (N, 4, ...): the rate filter's two states, its last output, the input
+    filter's two states, the last applied-input estimate, and whether the filters have started."""
+
+    rate_z: np.ndarray  # (N, 4, 2) transposed direct form II states of LPF(rate)
+    rate_y: np.ndarray  # (N, 4) its last output
+    u_z: np.ndarray  # (N, 4, 2) states of LPF(u)
+    u_last: np.ndarray  # (N, 4) the input applied at the last step (the command, clipped to the box)
+    started: np.ndarray  # (N,) 0 until the first step, which starts the filters at rest
+
+
+@kernel(inline="always")
+def _biquad(f, z, i, ch, x):
+    """One sample of the filter ``f`` on input ``x`` with states ``z[i, ch]``; returns y."""
+    y = f[0] * x + z[i, ch, 0]
+    z[i, ch, 0] = f[1] * x - f[3] * y + z[i, ch, 1]
+    z[i, ch, 1] = f[2] * x - f[4] * y
+    return y
+
+
+@kernel(inline="always")
+def _rest(f, z, i, ch, x):
+    """States of the filter ``f`` at rest on a constant input ``x`` (output x)."""
+    z[i, ch, 0] = (1.0 - f[0]) * x
+    z[i, ch, 1] = (f[2] - f[4]) * x
+
+
+@kernel(inline="always")
+def indi_core(obs, prm, st, dt, adapt, u_out, s_out):
+    """Batched INDI: virtual inputs (N, 4) from observations (N, 30); advances the filters in
+    ``st`` (:class:`INDIState`). ``adapt`` has no role (INDI adapts nothing) and is ignored.
+    ``s_out`` (N, 4) receives the acceleration error ``nu - acc_f``."""
+    p, g, f, center, half = prm.p, prm.g, prm.filt, prm.center, prm.half
+    for i in range(obs.shape[0]):
+        _, b = _affine_obs(obs, i, p)
+        first = st.started[i] == 0.0
+        for ch in range(4):
+            rate = float(obs[i, O_QD + ch])
+            if first:  # at rest on the current rate and the hover input
+                _rest(f, st.rate_z, i, ch, rate)
+                st.rate_y[i, ch] = rate
+                _rest(f, st.u_z, i, ch, center[ch])
+                st.u_last[i, ch] = center[ch]
+            y = _biquad(f, st.rate_z, i, ch, rate)
+            acc_f = (y - st.rate_y[i, ch]) / dt
+            st.rate_y[i, ch] = y
+            u_f = _biquad(f, st.u_z, i, ch, st.u_last[i, ch])
+            nu = float(obs[i, O_RDD + ch]) - g[ch] * float(obs[i, O_E + ch]) - g[4 + ch] * float(obs[i, O_ED + ch])
+            u = u_f + (nu - acc_f) / b[ch]
+            u_out[i, ch] = u
+            s_out[i, ch] = nu - acc_f
+            st.u_last[i, ch] = min(center[ch] + half[ch], max(center[ch] - half[ch], u))
+        st.started[i] = 1.0
+
+
+@kernel()
+def indi_law(obs, p, g, filt, center, half, rate_z, rate_y, u_z, u_last, started, dt, adapt, u_out, s_out):
+    """Flat entry of :func:`indi_core` (bundle fields in order), for calls from Python."""
+    indi_core(
+        obs, INDIParams(p, g, filt, center, half), INDIState(rate_z, rate_y, u_z, u_last, started), dt, adapt,
+        u_out, s_out,
+    )  # fmt: skip
+
+
+class INDI(CompiledController):
+    """INDI as a fixed policy (see the module docstring).
+
+    Parameters
+    ----------
+    nominal : QuadParams
+        The nominal airframe: only its control effectiveness is used.
+    dt : float
+        Control period [s]: the filters are designed for it.
+    action_map : ActionMap, optional
+        The env's action map; its box is the authority the applied-input estimate is clipped to.
+    gains : INDIGains, optional
+    """
+
+    name = "indi"
+    law = staticmethod(indi_law)
+    core = staticmethod(indi_core)
+    Params, State = INDIParams, INDIState
+    gains: INDIGains
+    state: INDIState
+
+    def __init__(self, nominal: QuadParams, dt: float, action_map: ActionMap | None = None,
+                 gains: INDIGains | None = None) -> None:  # fmt: skip
+        super().__init__(nominal, dt, action_map, gains if gains is not None else INDIGains(), adapt=False)
+
+    def _params(self) -> INDIParams:
+        amap = self.action_map
+        return INDIParams(
+            self.nominal.pack(), self.gains.pack(), butterworth2(self.gains.f_cut, self.dt),
+            np.asarray(amap.center, dtype=float), np.asarray(amap.half, dtype=float),
+        )  # fmt: skip
+
+    def _new_state(self, n: int) -> INDIState:
+        return INDIState(np.zeros((n, 4, 2)), np.zeros((n, 4)), np.zeros((n, 4, 2)), np.zeros((n, 4)), np.zeros(n))
