@@ -12,6 +12,7 @@ PAGES = {
     "actuator_authority": ("actuators.md", {"rotor thrusts"}),
     "residual_authority": ("residual.md", {"ratios"}),
     "integration_study": ("integration.md", {"ideal tracking", "ideal regulation", "digital closed loop", "digital replay"}),
+    "gain_study": ("gain_study.md", {"gains"}),
 }  # fmt: skip
 
 
@@ -68,3 +69,27 @@ def test_the_integration_study_runs_on_a_tiny_grid(capsys):
     with pytest.raises(SystemExit):
         main(["--horizon", "1", "--write-docs"])
     assert "--write-docs writes the documented grid only" in capsys.readouterr().err
+
+
+def test_the_gain_study_runs_on_a_tiny_grid_and_its_front_is_undominated(tmp_path):
+    from eval.studies.gain_study import Point, main, pareto
+
+    blocks = main(["--heldout", "1", "--w", "0.05", "0.3", "--upsilon2", "25", "--rho", "0.001", "--g-scale", "1",
+                   "--figure", str(tmp_path / "g.png")])  # fmt: skip
+    rows = blocks["gains"].splitlines()[2:]
+    assert sorted(r.split(" | ")[0] for r in rows) == [
+        "| INDI",
+        "| NPFTC",
+        "| NPFTC, paper's gains",
+        "| NSMPDC",
+        "| PID",
+    ]
+    nsmpdc = next(r for r in rows if r.startswith("| NSMPDC"))
+    assert "| 1.000 | 1.0 |" in nsmpdc  # the reference is 1 on both axes
+    assert (tmp_path / "g.png").stat().st_size > 10_000
+
+    def pt(itae: float, tv: float, failed: int = 0) -> Point:
+        return Point("x", {}, itae, tv, [], [], 0.0, failed)
+
+    a, b, c, d = pt(1.0, 1.0), pt(0.5, 2.0), pt(0.8, 3.0), pt(0.1, 0.1, failed=1)
+    assert pareto([a, b, c, d]) == [a, b]  # c is beaten by b on both; d failed
