@@ -12,10 +12,17 @@ from typing import Any
 from quad_ftc_gym.controllers.base import CompiledController, Controller, NoState
 from quad_ftc_gym.controllers.indi import INDI, INDIGains
 from quad_ftc_gym.controllers.npftc import NPFTC, NPFTCGains
+from quad_ftc_gym.controllers.npftc_implicit import ImplicitNPFTC
 from quad_ftc_gym.controllers.nsmpdc import NSMPDC, NSMPDCGains
 from quad_ftc_gym.controllers.pid import PID, PIDGains
 
-CONTROLLERS: dict[str, type[Controller]] = {"npftc": NPFTC, "nsmpdc": NSMPDC, "pid": PID, "indi": INDI}
+CONTROLLERS: dict[str, type[Controller]] = {
+    "npftc": NPFTC,
+    "npftc-implicit": ImplicitNPFTC,
+    "nsmpdc": NSMPDC,
+    "pid": PID,
+    "indi": INDI,
+}
 
 #: The compiled law (its bundle entry ``core``) of each compiled controller in ``CONTROLLERS``,
 #: by the controller's name.
@@ -50,6 +57,7 @@ __all__ = [
     "CONTROLLERS",
     "INDI",
     "INDIGains",
+    "ImplicitNPFTC",
     "NPFTC",
     "NSMPDC",
     "PID",
