@@ -34,6 +34,9 @@ RESET_OPTIONS = frozenset(
 #: Batches at least this large use the multi-core kernel.
 PARALLEL_THRESHOLD = 64
 
+#: Position of ``active`` among ``step_batch``'s arguments (after SimState's fields and ``actions``).
+_ACTIVE_ARG = len(D.SimState._fields) + 1
+
 
 __all__ = [
     "PARALLEL_THRESHOLD",
@@ -277,8 +280,7 @@ class SimBatch:
         act = self.active if active is None else active
         args = self._flat_args()
         if active is not None:  # another mask in the place of self.active
-            k = len(D.SimState._fields) + 1
-            args = (*args[:k], act, *args[k + 1 :])
+            args = (*args[:_ACTIVE_ARG], act, *args[_ACTIVE_ARG + 1 :])
         ok = self._kernel(*args)
         if not ok:  # nothing was stepped
             self._raise_bad_action(act)

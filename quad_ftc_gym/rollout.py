@@ -55,22 +55,23 @@ class Trajectory:
         """True tracking errors e = q - r (N, R, 4), float64 (not the observation's)."""
         return self.tracking[:, :, :4]
 
+    def _per_step(self, columns: slice | int) -> np.ndarray:
+        """A copy of the info ``columns`` whose reset row, which has no step, holds the first step's."""
+        out = self.info[:, :, columns].copy()
+        if out.shape[1] > 1:
+            out[:, 0] = out[:, 1]
+        return out
+
     @property
     def saturated(self) -> np.ndarray:
         """Rotor-limit flags (N, R) of each sample's step (the reset row holds the first step's)."""
-        sat = self.info[:, :, D.I_SAT].copy()
-        if sat.shape[1] > 1:
-            sat[:, 0] = sat[:, 1]
-        return sat
+        return self._per_step(D.I_SAT)
 
     @property
     def u_applied(self) -> np.ndarray:
         """Applied inputs (N, R, 4), a copy; the reset row, which has none, holds the first step's
         (so ``metrics.control_energy`` integrates over the whole grid)."""
-        u = self.info[:, :, D.I_UAPP : D.I_UAPP + 4].copy()
-        if u.shape[1] > 1:
-            u[:, 0] = u[:, 1]
-        return u
+        return self._per_step(slice(D.I_UAPP, D.I_UAPP + 4))
 
 
 _LAW: Any = None  # the compiled law: bound in each copy of the loop (closed_loop)

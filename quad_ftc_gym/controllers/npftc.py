@@ -218,14 +218,33 @@ class NPFTCState(NamedTuple):
 
 
 @kernel(inline="always")
+def _rbf_term(e, ed, s, W, i, ch, centers, g, dt, adapt):
+    """The RBF network's output ``W_hat^T H(e, edot)`` (14)-(15); advances W by (16), projected
+    onto ``|W_j| <= W_max``, when ``adapt``."""
+    zeta2 = g[_ZETA] * g[_ZETA]
+    wh = 0.0
+    for j in range(centers.shape[0]):
+        h = math.exp(-((e - centers[j]) ** 2 + (ed - centers[j]) ** 2) / zeta2)
+        wh += W[i, ch, j] * h
+        if adapt:
+            W[i, ch, j] = min(g[_WMAX], max(-g[_WMAX], W[i, ch, j] + dt * g[_UPS1] * h * s))
+    return wh
+
+
+@kernel(inline="always")
+def _adapt_phi(Phi, i, ch, s, th, g, dt):
+    """One forward-Euler step of the anti-fault law (17), ``th = tanh(s / w)``, projected onto
+    ``[0, Phi_max]``."""
+    Phi[i, ch] = min(g[_PHIMAX], max(0.0, Phi[i, ch] + dt * (g[_UPS2] * s * th - g[_KAPPA] * Phi[i, ch])))
+
+
+@kernel(inline="always")
 def npftc_core(obs, prm, st, dt, adapt, u_out, s_out):
     """Batched NPFTC: virtual inputs (N, 4) from observations (N, 30); advances ``st``
     (:class:`NPFTCState`) unless ``adapt`` is False, which freezes both adaptive laws (their
     current values still act). ``s_out`` (N, 4) receives the sliding variables.
     """
     p, g, centers, W, Phi = prm.p, prm.g, prm.centers, st.W, st.Phi
-    n_rbf = centers.shape[0]
-    zeta2 = g[_ZETA] * g[_ZETA]
     w = g[_W]
     for i in range(obs.shape[0]):
         f, b = _affine_obs(obs, i, p)
@@ -233,16 +252,11 @@ def npftc_core(obs, prm, st, dt, adapt, u_out, s_out):
             e = float(obs[i, O_E + ch])
             ed = float(obs[i, O_ED + ch])
             acc, s = _eddot_star(e, ed, g)
-            wh = 0.0
-            for j in range(n_rbf):
-                h = math.exp(-((e - centers[j]) ** 2 + (ed - centers[j]) ** 2) / zeta2)
-                wh += W[i, ch, j] * h
-                if adapt:  # eq. (16), projected onto |W_j| <= W_max
-                    W[i, ch, j] = min(g[_WMAX], max(-g[_WMAX], W[i, ch, j] + dt * g[_UPS1] * h * s))
+            wh = _rbf_term(e, ed, s, W, i, ch, centers, g, dt, adapt)
             th = math.tanh(s / w)
             u_out[i, ch] = (float(obs[i, O_RDD + ch]) - f[ch] - Phi[i, ch] * th - wh + acc) / b[ch]
-            if adapt:  # eq. (17), projected onto [0, Phi_max]
-                Phi[i, ch] = min(g[_PHIMAX], max(0.0, Phi[i, ch] + dt * (g[_UPS2] * s * th - g[_KAPPA] * Phi[i, ch])))
+            if adapt:
+                _adapt_phi(Phi, i, ch, s, th, g, dt)
             s_out[i, ch] = s
 
 

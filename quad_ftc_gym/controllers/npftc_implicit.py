@@ -36,29 +36,22 @@ import math
 import numpy as np
 
 from quad_ftc_gym._cache import kernel
-from quad_ftc_gym.actuators import ActionMap
-from quad_ftc_gym.controllers.base import CompiledController
 from quad_ftc_gym.controllers.npftc import (
     _BETA2,
     _ETA2,
     _G1,
     _G2,
-    _KAPPA,
-    _PHIMAX,
     _TC2,
-    _UPS1,
-    _UPS2,
     _W,
-    _WMAX,
-    _ZETA,
-    NPFTCGains,
+    NPFTC,
     NPFTCParams,
     NPFTCState,
+    _adapt_phi,
+    _rbf_term,
     _spow,
     _surface,
 )
 from quad_ftc_gym.dynamics import O_E, O_ED, O_RDD, _affine_obs
-from quad_ftc_gym.params import QuadParams
 
 __all__ = ["ImplicitNPFTC", "implicit_npftc_law", "reaching_step"]
 
@@ -110,8 +103,6 @@ def implicit_npftc_core(obs, prm, st, dt, adapt, u_out, s_out):
     :class:`~quad_ftc_gym.controllers.npftc.NPFTCState`) unless ``adapt`` is False. ``s_out``
     (N, 4) receives the sliding variables."""
     p, g, centers, W, Phi = prm.p, prm.g, prm.centers, st.W, st.Phi
-    n_rbf = centers.shape[0]
-    zeta2 = g[_ZETA] * g[_ZETA]
     w = g[_W]
     g1 = g[_G1]
     for i in range(obs.shape[0]):
@@ -121,20 +112,14 @@ def implicit_npftc_core(obs, prm, st, dt, adapt, u_out, s_out):
             ed = float(obs[i, O_ED + ch])
             s, lam, dd, k, r = _surface(e, ed, g)
             beta = r * abs(lam) ** (r - 1.0) * k / dd if lam != 0.0 else 0.0  # ds / d(edot)
-            wh = 0.0
-            for j in range(n_rbf):
-                hj = math.exp(-((e - centers[j]) ** 2 + (ed - centers[j]) ** 2) / zeta2)
-                wh += W[i, ch, j] * hj
-                if adapt:  # eq. (16), projected onto |W_j| <= W_max
-                    W[i, ch, j] = min(g[_WMAX], max(-g[_WMAX], W[i, ch, j] + dt * g[_UPS1] * hj * s))
+            wh = _rbf_term(e, ed, s, W, i, ch, centers, g, dt, adapt)
             y0 = _reaching_step(s, dt, g)
             y = _robust_target(y0 - dt * beta * wh, dt * beta * Phi[i, ch], w)
             e_next = e + dt * ed
             v = (1.0 + g1 * g1 * e_next * e_next) / k * _spow(y - math.atan(g1 * e_next), 1.0 / r)
             u_out[i, ch] = (float(obs[i, O_RDD + ch]) + (v - ed) / dt - f[ch]) / b[ch]
-            if adapt:  # eq. (17), projected onto [0, Phi_max]
-                th = math.tanh(s / w)
-                Phi[i, ch] = min(g[_PHIMAX], max(0.0, Phi[i, ch] + dt * (g[_UPS2] * s * th - g[_KAPPA] * Phi[i, ch])))
+            if adapt:
+                _adapt_phi(Phi, i, ch, s, math.tanh(s / w), g, dt)
             s_out[i, ch] = s
 
 
@@ -144,30 +129,14 @@ def implicit_npftc_law(obs, p, g, centers, W, Phi, dt, adapt, u_out, s_out):
     implicit_npftc_core(obs, NPFTCParams(p, g, centers), NPFTCState(W, Phi), dt, adapt, u_out, s_out)
 
 
-class ImplicitNPFTC(CompiledController):
+class ImplicitNPFTC(NPFTC):
     """NPFTC with its sliding dynamics discretized exactly and implicitly (module docstring).
 
-    Same parameters as :class:`~quad_ftc_gym.controllers.NPFTC` (``NPFTCGains``, the paper's by
-    default); ``dt`` is the step the discretization is exact for.
+    Everything but the law is NPFTC's: the parameters (``NPFTCGains``, the paper's by default),
+    the bundles, the initial state and the ``W``/``Phi`` views; ``dt`` is the step the
+    discretization is exact for.
     """
 
     name = "npftc-implicit"
     law = staticmethod(implicit_npftc_law)
     core = staticmethod(implicit_npftc_core)
-    Params, State = NPFTCParams, NPFTCState
-    gains: NPFTCGains
-    state: NPFTCState
-
-    def __init__(self, nominal: QuadParams, dt: float, action_map: ActionMap | None = None,
-                 gains: NPFTCGains | None = None, adapt: bool = True) -> None:  # fmt: skip
-        super().__init__(nominal, dt, action_map, gains if gains is not None else NPFTCGains(), adapt)
-
-    def _params(self) -> NPFTCParams:
-        return NPFTCParams(self.nominal.pack(), self.gains.pack(), self.gains.centers)
-
-    def _new_state(self, n: int) -> NPFTCState:
-        return NPFTCState(np.zeros((n, 4, self.gains.n)), np.zeros((n, 4)))
-
-    def _initial_state(self, mask: np.ndarray) -> None:
-        self.state.W[mask] = self.gains.W0
-        self.state.Phi[mask] = self.gains.Phi0
