@@ -7,7 +7,10 @@ on-disk cache goes wrong *between* processes: one process writes a kernel, a lat
 
 from __future__ import annotations
 
+import contextlib
 import importlib
+import io
+import json
 import os
 import pkgutil
 import random
@@ -160,7 +163,15 @@ def test_vector_env_then_a_batch_then_one_episode_does_not_crash(tmp_path: Path)
     run(simulate_snippet("NPFTC", 64), tmp_path)
     third = run(simulate_snippet("NPFTC", 1), tmp_path, check=False)
     assert third.returncode == 0, f"exit code {third.returncode}\n{third.stderr[-3000:]}"
-    assert third.stdout.strip() == run(simulate_snippet("NPFTC", 1), tmp_path / "cold").stdout.strip()
+    assert third.stdout.strip() == in_this_process(simulate_snippet("NPFTC", 1))
+
+
+def in_this_process(snippet: str) -> str:
+    """What ``snippet`` prints when this test process runs it (its kernels compiled or loaded
+    here, not from the cache under test)."""
+    with contextlib.redirect_stdout(io.StringIO()) as out:
+        exec(PRELUDE + snippet, {"__name__": "__main__"})
+    return out.getvalue().strip()
 
 
 NUMBA_AS_SHIPPED = (
@@ -307,13 +318,31 @@ def run_all(names: list[str], cache_home: Path, env: dict[str, str] | None = Non
         return {name: out.stdout.strip().splitlines()[-1] for name, out in zip(names, outs)}
 
 
+def run_in_one_process(names: list[str], cache_home: Path, env: dict[str, str] | None = None) -> dict[str, str]:
+    """Run the entry points in this order, one after the other in a single interpreter (each in
+    fresh globals): every kernel is compiled once, not once per process, and the numbers must not
+    depend on what the process ran before."""
+    snippet = (
+        "import contextlib, io\n"
+        f"snippets = {[(name, PRELUDE + ENTRY_POINTS[name]) for name in names]!r}\n"
+        "lines = {}\n"
+        "for name, code in snippets:\n"
+        "    with contextlib.redirect_stdout(io.StringIO()) as out:\n"
+        "        exec(code, {'__name__': '__main__'})\n"
+        "    lines[name] = out.getvalue().strip().splitlines()[-1]\n"
+        "print(json.dumps(lines))\n"
+    )
+    return json.loads(run(snippet, cache_home, env=env).stdout.strip().splitlines()[-1])
+
+
 @pytest.mark.stress
 def test_entry_points_in_any_order_and_two_at_a_time_give_the_numbers_of_an_uncached_run(tmp_path: Path) -> None:
     """The stress test of issue 9: every entry point that compiles, as separate processes, in
     shuffled orders, two at a time, each order on a fresh cache; none crashes, each prints the
-    numbers it prints with the disk cache off, and the cache each order leaves is sound."""
+    numbers it prints with the disk cache off (all of them run in one process, so a number that
+    depends on what ran before fails too), and the cache each order leaves is sound."""
     t0 = time.perf_counter()
-    reference = run_all(list(ENTRY_POINTS), tmp_path / "off", env={"QUAD_FTC_GYM_CACHE": "0"})
+    reference = run_in_one_process(list(ENTRY_POINTS), tmp_path / "off", env={"QUAD_FTC_GYM_CACHE": "0"})
     print(f"uncached reference: {time.perf_counter() - t0:.0f} s")
     for seed in (0, 1, 2):
         home = tmp_path / f"order{seed}"
