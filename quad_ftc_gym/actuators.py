@@ -24,10 +24,13 @@ import numpy as np
 
 from quad_ftc_gym.params import QuadParams
 
-__all__ = ["ActuatorModel", "ActionMap", "DEFAULT_MAX_ROTOR_SPEED"]
+__all__ = ["ActuatorModel", "ActionMap", "RotorDynamics", "DEFAULT_MAX_ROTOR_SPEED", "DEFAULT_ROTOR_TAU"]
 
 #: Default rotor speed limit [rad/s] (13,400 rpm): 39.2 N per rotor with bT = 2e-5 N s^2 (docs/actuators.md).
 DEFAULT_MAX_ROTOR_SPEED = 1400.0
+#: Default rotor time constant [s] of the realistic setting: PX4 SIH's ``SIH_T_TAU`` default and the
+#: 47.8 ms identified for a 3DR Iris with its ESCs in Paparazzi's INDI airframe (docs/actuators.md).
+DEFAULT_ROTOR_TAU = 0.05
 
 
 @dataclass(frozen=True)
@@ -119,3 +122,56 @@ class ActionMap:
     def to_action(self, u: np.ndarray) -> np.ndarray:
         """The (float64) action that commands ``u``; controllers use it to emit actions."""
         return (np.asarray(u, dtype=float) - np.asarray(self.center)) / np.asarray(self.half)
+
+
+@dataclass(frozen=True)
+class RotorDynamics:
+    """Rotors that take time to change speed: ``tau dOmega/dt = Omega_cmd - Omega`` per rotor, the
+    commanded speed ``Omega_cmd`` already within the :class:`ActuatorModel` limits, the rotor
+    acceleration limited to ``slew``. The rotor speeds are states of the plant, integrated in the
+    same RK4 as the airframe (``dynamics._rk4_rotors``); a reset starts them at the speeds of
+    the action 0 (hover).
+
+    Attributes
+    ----------
+    tau : float
+        Time constant [s], > 0 (``Setting(rotor=None)``: no rotor dynamics). Default 0.05 s
+        (``DEFAULT_ROTOR_TAU``; sources in docs/actuators.md).
+    slew : float or None
+        Largest rotor acceleration abs(dOmega/dt) [rad/s^2], > 0; ``None`` (the default, as
+        PX4's ``MOT_SLEW_MAX`` and ArduPilot's ``MOT_SLEW_UP_TIME``): no limit.
+    """
+
+    tau: float = DEFAULT_ROTOR_TAU
+    slew: float | None = None
+
+    def __post_init__(self) -> None:
+        if (
+            isinstance(self.tau, bool)
+            or not isinstance(self.tau, (int, float))
+            or not (math.isfinite(self.tau) and self.tau > 0)
+        ):
+            raise ValueError(
+                f"RotorDynamics: tau must be a time constant > 0 s, got {self.tau!r} "
+                "(for rotors without dynamics leave the setting's rotor at None)"
+            )
+        if self.slew is not None and (
+            isinstance(self.slew, bool)
+            or not isinstance(self.slew, (int, float))
+            or not (self.slew > 0 and not math.isnan(self.slew))
+        ):
+            raise ValueError(f"RotorDynamics: slew must be > 0 rad/s^2 or None (no limit), got {self.slew!r}")
+        object.__setattr__(self, "tau", float(self.tau))
+        if self.slew is not None:
+            object.__setattr__(self, "slew", None if math.isinf(self.slew) else float(self.slew))
+
+    def step_response(self, t: np.ndarray, omega0: float, omega_cmd: float) -> np.ndarray:
+        """The closed-form speed after a step of the command at t = 0 (no slew limit)."""
+        return omega_cmd + (omega0 - omega_cmd) * np.exp(-np.asarray(t, dtype=float) / self.tau)
+
+    def to_dict(self) -> dict[str, object]:
+        return {"tau": self.tau, "slew": self.slew}
+
+    @classmethod
+    def from_dict(cls, d: dict[str, object]) -> RotorDynamics:
+        return cls(**d)  # type: ignore[arg-type]

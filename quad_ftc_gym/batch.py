@@ -21,14 +21,21 @@ import numpy as np
 from gymnasium import spaces
 
 from quad_ftc_gym import dynamics as D
-from quad_ftc_gym.actuators import ActionMap
+from quad_ftc_gym.actuators import ActionMap, RotorDynamics
 from quad_ftc_gym.disturbances import Disturbance, make_disturbance
 from quad_ftc_gym.faults import FaultSchedule, make_fault_source
 from quad_ftc_gym.scenarios import Scenario, _state8, make_scenario
+from quad_ftc_gym.sensors import S_DIM, SensorModel, sensor_rows
 from quad_ftc_gym.signals import pack_signals
 
+#: The realistic setting's effects (``Setting`` fields) that ``gym.make`` keywords and reset
+#: options set: ``delay`` (whole control periods; 0: none), ``rotor`` (a ``RotorDynamics``, its
+#: dict, or False: none), ``sensor`` (a ``SensorModel``, its dict, or False: none). ``None`` keeps
+#: the scenario's own.
+EFFECTS = ("delay", "rotor", "sensor")
+
 RESET_OPTIONS = frozenset(
-    {"scenario", "fault_schedule", "initial_state", "disturbance", "fault_index", "initial_index", "delay"}
+    {"scenario", "fault_schedule", "initial_state", "disturbance", "fault_index", "initial_index", *EFFECTS}
 )
 
 #: Batches at least this large use the multi-core kernel.
@@ -44,8 +51,11 @@ __all__ = [
     "SimBatch",
     "action_space",
     "config_row",
-    "with_delay",
+    "with_effects",
+    "EFFECTS",
+    "hover_rotor_speeds",
     "info_fields",
+    "truth_rows",
     "observation_space",
     "validate_options",
 ]
@@ -72,10 +82,25 @@ def validate_options(options: Mapping[str, Any] | None) -> dict[str, Any]:
     return dict(options)
 
 
-def with_delay(scen: Scenario, delay: int | None) -> Scenario:
-    """``scen`` with a command delay of ``delay`` control periods (``Setting.delay``); ``None``
-    keeps its own."""
-    return scen if delay is None else scen.replace(delay=delay)
+def _effect(name: str, value: Any) -> Any:
+    """An effect's keyword or option value as the ``Setting`` field it sets (validated there)."""
+    if name == "delay":
+        return 0 if value is False else value
+    if value is False:
+        return None
+    if isinstance(value, Mapping):
+        return (RotorDynamics if name == "rotor" else SensorModel).from_dict(dict(value))
+    return value
+
+
+def with_effects(scen: Scenario, **effects: Any) -> Scenario:
+    """``scen`` with the effects given (``EFFECTS``: ``delay``, ``rotor``, ``sensor``); an effect
+    given as ``None`` keeps the scenario's own."""
+    unknown = set(effects) - set(EFFECTS)
+    if unknown:
+        raise ValueError(f"unknown effect(s) {sorted(unknown)}; valid: {list(EFFECTS)}")
+    changes = {k: _effect(k, v) for k, v in effects.items() if v is not None}
+    return scen.replace(**changes) if changes else scen
 
 
 def config_row(scen: Scenario) -> np.ndarray:
@@ -95,13 +120,43 @@ def config_row(scen: Scenario) -> np.ndarray:
     c[D.C_W_RATE] = scen.reward.rate
     c[D.C_W_EFFORT] = scen.reward.effort
     c[D.C_DELAY] = scen.setting.delay or 0
+    rotor = scen.setting.rotor
+    c[D.C_ROTOR_TAU] = 0.0 if rotor is None else rotor.tau
+    c[D.C_ROTOR_SLEW] = np.inf if rotor is None or rotor.slew is None else rotor.slew
+    sensor = scen.setting.sensor
+    if sensor is not None:
+        c[D.C_SENSE] = 1.0
+        c[D.C_SENSOR : D.C_SENSOR + S_DIM] = sensor_rows(sensor, scen.control_dt)
     return c
 
 
-def info_fields(inf: np.ndarray, rew: np.ndarray) -> dict[str, Any]:
+def hover_rotor_speeds(scen: Scenario) -> np.ndarray:
+    """The rotor speeds (4,) [rad/s] the action 0 (nominal hover) commands on ``scen``'s plant, within
+    its limits: where a reset starts rotors that are plant states."""
+    amap = ActionMap.for_airframe(scen.nominal)
+    w = D.inverse_mixer(np.asarray(amap.center, dtype=float), scen.plant.pack())
+    wmin, wmax = scen.actuator.w_bounds()
+    w = np.clip(w, wmin, wmax)
+    return np.sign(w) * np.sqrt(np.abs(w))
+
+
+def truth_rows(x: np.ndarray, ebuf: np.ndarray, obs: np.ndarray) -> np.ndarray:
+    """One new array (..., 24) of the true state, the true (e, edot) and the measured state, from a
+    batch's (or one env's) ``x``, ``ebuf`` and ``obs`` rows: :func:`info_fields`' ``truth``."""
+    return np.concatenate([x, ebuf[..., :8], obs[..., :8]], axis=-1)
+
+
+def info_fields(inf: np.ndarray, rew: np.ndarray, truth: np.ndarray | None = None) -> dict[str, Any]:
     """The numeric ``info`` entries as views of kernel info rows ``inf`` (..., 31) and reward rows
-    ``rew`` (..., 4): one env's rows (1-D) or a batch's (2-D). Pass copies: the kernel reuses its."""
-    return {
+    ``rew`` (..., 4): one env's rows (1-D) or a batch's (2-D). Pass copies: the kernel reuses its.
+
+    With ``truth`` (:func:`truth_rows`; the envs pass it when a ``SensorModel`` makes the
+    observation a measurement): ``state`` and ``error`` (e, edot) are the truth at the
+    observation's time, ``measurement`` what the observation says the state is."""
+    out = {} if truth is None else {
+        "state": truth[..., :8], "error": truth[..., 8:16], "measurement": truth[..., 16:24]
+    }  # fmt: skip
+    return out | {
         "t": inf[..., D.I_T_OBS],
         "fault_sigma": inf[..., D.I_SIGMA : D.I_SIGMA + 4],
         "fault_xi": inf[..., D.I_XI : D.I_XI + 4],
@@ -160,10 +215,14 @@ class SimBatch:
         self.ebuf = np.zeros((n, D.EBUF_DIM))
         self.ebuf[:, D.E_DCACHE_T] = np.nan
         self.abuf = np.zeros((n, max(1, scenario.setting.delay or 0), 4))
+        self.rotor = np.zeros((n, 4))
+        self.sens = np.zeros((n, 7))
+        self.rng = np.zeros(n, dtype=np.uint64)
         self.max_steps = np.full(n, self._horizon(scenario), dtype=np.int64)
         self.schedules: list[FaultSchedule] = [FaultSchedule.none()] * n
         self.disturbances: list[Disturbance] = [Disturbance.none()] * n
         self._cache: dict[tuple[int, ...], tuple[Any, Any]] = {}
+        self.sensing = np.zeros(n, dtype=np.bool_)  # the env's observation is measured (a SensorModel)
         self._flat: tuple[Any, ...] | None = None
 
     def _horizon(self, scen: Scenario) -> int:
@@ -177,7 +236,9 @@ class SimBatch:
         )  # fmt: skip
 
     def sim_state(self) -> D.SimState:
-        return D.SimState(steps=self.steps, x=self.x, ebuf=self.ebuf, abuf=self.abuf)
+        return D.SimState(
+            steps=self.steps, x=self.x, ebuf=self.ebuf, abuf=self.abuf, rotor=self.rotor, sens=self.sens, rng=self.rng
+        )
 
     def step_out(self) -> D.StepOut:
         return D.StepOut(
@@ -226,9 +287,12 @@ class SimBatch:
 
     def _pack(self, i: int, scen: Scenario, sched: FaultSchedule, dist: Disturbance) -> None:
         """Write episode ``i``'s scenario, schedule and disturbance into the packed arrays."""
-        plant, cfg, max_steps = self._cached(scen, (), lambda s: (s.plant.pack(), config_row(s), self._horizon(s)))
+        plant, cfg, max_steps, hover = self._cached(
+            scen, (), lambda s: (s.plant.pack(), config_row(s), self._horizon(s), hover_rotor_speeds(s))
+        )
         self.plant[i] = plant
         self.cfg[i] = cfg
+        self.rotor[i] = hover
         self.max_steps[i] = max_steps
         self._grow("abuf", 1, scen.setting.delay or 0)
         self._grow("events", 1, len(sched.events))
@@ -247,7 +311,8 @@ class SimBatch:
     def reset_one(self, i: int, rng: np.random.Generator, options: Mapping[str, Any] | None = None) -> dict[str, Any]:
         """Start episode ``i``: draw or take its scenario, faults, disturbance and initial state."""
         opts = validate_options(options)
-        scen = with_delay(make_scenario(opts["scenario"]) if "scenario" in opts else self.base, opts.get("delay"))
+        scen = make_scenario(opts["scenario"]) if "scenario" in opts else self.base
+        scen = with_effects(scen, **{k: opts.get(k) for k in EFFECTS})
         if scen.control_dt != self.dt or scen.n_substeps != self.nsub:
             raise ValueError(
                 f"scenario {scen.name!r} has control_dt={scen.control_dt}, n_substeps={scen.n_substeps}, but this env "
@@ -274,12 +339,21 @@ class SimBatch:
         self.ebuf[i, D.E_DCACHE_T] = np.nan  # new disturbance: no cached value
         self.abuf[i] = 0.0  # nothing commanded yet: the delayed periods apply hover (action 0)
         self.info[i] = 0.0
-        D.observe(self.x[i : i + 1], np.zeros(1), self.ref_off[i : i + 1], self.ref_sin[i : i + 1],
-                  self.ref_step[i : i + 1], np.zeros(1), self.obs[i : i + 1], self.ebuf[i : i + 1])  # fmt: skip
+        sensor = scen.setting.sensor
+        self.sensing[i] = sensor is not None
+        if sensor is not None:  # drawn after the episode's own draws, which stay those of no sensing
+            self.rng[i] = rng.integers(0, 2**64, dtype=np.uint64)
+            self.sens[i, 0:3] = rng.normal(0.0, 1.0, 3) * sensor.gyro_bias  # turn-on bias
+            self.sens[i, 3:6] = rng.normal(0.0, 1.0, 3) * sensor.attitude_drift  # stationary start
+        j = slice(i, i + 1)
+        D.observe(self.x[j], np.zeros(1), self.ref_off[j], self.ref_sin[j], self.ref_step[j], np.zeros(1),
+                  self.obs[j], self.ebuf[j], self.sens[j], self.rng[j], self.cfg[j])  # fmt: skip
         return {
             "scenario": scen.id,
             "setting": scen.setting.name,
             "delay": scen.setting.delay or 0,
+            "rotor": None if scen.setting.rotor is None else scen.setting.rotor.to_dict(),
+            "sensor": None if scen.setting.sensor is None else scen.setting.sensor.to_dict(),
             "fault_schedule": sched.to_dict(),
             "initial_state": x0.copy(),
             "t": 0.0,

@@ -30,6 +30,7 @@ import numpy as np
 from numba import prange
 
 from quad_ftc_gym._cache import kernel, specialize
+from quad_ftc_gym.sensors import S_ALT, S_ATT, S_CLIMB, S_DRIFT_A, S_DRIFT_B, S_GYRO, S_HOLD, S_WALK, _normal
 
 __all__ = [
     "mixer",
@@ -72,7 +73,11 @@ C_W_TRACK = 14  # 4 entries: tracking weights per channel
 C_W_RATE = 18  # rate weight
 C_W_EFFORT = 19  # effort weight
 C_DELAY = 20  # command delay: the action applied is the one commanded this many control periods earlier
-CFG_DIM = 21
+C_ROTOR_TAU = 21  # rotor time constant [s]; 0: no rotor dynamics (the commanded speeds act at once)
+C_ROTOR_SLEW = 22  # rotor acceleration limit [rad/s^2] (inf: none); used only with C_ROTOR_TAU > 0
+C_SENSE = 23  # 1.0: the observation is measured (``sensors.SensorModel``); 0.0: it is the true state
+C_SENSOR = 24  # 8 entries: the sensor model's per-sample numbers (``sensors.S_*``)
+CFG_DIM = 32
 
 # Columns of a fault-event row.
 EV_TARGET, EV_T_ON, EV_T_OFF, EV_S_OFF, EV_S_AMP, EV_S_OMEGA, EV_S_PHASE, EV_XI = range(8)
@@ -313,6 +318,86 @@ def _rk4(x, h, u0, d0, um, dm, u1, d1, omega_t, p):
 
 
 @kernel(inline="always")
+def _airframe_inputs(om, f, p):
+    """The inputs reaching the airframe from rotor speeds ``om`` (4-tuple, rad/s) under the faults
+    ``f = (sigma, xi, rotor sigma)`` of :func:`_faults`: eq. (4) on ``M (sigma_rotor * w)``, and
+    ``Omega_t``. Returns (u_f, Omega_t)."""
+    sig, xi, sr = f
+    ua = _mix(
+        sr[0] * om[0] * abs(om[0]), sr[1] * om[1] * abs(om[1]), sr[2] * om[2] * abs(om[2]),
+        sr[3] * om[3] * abs(om[3]), p,
+    )  # fmt: skip
+    uf = (
+        sig[0] * ua[0] + xi[0],
+        sig[1] * ua[1] + xi[1],
+        sig[2] * ua[2] + xi[2],
+        sig[3] * ua[3] + xi[3],
+    )
+    return uf, -om[0] + om[1] - om[2] + om[3]
+
+
+@kernel(inline="always")
+def _rotor_rate(om, omc, tau, slew):
+    """First-order rotor dynamics ``tau dOmega/dt = Omega_cmd - Omega``, each rotor's
+    acceleration limited to ``slew`` [rad/s^2]."""
+    return (
+        min(slew, max(-slew, (omc[0] - om[0]) / tau)),
+        min(slew, max(-slew, (omc[1] - om[1]) / tau)),
+        min(slew, max(-slew, (omc[2] - om[2]) / tau)),
+        min(slew, max(-slew, (omc[3] - om[3]) / tau)),
+    )
+
+
+@kernel(inline="always")
+def _rk4_rotors(x, om, h, f0, d0, fm, dm, f1, d1, omc, tau, slew, p):
+    """One RK4 step of eq. (1) with the rotor speeds ``om`` as four more states (the commanded
+    speeds ``omc`` held): 12 states, the inputs and ``Omega_t`` of each stage from its own rotor
+    speeds. The faults ``f*`` and disturbances ``d*`` are given at the step's start, midpoint and
+    end. Returns (x, om) as 8- and 4-tuples."""
+    z, ph, th, ps, vz, vp, vt, vs = x
+    hh = 0.5 * h
+    u, ot = _airframe_inputs(om, f0, p)
+    a1 = _accel(ph, th, vz, vp, vt, vs, u, d0, ot, p)
+    r1 = _rotor_rate(om, omc, tau, slew)
+    om2 = (om[0] + hh * r1[0], om[1] + hh * r1[1], om[2] + hh * r1[2], om[3] + hh * r1[3])
+    ph2, th2 = ph + hh * vp, th + hh * vt
+    vz2, vp2, vt2, vs2 = vz + hh * a1[0], vp + hh * a1[1], vt + hh * a1[2], vs + hh * a1[3]
+    u, ot = _airframe_inputs(om2, fm, p)
+    a2 = _accel(ph2, th2, vz2, vp2, vt2, vs2, u, dm, ot, p)
+    r2 = _rotor_rate(om2, omc, tau, slew)
+    om3 = (om[0] + hh * r2[0], om[1] + hh * r2[1], om[2] + hh * r2[2], om[3] + hh * r2[3])
+    ph3, th3 = ph + hh * vp2, th + hh * vt2
+    vz3, vp3, vt3, vs3 = vz + hh * a2[0], vp + hh * a2[1], vt + hh * a2[2], vs + hh * a2[3]
+    u, ot = _airframe_inputs(om3, fm, p)
+    a3 = _accel(ph3, th3, vz3, vp3, vt3, vs3, u, dm, ot, p)
+    r3 = _rotor_rate(om3, omc, tau, slew)
+    om4 = (om[0] + h * r3[0], om[1] + h * r3[1], om[2] + h * r3[2], om[3] + h * r3[3])
+    ph4, th4 = ph + h * vp3, th + h * vt3
+    vz4, vp4, vt4, vs4 = vz + h * a3[0], vp + h * a3[1], vt + h * a3[2], vs + h * a3[3]
+    u, ot = _airframe_inputs(om4, f1, p)
+    a4 = _accel(ph4, th4, vz4, vp4, vt4, vs4, u, d1, ot, p)
+    r4 = _rotor_rate(om4, omc, tau, slew)
+    h6 = h / 6.0
+    xn = (
+        z + h6 * (vz + 2.0 * vz2 + 2.0 * vz3 + vz4),
+        ph + h6 * (vp + 2.0 * vp2 + 2.0 * vp3 + vp4),
+        th + h6 * (vt + 2.0 * vt2 + 2.0 * vt3 + vt4),
+        ps + h6 * (vs + 2.0 * vs2 + 2.0 * vs3 + vs4),
+        vz + h6 * (a1[0] + 2.0 * a2[0] + 2.0 * a3[0] + a4[0]),
+        vp + h6 * (a1[1] + 2.0 * a2[1] + 2.0 * a3[1] + a4[1]),
+        vt + h6 * (a1[2] + 2.0 * a2[2] + 2.0 * a3[2] + a4[2]),
+        vs + h6 * (a1[3] + 2.0 * a2[3] + 2.0 * a3[3] + a4[3]),
+    )
+    omn = (
+        om[0] + h6 * (r1[0] + 2.0 * r2[0] + 2.0 * r3[0] + r4[0]),
+        om[1] + h6 * (r1[1] + 2.0 * r2[1] + 2.0 * r3[1] + r4[1]),
+        om[2] + h6 * (r1[2] + 2.0 * r2[2] + 2.0 * r3[2] + r4[2]),
+        om[3] + h6 * (r1[3] + 2.0 * r2[3] + 2.0 * r3[3] + r4[3]),
+    )
+    return xn, omn
+
+
+@kernel(inline="always")
 def _signal3(off, sines, steps, i, ch, t):
     """Value and first two derivatives of ``offset + sum sines + sum quintic steps`` at ``t``."""
     v = off[i, ch]
@@ -478,32 +563,97 @@ def exogenous(w, events, dist_off, dist_sin, t, p):
 # One env step for a batch of envs
 # ---------------------------------------------------------------------------------------------
 @kernel(inline="always")
-def _observe(x, i, t, ref_off, ref_sin, ref_step, omega_t, obs, e):
+def _observe(x, i, t, ref_off, ref_sin, ref_step, omega_t, obs, e, measured, dm):
+    """Env ``i``'s observation at ``t``; the true tracking errors into ``e``. ``measured``: the
+    observation's state is the true one plus the measurement errors ``dm`` (8-tuple)."""
     for k in range(4):
         r, rd, rdd = _signal3(ref_off, ref_sin, ref_step, i, k, t)
         ek = x[i, k] - r
         edk = x[i, 4 + k] - rd
-        obs[i, O_Q + k] = x[i, k]
-        obs[i, O_QD + k] = x[i, 4 + k]
+        e[i, k] = ek
+        e[i, 4 + k] = edk
         obs[i, O_R + k] = r
         obs[i, O_RD + k] = rd
         obs[i, O_RDD + k] = rdd
-        obs[i, O_E + k] = ek
-        obs[i, O_ED + k] = edk
-        e[i, k] = ek
-        e[i, 4 + k] = edk
+        if measured:
+            q = x[i, k] + dm[k]
+            qd = x[i, 4 + k] + dm[4 + k]
+            obs[i, O_Q + k] = q
+            obs[i, O_QD + k] = qd
+            obs[i, O_E + k] = q - r
+            obs[i, O_ED + k] = qd - rd
+        else:
+            obs[i, O_Q + k] = x[i, k]
+            obs[i, O_QD + k] = x[i, 4 + k]
+            obs[i, O_E + k] = ek
+            obs[i, O_ED + k] = edk
     obs[i, O_OMEGA_T] = omega_t
     obs[i, O_T] = t
 
 
-@kernel()
-def observe(x, t, ref_off, ref_sin, ref_step, omega_t, obs, ebuf):
-    """Observations (N, 30) of a batch at times ``t`` (N,) (reset uses it; a step does the same).
+@kernel(inline="always")
+def _measure(x, i, step, sens, rng, cfg):
+    """Env ``i``'s measurement errors (8-tuple, state order) for the observation after ``step``
+    control periods; advances its sensor states ``sens`` (bias (3), attitude error (3), held
+    altitude sample) and its generator ``rng``. A fixed order of draws per observation."""
+    c = C_SENSOR
+    s = rng[i]
+    if step % int(cfg[i, c + S_HOLD]) == 0:  # a new barometer sample, held until the next
+        n, s = _normal(s)
+        sens[i, 6] = x[i, 0] + cfg[i, c + S_ALT] * n
+    n, s = _normal(s)
+    dvz = cfg[i, c + S_CLIMB] * n
+    # attitude estimate: a Gauss-Markov error (exact over one period) plus white noise
+    n0, s = _normal(s)
+    n1, s = _normal(s)
+    n2, s = _normal(s)
+    a, b = cfg[i, c + S_DRIFT_A], cfg[i, c + S_DRIFT_B]
+    sens[i, 3] = a * sens[i, 3] + b * n0
+    sens[i, 4] = a * sens[i, 4] + b * n1
+    sens[i, 5] = a * sens[i, 5] + b * n2
+    n0, s = _normal(s)
+    n1, s = _normal(s)
+    n2, s = _normal(s)
+    att = cfg[i, c + S_ATT]
+    da = (sens[i, 3] + att * n0, sens[i, 4] + att * n1, sens[i, 5] + att * n2)
+    # gyro: the bias, white noise; then the bias walks on
+    n0, s = _normal(s)
+    n1, s = _normal(s)
+    n2, s = _normal(s)
+    gy = cfg[i, c + S_GYRO]
+    dr = (sens[i, 0] + gy * n0, sens[i, 1] + gy * n1, sens[i, 2] + gy * n2)
+    n0, s = _normal(s)
+    n1, s = _normal(s)
+    n2, s = _normal(s)
+    walk = cfg[i, c + S_WALK]
+    sens[i, 0] += walk * n0
+    sens[i, 1] += walk * n1
+    sens[i, 2] += walk * n2
+    rng[i] = s
+    return (sens[i, 6] - x[i, 0], da[0], da[1], da[2], dvz, dr[0], dr[1], dr[2])
 
-    ``ebuf`` (N, 13): its first 8 columns receive the tracking errors (e, edot).
+
+_NO_ERROR = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+
+
+@kernel(inline="always")
+def _observe_env(x, i, t, step, ref_off, ref_sin, ref_step, omega_t, obs, e, sens, rng, cfg):
+    """Env ``i``'s observation after ``step`` periods: measured if its config says so."""
+    if cfg[i, C_SENSE] != 0.0:
+        _observe(x, i, t, ref_off, ref_sin, ref_step, omega_t, obs, e, True, _measure(x, i, step, sens, rng, cfg))
+    else:
+        _observe(x, i, t, ref_off, ref_sin, ref_step, omega_t, obs, e, False, _NO_ERROR)
+
+
+@kernel()
+def observe(x, t, ref_off, ref_sin, ref_step, omega_t, obs, ebuf, sens, rng, cfg):
+    """Observations (N, 30) of a batch at times ``t`` (N,), with no step taken yet (reset uses it;
+    a step does the same). Measured where ``cfg`` says so (advancing ``sens``, ``rng``).
+
+    ``ebuf`` (N, 13): its first 8 columns receive the true tracking errors (e, edot).
     """
     for i in range(x.shape[0]):
-        _observe(x, i, t[i], ref_off, ref_sin, ref_step, omega_t[i], obs, ebuf)
+        _observe_env(x, i, t[i], 0, ref_off, ref_sin, ref_step, omega_t[i], obs, ebuf, sens, rng, cfg)
 
 
 class Episode(NamedTuple):
@@ -527,6 +677,9 @@ class SimState(NamedTuple):
     x: np.ndarray  # (N, 8) true state
     ebuf: np.ndarray  # (N, 13) true (e, edot) of the last observation, cached disturbance (``E_*``)
     abuf: np.ndarray  # (N, K, 4) the commanded actions not yet applied (ring, ``C_DELAY`` long; K >= 1)
+    rotor: np.ndarray  # (N, 4) rotor speeds [rad/s], plant states when ``C_ROTOR_TAU > 0`` (else unused)
+    sens: np.ndarray  # (N, 7) sensor states: gyro bias (3), attitude-estimate error (3), held altitude sample
+    rng: np.ndarray  # (N,) uint64 SplitMix64 state of each env's measurement noise (``sensors``)
 
 
 class StepOut(NamedTuple):
@@ -542,8 +695,8 @@ class StepOut(NamedTuple):
 
 @kernel()
 def _step_one(
-    i, steps, x, ebuf, abuf, actions, plant, cfg, events, dist_off, dist_sin, ref_off, ref_sin, ref_step, dt, nsub,
-    obs, rew, info, reason,
+    i, steps, x, ebuf, abuf, rotor, sens, rng, actions, plant, cfg, events, dist_off, dist_sin, ref_off, ref_sin, ref_step, dt,
+    nsub, obs, rew, info, reason,
 ):  # fmt: skip
     """One control period of env ``i`` (its termination reason in ``reason[i]``).
 
@@ -598,7 +751,16 @@ def _step_one(
     xs = (x[i, 0], x[i, 1], x[i, 2], x[i, 3], x[i, 4], x[i, 5], x[i, 6], x[i, 7])
     t_start = steps[i] * dt
     h = dt / nsub
-    u0, sig, xi, sr = _inputs(w, events, i, t_start, t_start + 0.5 * h, p)
+    tau = cfg[i, C_ROTOR_TAU]
+    omc = (om0, om1, om2, om3)  # the commanded speeds (within the limits)
+    if tau > 0.0:  # the rotors are states: the airframe gets what their speeds give
+        omr = (rotor[i, 0], rotor[i, 1], rotor[i, 2], rotor[i, 3])
+        sig, xi, sr = _faults(events, i, t_start, t_start + 0.5 * h)
+        u0, _ = _airframe_inputs(omr, (sig, xi, sr), p)
+    else:
+        omr = omc
+        u0, sig, xi, sr = _inputs(w, events, i, t_start, t_start + 0.5 * h, p)
+    f0 = (sig, xi, sr)
     if ebuf[i, E_DCACHE_T] == t_start:  # the last step ended here (same float): reuse its value
         d0 = (ebuf[i, E_DCACHE_T + 1], ebuf[i, E_DCACHE_T + 2], ebuf[i, E_DCACHE_T + 3], ebuf[i, E_DCACHE_T + 4])
     else:
@@ -611,29 +773,39 @@ def _step_one(
         info[i, I_DIST + k] = d0[k]
         info[i, I_UCMD + k] = ucmd[k]
         info[i, I_UAPP + k] = u0[k]
-    info[i, I_ROTOR_SPEED] = om0
-    info[i, I_ROTOR_SPEED + 1] = om1
-    info[i, I_ROTOR_SPEED + 2] = om2
-    info[i, I_ROTOR_SPEED + 3] = om3
+    for k in range(4):
+        info[i, I_ROTOR_SPEED + k] = omr[k]
     info[i, I_SAT] = sat
     info[i, I_T] = t_start
 
     r = R_NONE if inputs_finite else R_NONFINITE
     t_end = t_start + dt if inputs_finite else t_start
+    slew = cfg[i, C_ROTOR_SLEW]
     for j in range(nsub if inputs_finite else 0):
         t0 = t_start + j * h
         t1 = t0 + h if j + 1 < nsub else (steps[i] + 1) * dt  # the next step's t_start, bit for bit
         tm = t0 + 0.5 * h
-        if j > 0:
-            u0, _, _, _ = _inputs(w, events, i, t0, tm, p)
-        um, _, _, _ = _inputs(w, events, i, tm, tm, p)
-        u1, _, _, _ = _inputs(w, events, i, t1, tm, p)
         dm = _disturbance(dist_off, dist_sin, i, tm)
         d1 = _disturbance(dist_off, dist_sin, i, t1)
-        xn = _rk4(xs, h, u0, d0, um, dm, u1, d1, omega_t, p)
+        if tau > 0.0:
+            if j > 0:
+                f0 = _faults(events, i, t0, tm)
+            fm = _faults(events, i, tm, tm)
+            f1 = _faults(events, i, t1, tm)
+            xn, omn = _rk4_rotors(xs, omr, h, f0, d0, fm, dm, f1, d1, omc, tau, slew, p)
+        else:
+            if j > 0:
+                u0, _, _, _ = _inputs(w, events, i, t0, tm, p)
+            um, _, _, _ = _inputs(w, events, i, tm, tm, p)
+            u1, _, _, _ = _inputs(w, events, i, t1, tm, p)
+            xn = _rk4(xs, h, u0, d0, um, dm, u1, d1, omega_t, p)
+            omn = omr
         finite = True
         for k in range(8):
             if not math.isfinite(xn[k]):
+                finite = False
+        for k in range(4):
+            if not math.isfinite(omn[k]):
                 finite = False
         if not finite:
             # Keep the last finite state: observations are never NaN.
@@ -641,6 +813,7 @@ def _step_one(
             t_end = t0
             break
         xs = xn
+        omr = omn
         d0 = d1
         if j + 1 == nsub:
             ebuf[i, E_DCACHE_T] = t1
@@ -649,6 +822,10 @@ def _step_one(
 
     for k in range(8):
         x[i, k] = xs[k]
+    if tau > 0.0:
+        for k in range(4):
+            rotor[i, k] = omr[k]
+        omega_t = -omr[0] + omr[1] - omr[2] + omr[3]
     if r == R_NONE:
         if abs(xs[1]) > cfg[i, C_ATT_LIMIT] or abs(xs[2]) > cfg[i, C_ATT_LIMIT]:
             r = R_ATTITUDE
@@ -662,7 +839,7 @@ def _step_one(
     steps[i] += 1
     info[i, I_T_OBS] = t_end
 
-    _observe(x, i, t_end, ref_off, ref_sin, ref_step, omega_t, obs, ebuf)
+    _observe_env(x, i, t_end, steps[i], ref_off, ref_sin, ref_step, omega_t, obs, ebuf, sens, rng, cfg)
     track = 0.0
     rate = 0.0
     for k in range(4):
@@ -675,7 +852,7 @@ def _step_one(
 
 
 def _step_batch(
-    steps, x, ebuf, abuf, actions, active, plant, cfg, events, dist_off, dist_sin, ref_off, ref_sin, ref_step,
+    steps, x, ebuf, abuf, rotor, sens, rng, actions, active, plant, cfg, events, dist_off, dist_sin, ref_off, ref_sin, ref_step,
     max_steps, dt, nsub, obs, rew, info, reason, terminated, truncated,
 ):  # fmt: skip
     """Advance every active env of a batch by one control period ``dt`` (``nsub`` RK4 substeps).
@@ -703,7 +880,7 @@ def _step_batch(
         return False
     for i in prange(x.shape[0]):
         if active[i]:
-            _step_one(i, steps, x, ebuf, abuf, actions, plant, cfg, events, dist_off, dist_sin, ref_off, ref_sin,
+            _step_one(i, steps, x, ebuf, abuf, rotor, sens, rng, actions, plant, cfg, events, dist_off, dist_sin, ref_off, ref_sin,
                       ref_step, dt, nsub, obs, rew, info, reason)  # fmt: skip
             # How an episode ends, decided here once: a reason, or the horizon.
             terminated[i] = reason[i] != R_NONE
@@ -722,12 +899,12 @@ def advance(ep, st, out, actions, active, dt, nsub, parallel):
     """:func:`step_batch` (or its parallel copy) on bundles, for compiled callers (``rollout``)."""
     if parallel:
         return step_batch_parallel(
-            st.steps, st.x, st.ebuf, st.abuf, actions, active, ep.plant, ep.cfg, ep.events, ep.dist_off, ep.dist_sin,
+            st.steps, st.x, st.ebuf, st.abuf, st.rotor, st.sens, st.rng, actions, active, ep.plant, ep.cfg, ep.events, ep.dist_off, ep.dist_sin,
             ep.ref_off, ep.ref_sin, ep.ref_step, ep.max_steps, dt, nsub, out.obs, out.rew, out.info, out.reason,
             out.terminated, out.truncated,
         )  # fmt: skip
     return step_batch(
-        st.steps, st.x, st.ebuf, st.abuf, actions, active, ep.plant, ep.cfg, ep.events, ep.dist_off, ep.dist_sin,
+        st.steps, st.x, st.ebuf, st.abuf, st.rotor, st.sens, st.rng, actions, active, ep.plant, ep.cfg, ep.events, ep.dist_off, ep.dist_sin,
         ep.ref_off, ep.ref_sin, ep.ref_step, ep.max_steps, dt, nsub, out.obs, out.rew, out.info, out.reason,
         out.terminated, out.truncated,
     )  # fmt: skip

@@ -11,13 +11,18 @@ name       what it is
 =========  ===================================================================================
 ideal      the paper's continuous-time claims: no actuator limits, control and physics at 10 us
 digital    a flight computer at 1 kHz with reversible rotors limited to 1400 rad/s (default)
+realistic  digital plus what decides whether a controller would fly: rotors with a 50 ms time
+           constant (``RotorDynamics``), measured rather than true states (``SensorModel``:
+           gyro noise and bias, attitude-estimate error, a 50 Hz barometer) and the command
+           applied one control period late (``delay=1``)
 =========  ===================================================================================
 
-The step sizes are derived in ``docs/integration.md``, the rotor limit in ``docs/actuators.md``.
+The step sizes are derived in ``docs/integration.md``, the rotor limit and the rotor dynamics in
+``docs/actuators.md``, the sensor model in ``docs/sensors.md``.
 
 A setting's :meth:`~Setting.record` is what an agent trained in it depends on (``n_substeps`` is
-integration accuracy and is not in it). Effects beyond the paper's (``delay``; rotor dynamics and
-sensing to come) are fields marked ``record=True`` that default to ``None`` (absent); an absent
+integration accuracy and is not in it). Effects beyond the paper's (``delay``, ``rotor``,
+``sensor``) are fields marked ``record=True`` that default to ``None`` (absent); an absent
 effect is left out of the record, so adding one does not invalidate the checkpoints trained
 without it.
 """
@@ -31,7 +36,8 @@ from typing import Any
 
 import numpy as np
 
-from quad_ftc_gym.actuators import ActuatorModel
+from quad_ftc_gym.actuators import ActuatorModel, RotorDynamics
+from quad_ftc_gym.sensors import SensorModel
 
 __all__ = [
     "Setting",
@@ -87,6 +93,12 @@ class Setting:
         Computation and transport delay [control periods]: the action applied in a period is
         the one commanded ``delay`` periods earlier (hover, action 0, before the first ones
         arrive). ``None`` (or 0): applied in the period it is commanded.
+    rotor : RotorDynamics or None
+        Rotors that lag their command (``actuators.RotorDynamics``); ``None``: the commanded
+        speeds act at once.
+    sensor : SensorModel or None
+        What the flight computer measures (``sensors.SensorModel``); ``None``: the observation
+        is the true state.
     """
 
     name: str
@@ -97,6 +109,8 @@ class Setting:
     continuous_time: bool = False
     description: str = ""
     delay: int | None = field(default=None, metadata=RECORD)
+    rotor: RotorDynamics | None = field(default=None, metadata=RECORD)
+    sensor: SensorModel | None = field(default=None, metadata=RECORD)
 
     def __post_init__(self) -> None:
         if not (isinstance(self.name, str) and self.name):
@@ -117,6 +131,17 @@ class Setting:
                 )
             # 0 is no delay: stored as None, so its record equals a setting without the field.
             object.__setattr__(self, "delay", int(self.delay) if self.delay > 0 else None)
+        if self.rotor is not None:
+            if not isinstance(self.rotor, RotorDynamics):
+                raise TypeError(f"{where}: rotor must be a RotorDynamics or None, got {self.rotor!r}")
+            if self.rotor.tau < self.physics_dt:
+                raise ValueError(
+                    f"{where}: the rotor time constant tau = {self.rotor.tau} s is shorter than the physics step "
+                    f"{self.physics_dt} s, which RK4 does not resolve; raise n_substeps to at least "
+                    f"{math.ceil(self.control_dt / self.rotor.tau)} or use rotor=None (no rotor dynamics)"
+                )
+        if self.sensor is not None and not isinstance(self.sensor, SensorModel):
+            raise TypeError(f"{where}: sensor must be a SensorModel or None, got {self.sensor!r}")
 
     @property
     def physics_dt(self) -> float:
@@ -137,12 +162,29 @@ class Setting:
         return out
 
     def to_dict(self) -> dict[str, Any]:
-        """Every field, JSON-able (``describe``, result files)."""
+        """Every field, JSON-able (``describe``, result files); :meth:`from_dict` reads it back."""
         return {
             f.name: (v.to_dict() if hasattr(v, "to_dict") else v)
             for f in dataclasses.fields(self)
             if (v := getattr(self, f.name)) is not None
         }
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> Setting:
+        """The setting :meth:`to_dict` wrote (after a JSON round trip); validated like any other."""
+        unknown = set(d) - {f.name for f in dataclasses.fields(cls)}
+        if unknown:
+            raise ValueError(
+                f"unknown setting field(s) {sorted(unknown)}; fields: {[f.name for f in dataclasses.fields(cls)]}"
+            )
+        kw = dict(d)
+        if "actuator" in kw:
+            kw["actuator"] = ActuatorModel(**kw["actuator"])
+        if "rotor" in kw:
+            kw["rotor"] = RotorDynamics.from_dict(kw["rotor"])
+        if "sensor" in kw:
+            kw["sensor"] = SensorModel.from_dict(kw["sensor"])
+        return cls(**kw)
 
 
 _SETTINGS: dict[str, Setting] = {}
@@ -189,5 +231,14 @@ DIGITAL = register_setting(
     Setting(
         "digital",
         description="1 kHz control, 10 RK4 substeps, reversible rotors limited to 1400 rad/s",
+    )
+)
+REALISTIC = register_setting(
+    Setting(
+        "realistic",
+        rotor=RotorDynamics(),
+        sensor=SensorModel(),
+        delay=1,
+        description="digital plus rotors that lag (50 ms), noisy and biased sensors, the command one period late",
     )
 )

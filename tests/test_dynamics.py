@@ -269,7 +269,9 @@ def test_observe_reports_state_reference_and_errors():
     obs = np.zeros((1, D.OBS_DIM), dtype=np.float32)
     ebuf = np.zeros((1, 8))
     t = 0.3
-    D.observe(x, np.array([t]), ref_off, ref_sin, ref_step, np.array([7.0]), obs, ebuf)
+    cfg = np.zeros((1, D.CFG_DIM))  # C_SENSE 0: the true state
+    D.observe(x, np.array([t]), ref_off, ref_sin, ref_step, np.array([7.0]), obs, ebuf, np.zeros((1, 7)),
+              np.zeros(1, np.uint64), cfg)  # fmt: skip
     r = np.array([0.5, 0.1 * math.sin(2 * t), 0.0, 0.1])
     rd = np.array([0.0, 0.2 * math.cos(2 * t), 0.0, 0.0])
     rdd = np.array([0.0, -0.4 * math.sin(2 * t), 0.0, 0.0])

@@ -7,7 +7,8 @@ import json
 import pytest
 
 from quad_ftc_gym import make_scenario
-from quad_ftc_gym.actuators import ActuatorModel
+from quad_ftc_gym.actuators import ActuatorModel, RotorDynamics
+from quad_ftc_gym.sensors import SensorModel
 from quad_ftc_gym.settings import (
     _SETTINGS,
     DIGITAL_DT,
@@ -22,15 +23,19 @@ from quad_ftc_gym.settings import (
 
 @pytest.fixture
 def third_setting():
-    """A third setting, registered for one test (what issue 12's ``realistic`` will be)."""
+    """Another setting, registered for one test."""
     s = register_setting(Setting("slow-computer", control_dt=4e-3, n_substeps=4, description="250 Hz"))
     yield s
     del _SETTINGS[s.name]
 
 
-def test_the_registered_settings_are_the_papers_two_in_table_order():
-    assert setting_names() == ["ideal", "digital"]
-    ideal, digital = make_setting("ideal"), make_setting("digital")
+def test_the_registered_settings_are_the_papers_two_and_the_realistic_one_in_table_order():
+    assert setting_names() == ["ideal", "digital", "realistic"]
+    ideal, digital, realistic = make_setting("ideal"), make_setting("digital"), make_setting("realistic")
+    # realistic: the digital setting plus the three effects at their defaults
+    assert realistic == digital.replace(name="realistic", rotor=RotorDynamics(), sensor=SensorModel(), delay=1,
+                                        description=realistic.description)  # fmt: skip
+    assert (realistic.rotor.tau, realistic.rotor.slew, realistic.delay) == (0.05, None, 1)
     assert (ideal.control_dt, ideal.n_substeps, ideal.actuator, ideal.continuous_time) == (
         IDEAL_DT, 1, ActuatorModel.ideal(), True,
     )  # fmt: skip

@@ -2,15 +2,17 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 
 from quad_ftc_gym import dynamics as D
-from quad_ftc_gym.actuators import ActionMap
-from quad_ftc_gym.batch import SimBatch, action_space, info_fields, observation_space, with_delay
+from quad_ftc_gym.actuators import ActionMap, RotorDynamics
+from quad_ftc_gym.batch import SimBatch, action_space, info_fields, observation_space, truth_rows, with_effects
 from quad_ftc_gym.scenarios import Scenario, make_scenario
+from quad_ftc_gym.sensors import SensorModel
 
 __all__ = ["QuadAttitudeFaultEnv", "OBS_LAYOUT", "step_info"]
 
@@ -28,9 +30,11 @@ OBS_LAYOUT: tuple[tuple[str, str], ...] = (
 )
 
 
-def step_info(row: np.ndarray, rew: np.ndarray, reason: int) -> dict[str, Any]:
-    """The ``info`` dict of one step from the kernel's info and reward rows (copied, never views)."""
-    info = info_fields(row.copy(), rew)
+def step_info(sim: SimBatch, i: int) -> dict[str, Any]:
+    """The ``info`` dict of env ``i``'s last step from the batch's arrays (copied, never views)."""
+    truth = truth_rows(sim.x[i], sim.ebuf[i], sim.obs[i]) if sim.sensing[i] else None
+    info = info_fields(sim.info[i].copy(), sim.rew[i].copy(), truth)
+    reason = int(sim.reason[i])
     for key in ("t", "reward_tracking", "reward_rate", "reward_effort"):
         info[key] = float(info[key])
     info["saturated"] = bool(info["saturated"])
@@ -145,12 +149,13 @@ class QuadAttitudeFaultEnv(gym.Env[np.ndarray, np.ndarray]):
 
     def __init__(
         self, scenario: str | Scenario = "paper-tracking", setting: str | None = None, render_mode: str | None = None,
-        delay: int | None = None,
+        delay: int | None = None, rotor: RotorDynamics | Mapping[str, Any] | bool | None = None,
+        sensor: SensorModel | Mapping[str, Any] | bool | None = None,
     ) -> None:  # fmt: skip
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode {render_mode!r} is not supported; valid: {self.metadata['render_modes']}")
         self.render_mode = render_mode
-        self.scenario = with_delay(make_scenario(scenario, setting), delay)
+        self.scenario = with_effects(make_scenario(scenario, setting), delay=delay, rotor=rotor, sensor=sensor)
         self.action_space = action_space()
         self.observation_space = observation_space()
         self.action_map = ActionMap.for_airframe(self.scenario.nominal)
@@ -193,12 +198,9 @@ class QuadAttitudeFaultEnv(gym.Env[np.ndarray, np.ndarray]):
             raise ValueError(f"action must have shape (4,) (z, phi, theta, psi, each in [-1, 1]), got shape {a.shape}")
         sim = self._sim
         sim.step(a)
-        reason = int(sim.reason[0])
         terminated, truncated = bool(sim.terminated[0]), bool(sim.truncated[0])  # the kernel decides
         self._needs_reset = terminated or truncated
-        rew = sim.rew[0]
-        info = step_info(sim.info[0], rew, reason)
-        return sim.obs[0].copy(), float(rew[3]), terminated, truncated, info
+        return sim.obs[0].copy(), float(sim.rew[0, 3]), terminated, truncated, step_info(sim, 0)
 
     def render(self) -> np.ndarray | None:
         if self.render_mode is None:

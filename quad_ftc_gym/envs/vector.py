@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -11,9 +11,11 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from quad_ftc_gym import dynamics as D
-from quad_ftc_gym.batch import SimBatch, action_space, info_fields, observation_space, with_delay
+from quad_ftc_gym.actuators import RotorDynamics
+from quad_ftc_gym.batch import SimBatch, action_space, info_fields, observation_space, truth_rows, with_effects
 from quad_ftc_gym.envs.quad_attitude_fault import QuadAttitudeFaultEnv
 from quad_ftc_gym.scenarios import Scenario, make_scenario
+from quad_ftc_gym.sensors import SensorModel
 
 __all__ = ["QuadAttitudeFaultVectorEnv"]
 
@@ -51,6 +53,8 @@ class QuadAttitudeFaultVectorEnv(VectorEnv):
         parallel: bool | None = None,
         max_episode_steps: int | None = None,
         delay: int | None = None,
+        rotor: RotorDynamics | Mapping[str, Any] | bool | None = None,
+        sensor: SensorModel | Mapping[str, Any] | bool | None = None,
     ) -> None:
         aliases = {"next_step": AutoresetMode.NEXT_STEP, "same_step": AutoresetMode.SAME_STEP}
         if isinstance(autoreset_mode, AutoresetMode):
@@ -69,7 +73,7 @@ class QuadAttitudeFaultVectorEnv(VectorEnv):
         self.metadata = {**self.metadata, "autoreset_mode": mode}
         self.autoreset_mode = mode
         self.num_envs = int(num_envs)
-        self.scenario = with_delay(make_scenario(scenario, setting), delay)
+        self.scenario = with_effects(make_scenario(scenario, setting), delay=delay, rotor=rotor, sensor=sensor)
         self._sim = SimBatch(self.num_envs, self.scenario, parallel, limit=max_episode_steps)
         self.single_action_space = action_space()
         self.single_observation_space = observation_space()
@@ -164,7 +168,9 @@ class QuadAttitudeFaultVectorEnv(VectorEnv):
 
     def _step_infos(self, stepping: np.ndarray, terminated: np.ndarray) -> dict[str, Any]:
         """Gymnasium's batched info: one copy of the kernel's info rows, the arrays are views of it."""
-        out = info_fields(self._sim.info.copy(), self._sim.rew.copy())
+        sim = self._sim
+        truth = truth_rows(sim.x, sim.ebuf, sim.obs) if sim.sensing.any() else None
+        out = info_fields(sim.info.copy(), sim.rew.copy(), truth)
         if terminated.any():
             out["termination_reason"] = self._reason_names[np.where(terminated, self._sim.reason, 0)]
         else:  # the common case: one shared read-only array of "" instead of 4096 new strings
