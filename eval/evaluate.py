@@ -3,6 +3,7 @@
     python -m eval                       # the paper evaluation: every fixed controller and the shipped
                                          # residual agents (checkpoints/); ideal and digital
     python -m eval --policies npftc --scenarios heldout-faults --settings digital --seeds 0 1 2
+    python -m eval --settings realistic  # rotors that lag, measured states, a late command
     python -m eval --policies runs/train/<run>/best --scenarios heldout-faults --heldout 100
 
 A policy is a fixed controller's name or a checkpoint folder written by ``python -m train``. A
@@ -41,7 +42,7 @@ from eval.runs import METRICS, Run, load_policy_checkpoint, metric_rows, policy_
 from eval.tables import monte_carlo, residual_vs_base, table_i, table_i_extended
 from quad_ftc_gym.controllers import CONTROLLERS
 from quad_ftc_gym.scenarios import scenario_names
-from quad_ftc_gym.settings import setting_names
+from quad_ftc_gym.settings import main_evaluation_settings, setting_names
 
 __all__ = ["METRICS", "PAPER_TABLE_I", "EvalConfig", "main", "parse_args", "validate"]
 
@@ -67,8 +68,9 @@ class EvalConfig:
     """Fixed controllers by name (quad_ftc_gym.controllers.CONTROLLERS) or checkpoint folders."""
     scenarios: list[str] = field(default_factory=lambda: ["paper-tracking", "paper-regulation"])
     """Registered scenario names."""
-    settings: list[str] = field(default_factory=setting_names)
-    """Registered setting names (quad_ftc_gym.setting_names(); default: all of them)."""
+    settings: list[str] = field(default_factory=main_evaluation_settings)
+    """Registered setting names (quad_ftc_gym.setting_names(); default: the paper's, ideal and digital;
+    ``realistic`` on request)."""
     seeds: list[int] = field(default_factory=lambda: [0])
     """One episode per seed (and per fixed initial state, for scenarios with a set of them)."""
     heldout: int = 0

@@ -39,6 +39,17 @@ def _pct(v: float) -> str:
     return "-" if not np.isfinite(v) else f"{100 * v:.1f} %"
 
 
+def _failed(sel: list[dict[str, Any]]) -> str | None:
+    """How the episodes of ``sel`` failed, for a table cell ("ground at 0.84 s", "2 of 3 failed");
+    None if none did. A failed episode's metrics stop at its end and must not read as a result."""
+    bad = [r for r in sel if r["failed"]]
+    if not bad:
+        return None
+    if len(sel) == 1:
+        return f"failed: {bad[0]['reason']} at {bad[0]['end_time']:.2f} s"
+    return f"{len(bad)} of {len(sel)} failed"
+
+
 def table_i_extended(rows: list[dict[str, Any]]) -> str:
     """paper-tracking per setting, channel and policy: ITAE beside what it costs in input (energy,
     total variation per second, power above HF_CUTOFF, rotor saturation)."""
@@ -59,6 +70,9 @@ def table_i_extended(rows: list[dict[str, Any]]) -> str:
                 def mean(key: str, sel: list[dict[str, Any]] = sel) -> float:
                     return float(np.mean([r[key] for r in sel]))
 
+                if (why := _failed(sel)) is not None:
+                    lines.append(f"| {s} | {ch} | {pol} | {why} | - | - | - | - |")
+                    continue
                 lines.append(
                     f"| {s} | {ch} | {pol} | {mean('itae'):.5f} | {_g(mean('control_energy'))} "
                     f"| {_g(mean('input_tv_rate'))} | {mean('input_hf_share'):.3f} | {_pct(mean('saturated_fraction'))} |"
@@ -84,6 +98,9 @@ def table_i(rows: list[dict[str, Any]]) -> str:
                 sel = [r for r in pick if r["channel"] == ch and r["policy"] == pol and r["setting"] == s]
                 if not sel:
                     cells.append("- | -")
+                    continue
+                if (why := _failed(sel)) is not None:
+                    cells.append(f"{why} | -")
                     continue
                 conv = np.mean([r["convergence_time"] for r in sel])
                 it = np.mean([r["itae"] for r in sel])
@@ -120,6 +137,10 @@ def monte_carlo(rows: list[dict[str, Any]]) -> str:
             def stat(key: str, pool: list[dict[str, Any]] = ok) -> np.ndarray:
                 return np.array([r[key] for r in pool], dtype=float)
 
+            if not ok:  # every episode failed: nothing to average (and no warning about it)
+                lines.append(f"| {scen} | {setting} | {pol} | {ch} | {n} | {n - len(ok)} | all failed | - | - | - "
+                             "| - | - | - | - | - |")  # fmt: skip
+                continue
             it, conv = stat("itae"), stat("convergence_time")
             worst_fault = (
                 np.nanmax(stat("max_abs_in_faults"))

@@ -222,7 +222,7 @@ def _sigma(events, i, e, t):
     return s
 
 
-@kernel(inline="always")
+@kernel()
 def _faults(events, i, t, t_act):
     """(sigma, xi, rotor sigma) at ``t``: three 4-tuples, healthy outside every window.
 
@@ -348,7 +348,7 @@ def _rotor_rate(om, omc, tau, slew):
     )
 
 
-@kernel(inline="always")
+@kernel()
 def _rk4_rotors(x, om, h, f0, d0, fm, dm, f1, d1, omc, tau, slew, p):
     """One RK4 step of eq. (1) with the rotor speeds ``om`` as four more states (the commanded
     speeds ``omc`` held): 12 states, the inputs and ``Omega_t`` of each stage from its own rotor
@@ -591,7 +591,7 @@ def _observe(x, i, t, ref_off, ref_sin, ref_step, omega_t, obs, e, measured, dm)
     obs[i, O_T] = t
 
 
-@kernel(inline="always")
+@kernel()
 def _measure(x, i, step, sens, rng, cfg):
     """Env ``i``'s measurement errors (8-tuple, state order) for the observation after ``step``
     control periods; advances its sensor states ``sens`` (bias (3), attitude error (3), held

@@ -185,7 +185,7 @@ _ZX, _ZR = _ziggurat_tables()
 _ZIG_R = float(_ZX[1])
 
 
-@kernel(inline="always")
+@kernel()
 def _normal(s):
     """(A standard normal draw, next state) from SplitMix64 state ``s`` (ziggurat, 128 strips):
     one 64-bit draw gives the strip (low 7 bits) and the abscissa (top 53 bits); about 99 % of

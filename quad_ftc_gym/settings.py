@@ -44,6 +44,7 @@ __all__ = [
     "make_setting",
     "register_setting",
     "setting_names",
+    "main_evaluation_settings",
     "DIGITAL_DT",
     "DIGITAL_SUBSTEPS",
     "DIGITAL_RATE_LIMIT",
@@ -89,6 +90,9 @@ class Setting:
         (``quad_ftc_gym.continuous``), and figures of the paper's continuous-time claims prefer it.
     description : str
         One line for tables and ``--help``.
+    in_main_evaluation : bool
+        ``python -m eval`` runs it by default (:func:`main_evaluation_settings`); the others on
+        request (``--settings``).
     delay : int or None
         Computation and transport delay [control periods]: the action applied in a period is
         the one commanded ``delay`` periods earlier (hover, action 0, before the first ones
@@ -108,6 +112,7 @@ class Setting:
     rate_limit: float = field(default=DIGITAL_RATE_LIMIT, metadata=RECORD)
     continuous_time: bool = False
     description: str = ""
+    in_main_evaluation: bool = True
     delay: int | None = field(default=None, metadata=RECORD)
     rotor: RotorDynamics | None = field(default=None, metadata=RECORD)
     sensor: SensorModel | None = field(default=None, metadata=RECORD)
@@ -205,6 +210,11 @@ def setting_names() -> list[str]:
     return list(_SETTINGS)
 
 
+def main_evaluation_settings() -> list[str]:
+    """The settings ``python -m eval`` runs by default, in registration order."""
+    return [name for name, s in _SETTINGS.items() if s.in_main_evaluation]
+
+
 def make_setting(spec: str | Setting) -> Setting:
     """A registered setting by name (a :class:`Setting` is returned as is)."""
     if isinstance(spec, Setting):
@@ -240,5 +250,6 @@ REALISTIC = register_setting(
         sensor=SensorModel(),
         delay=1,
         description="digital plus rotors that lag (50 ms), noisy and biased sensors, the command one period late",
+        in_main_evaluation=False,  # on request: python -m eval --settings realistic
     )
 )

@@ -86,6 +86,30 @@ def test_monte_carlo_over_heldout_schedules_is_paired_and_aggregated(tmp_path):
     assert "+-" in mc
 
 
+def test_a_policy_that_fails_every_episode_gets_a_row_not_a_crash(tmp_path):
+    """Found running `python -m eval` with the realistic setting: NPFTC crashed every regulation
+    episode there, and the Monte Carlo table died on the maximum of nothing."""
+    from eval.tables import monte_carlo
+
+    rows = [{"scenario": "s", "setting": "realistic", "policy": "p", "episode": e, "channel": ch, "failed": True,
+             **dict.fromkeys(EPISODE_METRICS, float("nan"))} for e in range(3) for ch in ("z", "phi", "theta", "psi")]  # fmt: skip
+    table = monte_carlo(rows)
+    assert table.count("| s | realistic | p |") == 4
+    assert "| 3 | 3 | all failed |" in table
+
+
+def test_table_i_says_an_episode_failed_instead_of_showing_its_cut_short_itae():
+    """A failed episode's ITAE stops at its end, so it looked better than a flown one."""
+    from eval.tables import table_i, table_i_extended
+
+    rows = [{"scenario": "paper-tracking", "setting": "realistic", "policy": "npftc", "episode": 0, "channel": ch,
+             "failed": True, "reason": "ground", "end_time": 0.843, **dict.fromkeys(EPISODE_METRICS, 0.1)}
+            for ch in ("z", "phi", "theta", "psi")]  # fmt: skip
+    assert table_i(rows).count("| failed: ground at 0.84 s | - |") == 4
+    assert table_i_extended(rows).count("| failed: ground at 0.84 s | - | - | - | - |") == 4
+    assert "0.10000" not in table_i(rows)
+
+
 def test_results_doc_is_generated_from_run_folders(tmp_path):
     from eval.results_doc import main as results_doc
 
