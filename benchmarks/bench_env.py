@@ -110,6 +110,10 @@ class Config:
     """Issue target: vector env env-steps/s at 4096 envs with one substep."""
     target_vector_envs: int = 4096
     """Number of envs of the vector target."""
+    target_realistic_single: float = 80_000.0
+    """Issue 12 target: realistic single env steps/s with 10 RK4 substeps per step."""
+    target_realistic_vector: float = 4_000_000.0
+    """Issue 12 target: realistic vector env env-steps/s at 4096 envs with one substep (whole episodes)."""
     episode_cycles: int = 2
     """Zero-action episode cycles (episode + the resetting call) per repeat of the whole-episode case."""
     out: str | None = None
@@ -331,9 +335,9 @@ def single_env_runner(env: gym.Env, seed: int) -> Runner:
     return run
 
 
-def zero_action_cycle(cfg: Config, n_substeps: int) -> int:
+def zero_action_cycle(cfg: Config, n_substeps: int, setting: str = "digital") -> int:
     """Calls of one zero-action episode cycle of the vector env: the episode's steps + the resetting call."""
-    envs = gym.make_vec(ENV_ID, num_envs=1, scenario=scenario(cfg, n_substeps))
+    envs = gym.make_vec(ENV_ID, num_envs=1, scenario=scenario(cfg, n_substeps, setting))
     actions = np.zeros(envs.action_space.shape, dtype=np.float32)
     envs.reset(seed=cfg.seed)
     steps = 1
@@ -372,17 +376,17 @@ def vector_env_runner(envs: gym.vector.VectorEnv, seed: int, cycle: int) -> Runn
     return run
 
 
-def scenario(cfg: Config, n_substeps: int) -> quad_ftc_gym.Scenario:
-    """The benchmark scenario with ``n_substeps`` physics substeps per env step."""
-    return quad_ftc_gym.make_scenario(cfg.scenario).replace(n_substeps=n_substeps)
+def scenario(cfg: Config, n_substeps: int, setting: str = "digital") -> quad_ftc_gym.Scenario:
+    """The benchmark scenario in ``setting`` with ``n_substeps`` physics substeps per env step."""
+    return quad_ftc_gym.make_scenario(cfg.scenario, setting).replace(n_substeps=n_substeps)
 
 
-def make_sim(cfg: Config, n_envs: int, n_substeps: int, parallel: bool | None) -> SimBatch:
+def make_sim(cfg: Config, n_envs: int, n_substeps: int, parallel: bool | None, setting: str = "digital") -> SimBatch:
     """A batch of ``n_envs`` episodes of the scenario with ``n_substeps``, every episode reset.
 
     ``parallel=None`` lets ``SimBatch`` choose the kernel, as the envs do.
     """
-    sim = SimBatch(n_envs, scenario(cfg, n_substeps), parallel=parallel)
+    sim = SimBatch(n_envs, scenario(cfg, n_substeps, setting), parallel=parallel)
     rng = np.random.default_rng(cfg.seed)
     for i in range(n_envs):
         sim.reset_one(i, rng)
@@ -478,6 +482,28 @@ def vector_cases(cfg: Config) -> list[Case]:
     n = max(cfg.vec_sizes)
     envs = gym.make_vec(ENV_ID, num_envs=n, scenario=scenario(cfg, cfg.substeps[0]))
     out.append(Case("reset", "vector reset(seed=...)", n, None, vector_reset_runner(envs, cfg.seed)))
+    return out
+
+
+def realistic_cases(cfg: Config) -> list[Case]:
+    """The realistic setting (rotor states, sensor noise, delay): the single env with 10 substeps,
+    the vector env over whole episodes at the target size with one substep, and their kernels."""
+    out = []
+    env = gym.make(ENV_ID, scenario=scenario(cfg, DIGITAL_SUBSTEPS, "realistic"))
+    name = f"gym.make({ENV_ID}), realistic"
+    out.append(
+        Case("realistic", name, 1, DIGITAL_SUBSTEPS, single_env_runner(env, cfg.seed), cfg.target_realistic_single)
+    )
+    n, cycle = cfg.target_vector_envs, zero_action_cycle(cfg, 1, "realistic")
+    envs = gym.make_vec(ENV_ID, num_envs=n, scenario=scenario(cfg, 1, "realistic"))
+    run = vector_env_runner(envs, cfg.seed, cycle)
+    run(cycle)  # warm up over one whole cycle, untimed
+    name = "gym.make_vec, whole episodes, realistic"
+    out.append(Case("realistic", name, n, 1, run, cfg.target_realistic_vector, calls=cfg.episode_cycles * cycle))
+    for n, nsub, parallel in ((1, DIGITAL_SUBSTEPS, False), (cfg.target_vector_envs, 1, True)):
+        sim = make_sim(cfg, n, nsub, parallel, "realistic")
+        name = f"{'step_batch_parallel' if parallel else 'step_batch'}, realistic"
+        out.append(Case("realistic", name, n, nsub, kernel_runner(sim, parallel)))
     return out
 
 
@@ -685,7 +711,7 @@ def main(argv: list[str] | None = None) -> None:
     start = time.perf_counter()
     print(f"bench_env: {cfg}")
     budget = RetryBudget(cfg.max_retry_time)
-    cases = single_cases(cfg) + vector_cases(cfg) + kernel_cases(cfg)
+    cases = single_cases(cfg) + vector_cases(cfg) + realistic_cases(cfg) + kernel_cases(cfg)
     results = measure(cases, cfg, budget)
     fit = overhead_fit(results, cfg.overhead_substeps)
     machine = {**machine_info(), "loadavg_before": load_before}

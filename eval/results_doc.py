@@ -10,6 +10,10 @@
         --settings digital --heldout 100 --no-figures --tag residual        # -> runs/eval/<C>
     python -m eval.results_doc runs/eval/<A> runs/eval/<B> --residual runs/eval/<C> --training runs/experiment \
         --variants runs/ppo-variants      # optional: PPO variants (agents/hyperparams/variants/)
+    # the realistic setting (section "The realistic setting"): its paper runs and Monte Carlo
+    python -m eval --settings realistic --tag realistic-paper                                # -> <D>
+    python -m eval --settings realistic --scenarios heldout-faults --heldout 100 --no-figures --tag realistic-mc100
+    python -m eval.results_doc runs/eval/<A> runs/eval/<B> --realistic runs/eval/<D> runs/eval/<E>
 
 The tables are the runs' own ``table.md`` and ``montecarlo.md``, the figures their PNGs; the prose
 around them is fixed text that names what to compare. Nothing in docs/results.md is typed by hand.
@@ -187,6 +191,137 @@ KEPT_NOTE = (
 )
 
 
+REALISTIC = """## The realistic setting: rotors that lag, measured states, a late command
+
+This section: `python -m eval.results_doc ... --realistic {paper} {mc}`, from
+
+```bash
+python -m eval --settings realistic --tag realistic-paper
+python -m eval --settings realistic --scenarios heldout-faults --heldout 100 --no-figures --tag realistic-mc100
+```
+
+The digital setting plus three effects (`setting="realistic"`): rotor speeds with a 50 ms time constant
+(docs/actuators.md), a measured state instead of the true one (gyro noise and bias, an attitude
+estimate's error, a 50 Hz barometer; docs/sensors.md) and the command applied one control period
+late. Every metric uses the true state. The residual agents were trained in the digital setting, and
+a checkpoint runs only in its training setting, so this section has the fixed controllers only.
+`docs/realistic.md` switches the effects on one at a time, to show which one breaks which controller.
+
+### Which controllers fly
+
+{survival}
+
+### The paper's claims
+
+{claims}
+
+### Table I: paper-tracking
+
+{table}
+### Fault robustness: {n} held-out fault schedules
+
+{montecarlo}"""
+
+
+def _rows(run: Path) -> list[dict]:
+    return json.loads((run / "results.json").read_text())
+
+
+def survival(paper_rows: list[dict], mc_rows: list[dict]) -> str:
+    """Per controller: failed episodes of each scenario, and how the first one ended."""
+    rows = [r for r in paper_rows + mc_rows if r["channel"] == "z"]  # one row per episode
+    scenarios = list(dict.fromkeys(r["scenario"] for r in rows))
+    lines = ["| controller | " + " | ".join(f"{s}: failed" for s in scenarios) + " | how the first failure ends |",
+             "|---|" + "--:|" * len(scenarios) + "---|"]  # fmt: skip
+    for pol in dict.fromkeys(r["policy"] for r in rows):
+        cells, first = [], "-"
+        for scen in scenarios:
+            eps = [r for r in rows if (r["policy"], r["scenario"]) == (pol, scen)]
+            bad = [r for r in eps if r["failed"]]
+            cells.append(f"{len(bad)} of {len(eps)}")
+            if bad and first == "-":
+                first = f"{scen}: {bad[0]['reason']} at {bad[0]['end_time']:.2f} s"
+        lines.append(f"| {pol} | " + " | ".join(cells) + f" | {first} |")
+    return "\n".join(lines)
+
+
+def claims(paper_rows: list[dict], mc_rows: list[dict]) -> str:
+    """The paper's claims for NPFTC, each checked on the runs: holds, or why not."""
+
+    def sel(rows: list[dict], pol: str, scen: str) -> list[dict]:
+        return [r for r in rows if (r["policy"], r["scenario"]) == (pol, scen)]
+
+    def fails(rs: list[dict]) -> str:
+        bad = {(r["episode"], r["reason"], r["end_time"]) for r in rs if r["failed"]}
+        return f"{len(bad)} of {len({r['episode'] for r in rs})} episodes failed" + (
+            f" (the first: {min(bad)[1]} at {min(bad)[2]:.2f} s)" if bad else ""
+        )
+
+    out = []
+    track, base = sel(paper_rows, "npftc", "paper-tracking"), sel(paper_rows, "nsmpdc", "paper-tracking")
+    if track and base:
+        flown = not any(r["failed"] for r in track + base)
+        lower = flown and all(a["itae"] < b["itae"] for a in track for b in base if a["channel"] == b["channel"])
+        verdict = "**holds**" if lower else "**does not hold**: " + (fails(track) if not flown else "ITAE not lower")
+        out.append(f"- *NPFTC's ITAE is below NSMPDC's on every channel of paper-tracking (Table I):* {verdict}.")
+    reg = sel(paper_rows, "npftc", "paper-regulation")
+    if reg:
+        within = [r for r in reg if not r["failed"] and r["convergence_time"] <= 4.0]
+        ok = len(within) == len(reg)
+        verdict = (
+            "**holds**"
+            if ok
+            else (
+                f"**does not hold**: {fails(reg)}; {len(within)} of {len(reg)} channel-episodes inside the band by 4 s"
+            )
+        )
+        out.append(
+            f"- *From every regulation start, every channel is inside abs(e) <= 0.01 by Tc1 + Tc2 = 4 s:* {verdict}."
+        )
+    held = sel(mc_rows, "npftc", "heldout-faults")
+    if held:
+        bad = any(r["failed"] for r in held)
+        verdict = "**does not hold**: " + fails(held) if bad else "**holds**: no episode failed"
+        out.append(f"- *NPFTC tolerates the actuator faults (the {len({r['episode'] for r in held})} held-out "
+                   f"schedules):* {verdict}.")  # fmt: skip
+    return "\n".join(out) if out else "(NPFTC was not evaluated)"
+
+
+def _demote(markdown: str) -> str:
+    """A run's tables inside a section: their level-2 headings become level 4."""
+    return re.sub(r"^## ", "#### ", markdown, flags=re.MULTILINE)
+
+
+def realistic_section(paper: Path, mc: Path) -> str:
+    paper_rows, mc_rows = _rows(paper), _rows(mc)
+    return REALISTIC.format(
+        paper=paper, mc=mc, survival=survival(paper_rows, mc_rows), claims=claims(paper_rows, mc_rows),
+        table=_demote((paper / "table.md").read_text()), n=json.loads((mc / "config.json").read_text())["heldout"],
+        montecarlo=(mc / "montecarlo.md").read_text(),
+    )  # fmt: skip
+
+
+REALISTIC_HEADING = "## The realistic setting"
+KEPT_REALISTIC_NOTE = (
+    "*Kept from the previous docs/results.md, since this regeneration was given no realistic runs "
+    "(`--realistic`); pass them to regenerate it.*\n\n"
+)
+
+
+def kept_realistic_section(old: str) -> str | None:
+    """The realistic section of an earlier docs/results.md, marked as kept (it names its own
+    command); None if it has none."""
+    start = old.find(REALISTIC_HEADING)
+    if start < 0:
+        return None
+    end = old.find("\n## ", start + len(REALISTIC_HEADING))
+    section = old[start:] if end < 0 else old[start:end]
+    if KEPT_REALISTIC_NOTE.strip() in section:
+        return section
+    heading, _, body = section.partition("\n")
+    return f"{heading}\n\n{KEPT_REALISTIC_NOTE}{body.lstrip()}"
+
+
 def kept_residual_section(old: str) -> str | None:
     """The residual section of an earlier docs/results.md, marked as kept, with the command that
     generated it (from its own first line, or from the old file's first "Generated by" line for
@@ -214,12 +349,17 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--residual", type=Path, default=None, help="evaluation run of the residual agents")
     p.add_argument("--training", type=Path, default=None, help="folder of the training runs (train.experiment)")
     p.add_argument("--variants", type=Path, default=None, help="folder of PPO variant runs (optional)")
+    p.add_argument("--realistic", type=Path, nargs=2, default=None, metavar=("PAPER_RUN", "MC_RUN"),
+                   help="the realistic setting's runs: `python -m eval --settings realistic` and its Monte Carlo")  # fmt: skip
     a = p.parse_args(argv)
     if (a.residual is None) != (a.training is None):
         p.error("--residual and --training go together")
     if a.residual is not None and not (a.residual / "results.json").is_file():
         p.error(f"{a.residual} has no results.json: is it a complete evaluation run folder?")
-    for run, need in ((a.paper_run, "table.md"), (a.mc_run, "montecarlo.md")):
+    runs = [(a.paper_run, "table.md"), (a.mc_run, "montecarlo.md")]
+    if a.realistic is not None:
+        runs += [(a.realistic[0], "results.json"), (a.realistic[1], "montecarlo.md")]
+    for run, need in runs:
         if not (run / need).is_file():
             p.error(f"{run} has no {need}: is it a complete evaluation run folder?")
     cfg = json.loads((a.paper_run / "config.json").read_text())
@@ -228,6 +368,7 @@ def main(argv: list[str] | None = None) -> None:
     figures.mkdir(parents=True, exist_ok=True)
     extra = f" --residual {a.residual} --training {a.training}" if a.residual is not None else ""
     extra += f" --variants {a.variants}" if a.variants is not None else ""
+    extra += f" --realistic {a.realistic[0]} {a.realistic[1]}" if a.realistic is not None else ""
     parts = [INTRO.format(paper=a.paper_run, mc=a.mc_run, extra=extra)]
     described = {k: cfg[k] for k in ("policies", "scenarios", "settings", "seeds")}
     parts.append(TABLE.format(paper=a.paper_run.name, cfg=described, table=(a.paper_run / "table.md").read_text()))
@@ -236,6 +377,12 @@ def main(argv: list[str] | None = None) -> None:
         parts.append(residual_section(a.residual, a.training, figures, a.variants))
     elif (a.docs / "results.md").is_file():
         kept = kept_residual_section((a.docs / "results.md").read_text())
+        if kept is not None:
+            parts.append(kept)
+    if a.realistic is not None:
+        parts.append(realistic_section(*a.realistic))
+    elif (a.docs / "results.md").is_file():
+        kept = kept_realistic_section((a.docs / "results.md").read_text())
         if kept is not None:
             parts.append(kept)
     pngs = sorted(a.paper_run.glob("fig*.png"))

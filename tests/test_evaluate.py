@@ -7,6 +7,7 @@ import re
 import pytest
 
 from eval.evaluate import PAPER_TABLE_I, main, parse_args
+from quad_ftc_gym.channels import CHANNELS
 from quad_ftc_gym.controllers import CONTROLLERS
 from quad_ftc_gym.metrics import EPISODE_METRICS
 
@@ -148,3 +149,32 @@ def test_worker_processes_give_the_same_numbers_as_one(tmp_path):
             "--no-figures", "--out", str(tmp_path)]  # fmt: skip
     serial, parallel = main([*argv, "--jobs", "1"]), main([*argv, "--jobs", "2"])
     assert (serial / "results.csv").read_text() == (parallel / "results.csv").read_text()
+
+
+def test_results_doc_has_a_realistic_section_that_checks_the_papers_claims(tmp_path):
+    from eval.results_doc import main as results_doc
+
+    runs = tmp_path / "runs"
+    common = ["--policies", "npftc", "nsmpdc", "--no-figures", "--out", str(runs)]
+    paper = main([*common, "--scenarios", "paper-tracking", "--settings", "digital", "--tag", "p"])
+    mc = main([*common, "--scenarios", "heldout-faults", "--settings", "digital", "--heldout", "2", "--tag", "m"])
+    real = main([*common, "--scenarios", "paper-tracking", "--settings", "realistic", "--tag", "rp"])
+    real_mc = main(
+        [*common, "--scenarios", "heldout-faults", "--settings", "realistic", "--heldout", "2", "--tag", "rm"]
+    )
+    docs = tmp_path / "docs"
+    results_doc([str(paper), str(mc), "--docs", str(docs), "--realistic", str(real), str(real_mc)])
+    text = (docs / "results.md").read_text()
+    section = text[text.index("## The realistic setting") :]
+    assert (real_mc / "montecarlo.md").read_text() in section
+    assert (real / "table.md").read_text().replace("## Table I, extended", "#### Table I, extended") in section
+    rows = json.loads((real / "results.json").read_text())
+    npftc_failed = any(r["failed"] for r in rows if r["policy"] == "npftc")
+    assert f"| npftc | {int(npftc_failed)} of 1 |" in section  # the survival table, from the rows
+    itae = {(r["policy"], r["channel"]): r["itae"] for r in rows}
+    holds = not any(r["failed"] for r in rows) and all(itae["npftc", c] < itae["nsmpdc", c] for c in CHANNELS)
+    assert ("paper-tracking (Table I):* **holds**" in section) == holds
+    # regenerated without --realistic, the section is kept and marked, not lost
+    results_doc([str(paper), str(mc), "--docs", str(docs)])
+    again = (docs / "results.md").read_text()
+    assert "given no realistic runs" in again and again[again.index("## The realistic setting") :].count("\n## ") == 0

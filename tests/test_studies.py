@@ -11,9 +11,10 @@ from eval.studies import DOCS, read_blocks, write_blocks
 PAGES = {
     "actuator_authority": ("actuators.md", {"rotor thrusts"}),
     "residual_authority": ("residual.md", {"ratios"}),
-    "integration_study": ("integration.md", {"ideal tracking", "ideal regulation", "digital closed loop", "digital replay"}),
+    "integration_study": ("integration.md", {"ideal tracking", "ideal regulation", "digital closed loop", "digital replay", "rotor replay"}),
     "gain_study": ("gain_study.md", {"gains"}),
     "controllers": ("controllers.md", {"implicit-targets", "implicit-values", "implicit-start", "implicit-consistency", "compare"}),
+    "realistic": ("realistic.md", {"effects"}),
 }  # fmt: skip
 
 
@@ -113,3 +114,15 @@ def test_the_controllers_study_runs_on_one_schedule():
     assert all(r.rstrip(" |").endswith(("yes", "**no**")) for r in rows)
     itae = [r for r in rows if r.startswith("| ITAE / NPFTC's") and "paper-tracking" in r]
     assert len(itae) == 1 and itae[0].endswith("| yes |")  # below the paper's NPFTC on every channel
+
+
+def test_the_realistic_study_runs_on_one_schedule(monkeypatch):
+    from eval.studies import realistic
+
+    monkeypatch.setattr(realistic, "VARIANTS", (realistic.VARIANTS[0], realistic.VARIANTS[-1]))
+    monkeypatch.setattr(realistic, "POLICIES", ("nsmpdc", "npftc"))
+    results = realistic.measure(n_heldout=1)
+    assert list(results) == ["digital", "realistic"]
+    assert results["digital"]["npftc"]["failed"] == 0 and results["digital"]["npftc"]["episodes"] == 2
+    rows = realistic.table(results).splitlines()[2:]
+    assert len(rows) == 4 and all(r.count("|") == 9 for r in rows)

@@ -28,10 +28,11 @@ import numpy as np
 
 from eval.studies import DOCS, write_blocks
 from quad_ftc_gym import dynamics as D
+from quad_ftc_gym.actuators import RotorDynamics
 from quad_ftc_gym.batch import SimBatch
 from quad_ftc_gym.channels import CHANNELS
 from quad_ftc_gym.continuous import simulate_continuous
-from quad_ftc_gym.controllers import NPFTC
+from quad_ftc_gym.controllers import NPFTC, NSMPDC
 from quad_ftc_gym.metrics import EpisodeSamples, episode_metrics, trajectory_metrics
 from quad_ftc_gym.rollout import Trajectory, simulate
 from quad_ftc_gym.scenarios import Scenario, make_scenario
@@ -124,15 +125,41 @@ def table(rows: list[Row], label: str, reference: Row | None = None) -> str:
 
 
 def replay(scen: Scenario, actions: np.ndarray) -> np.ndarray:
-    """States (steps + 1, 8) of ``scen`` under a fixed action sequence (open loop)."""
+    """States (steps + 1, 12) of ``scen`` under a fixed action sequence (open loop): the airframe's
+    8, then the 4 rotor speeds (plant states with ``RotorDynamics``; unused, zero, without)."""
     sim = SimBatch(1, scen)
     sim.reset_one(0, np.random.default_rng(0))
-    xs = np.empty((actions.shape[0] + 1, 8))
-    xs[0] = sim.x[0]
+    xs = np.empty((actions.shape[0] + 1, 12))
+    xs[0] = np.concatenate([sim.x[0], sim.rotor[0]])
     for k, a in enumerate(actions):
         sim.step(a[None])
-        xs[k + 1] = sim.x[0]
+        xs[k + 1, :8] = sim.x[0]
+        xs[k + 1, 8:] = sim.rotor[0]
     return xs
+
+
+def commands(tr: Trajectory, scen: Scenario) -> np.ndarray:
+    """The actions (steps, 4) a closed loop commanded, from its recorded ``u_cmd``."""
+    u_cmd = tr.info[0, 1:, D.I_UCMD : D.I_UCMD + 4]
+    amap = NPFTC(scen.nominal, scen.control_dt).action_map
+    return (u_cmd - np.asarray(amap.center)) / np.asarray(amap.half)
+
+
+def replay_table(scen: Scenario, actions: np.ndarray, substeps: list[int], rotors: bool) -> tuple[str, list[dict]]:
+    """Max abs error of each substep count's replay against the finest's."""
+    ref = replay(scen.replace(n_substeps=substeps[-1]), actions)
+    head = "| substeps | substep [s] | max abs error vs finest: z [m] | phi | theta | psi [rad] | rates [m/s, rad/s] |"
+    lines = [
+        head + (" rotor speeds [rad/s] |" if rotors else ""),
+        "|---|---|---|---|---|---|---|" + ("---|" if rotors else ""),
+    ]
+    rows = []
+    for n in substeps[:-1]:
+        err = np.abs(replay(scen.replace(n_substeps=n), actions) - ref).max(axis=0)
+        rows.append({"substeps": n, "max_error": err.tolist()})
+        cells = " | ".join(f"{v:.2e}" for v in err[:4]) + f" | {err[4:8].max():.2e}"
+        lines.append(f"| {n} | {scen.control_dt / n:.1e} | {cells} |" + (f" {err[8:].max():.2e} |" if rotors else ""))
+    return "\n".join(lines), rows
 
 
 def main(argv: list[str] | None = None) -> dict[str, str]:
@@ -188,27 +215,23 @@ def main(argv: list[str] | None = None) -> dict[str, str]:
     out["digital / closed loop"] = [dataclasses.asdict(r) for r in rows]
 
     finest = trajs[-1]
-    u_cmd = finest.info[0, 1:, D.I_UCMD : D.I_UCMD + 4]
-    amap = NPFTC(tracking.nominal, tracking.control_dt).action_map
-    actions = (u_cmd - np.asarray(amap.center)) / np.asarray(amap.half)
-    ref_states = replay(tracking.replace(n_substeps=substeps[-1]), actions)
     print("\ndigital / paper-tracking: the finest run's commands replayed open loop\n")
-    lines = [
-        "| substeps | substep [s] | max abs error vs finest: z [m] | phi | theta | psi [rad] | rates [m/s, rad/s] |",
-        "|---|---|---|---|---|---|---|",
-    ]
-    replay_rows = []
-    for n in substeps[:-1]:
-        err = np.abs(replay(tracking.replace(n_substeps=n), actions) - ref_states).max(axis=0)
-        replay_rows.append({"substeps": n, "max_error": err.tolist()})
-        lines.append(
-            f"| {n} | {tracking.control_dt / n:.1e} | "
-            + " | ".join(f"{v:.2e}" for v in err[:4])
-            + f" | {err[4:].max():.2e} |"
-        )
-    blocks["digital replay"] = "\n".join(lines)
+    blocks["digital replay"], out["digital / open-loop replay"] = replay_table(
+        tracking, commands(finest, tracking), substeps, rotors=False
+    )
     print(blocks["digital replay"])
-    out["digital / open-loop replay"] = replay_rows
+
+    # The same with the rotor speeds as plant states (50 ms rotors). NPFTC does not fly on them
+    # (docs/realistic.md), so the commands are NSMPDC's, from its closed loop at the finest substep.
+    lagging = tracking.replace(rotor=RotorDynamics(), n_substeps=substeps[-1])
+    tr = simulate(NSMPDC(lagging.nominal, lagging.control_dt), lagging, seeds=0)
+    if tr.reason[0]:
+        raise RuntimeError(f"NSMPDC failed on 50 ms rotors ({tr.reason[0]}): nothing to replay")
+    print("\ndigital + 50 ms rotors / paper-tracking: NSMPDC's commands replayed open loop\n")
+    blocks["rotor replay"], out["rotors / open-loop replay"] = replay_table(
+        lagging, commands(tr, lagging), substeps, rotors=True
+    )
+    print(blocks["rotor replay"])
     if args.out is not None:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         args.out.write_text(json.dumps(out, indent=1))
