@@ -35,7 +35,7 @@ def test_the_registered_settings_are_the_papers_two_and_the_realistic_one_in_tab
     # realistic: the digital setting plus the three effects at their defaults
     assert realistic == digital.replace(name="realistic", rotor=RotorDynamics(), sensor=SensorModel(), delay=1,
                                         description=realistic.description)  # fmt: skip
-    assert (realistic.rotor.tau, realistic.rotor.slew, realistic.delay) == (0.05, None, 1)
+    assert realistic.rotor == RotorDynamics(0.05, None) and realistic.delay == 1
     assert (ideal.control_dt, ideal.n_substeps, ideal.actuator, ideal.continuous_time) == (
         IDEAL_DT, 1, ActuatorModel.ideal(), True,
     )  # fmt: skip

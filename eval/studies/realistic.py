@@ -53,7 +53,9 @@ def measure(n_heldout: int = 20) -> dict[str, dict[str, dict[str, Any]]]:
     for label, changes in VARIANTS:
         out[label] = {}
         for name in POLICIES:
-            itae, reasons, n = [], Counter(), 0
+            itae: list[np.ndarray] = []
+            reasons: Counter[str] = Counter()
+            n = 0
             for scen, seeds, opts in (
                 (make_scenario("paper-tracking").replace(**changes), [0], [{}]),
                 (make_scenario("heldout-faults").replace(**changes), idx, [{"fault_index": k} for k in idx]),
