@@ -153,10 +153,7 @@ def info_fields(inf: np.ndarray, rew: np.ndarray, truth: np.ndarray | None = Non
     With ``truth`` (:func:`truth_rows`; the envs pass it when a ``SensorModel`` makes the
     observation a measurement): ``state`` and ``error`` (e, edot) are the truth at the
     observation's time, ``measurement`` what the observation says the state is."""
-    out = {} if truth is None else {
-        "state": truth[..., :8], "error": truth[..., 8:16], "measurement": truth[..., 16:24]
-    }  # fmt: skip
-    return out | {
+    out = {
         "t": inf[..., D.I_T_OBS],
         "fault_sigma": inf[..., D.I_SIGMA : D.I_SIGMA + 4],
         "fault_xi": inf[..., D.I_XI : D.I_XI + 4],
@@ -170,6 +167,9 @@ def info_fields(inf: np.ndarray, rew: np.ndarray, truth: np.ndarray | None = Non
         "reward_rate": rew[..., 1],
         "reward_effort": rew[..., 2],
     }
+    if truth is not None:
+        out["state"], out["error"], out["measurement"] = truth[..., :8], truth[..., 8:16], truth[..., 16:24]
+    return out
 
 
 class SimBatch:

@@ -222,7 +222,7 @@ def _sigma(events, i, e, t):
     return s
 
 
-@kernel()
+@kernel(inline="always")
 def _faults(events, i, t, t_act):
     """(sigma, xi, rotor sigma) at ``t``: three 4-tuples, healthy outside every window.
 
@@ -255,6 +255,11 @@ def _faults(events, i, t, t_act):
             else:
                 r3 = s
     return (s0, s1, s2, s3), (x0, x1, x2, x3), (r0, r1, r2, r3)
+
+
+#: The same lookup as a called function, for the rotor-dynamics path: inlining its four call sites
+#: there too doubled the env kernels' compile time; the algebraic path keeps it inlined (its speed).
+_faults_called = kernel()(specialize(_faults.py_func, "_faults_called"))
 
 
 @kernel(inline="always")
@@ -755,7 +760,7 @@ def _step_one(
     omc = (om0, om1, om2, om3)  # the commanded speeds (within the limits)
     if tau > 0.0:  # the rotors are states: the airframe gets what their speeds give
         omr = (rotor[i, 0], rotor[i, 1], rotor[i, 2], rotor[i, 3])
-        sig, xi, sr = _faults(events, i, t_start, t_start + 0.5 * h)
+        sig, xi, sr = _faults_called(events, i, t_start, t_start + 0.5 * h)
         u0, _ = _airframe_inputs(omr, (sig, xi, sr), p)
     else:
         omr = omc
@@ -789,9 +794,9 @@ def _step_one(
         d1 = _disturbance(dist_off, dist_sin, i, t1)
         if tau > 0.0:
             if j > 0:
-                f0 = _faults(events, i, t0, tm)
-            fm = _faults(events, i, tm, tm)
-            f1 = _faults(events, i, t1, tm)
+                f0 = _faults_called(events, i, t0, tm)
+            fm = _faults_called(events, i, tm, tm)
+            f1 = _faults_called(events, i, t1, tm)
             xn, omn = _rk4_rotors(xs, omr, h, f0, d0, fm, dm, f1, d1, omc, tau, slew, p)
         else:
             if j > 0:
