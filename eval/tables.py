@@ -42,7 +42,7 @@ def _pct(v: float) -> str:
 def _failed(sel: list[dict[str, Any]]) -> str | None:
     """How the episodes of ``sel`` failed, for a table cell ("ground at 0.84 s", "2 of 3 failed");
     None if none did. A failed episode's metrics stop at its end and must not read as a result."""
-    bad = [r for r in sel if r["failed"]]
+    bad = [r for r in sel if r.get("failed")]
     if not bad:
         return None
     if len(sel) == 1:

@@ -644,10 +644,9 @@ _NO_ERROR = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
 @kernel(inline="always")
 def _observe_env(x, i, t, step, ref_off, ref_sin, ref_step, omega_t, obs, e, sens, rng, cfg):
     """Env ``i``'s observation after ``step`` periods: measured if its config says so."""
-    if cfg[i, C_SENSE] != 0.0:
-        _observe(x, i, t, ref_off, ref_sin, ref_step, omega_t, obs, e, True, _measure(x, i, step, sens, rng, cfg))
-    else:
-        _observe(x, i, t, ref_off, ref_sin, ref_step, omega_t, obs, e, False, _NO_ERROR)
+    measured = cfg[i, C_SENSE] != 0.0
+    dm = _measure(x, i, step, sens, rng, cfg) if measured else _NO_ERROR
+    _observe(x, i, t, ref_off, ref_sin, ref_step, omega_t, obs, e, measured, dm)  # one inlined copy
 
 
 @kernel()

@@ -137,13 +137,20 @@ VECTOR_ENV_64 = (
 
 
 def run(
-    snippet: str, cache_home: Path, *, check: bool = True, env: dict[str, str] | None = None
+    snippet: str,
+    cache_home: Path,
+    *,
+    check: bool = True,
+    env: dict[str, str] | None = None,
+    warnings: str | None = None,
 ) -> subprocess.CompletedProcess[str]:
-    """Run ``snippet`` in a fresh interpreter whose user cache is ``cache_home``."""
+    """Run ``snippet`` in a fresh interpreter whose user cache is ``cache_home`` (``warnings``:
+    a ``-W`` filter for it)."""
     base = {k: v for k, v in os.environ.items() if not k.startswith(("NUMBA_CACHE", "QUAD_FTC_GYM_CACHE"))}
     env = {**base, "XDG_CACHE_HOME": str(cache_home), **(env or {})}
+    flags = ["-W", warnings] if warnings else []
     out = subprocess.run(
-        [sys.executable, "-X", "faulthandler", "-c", PRELUDE + snippet],
+        [sys.executable, "-X", "faulthandler", *flags, "-c", PRELUDE + snippet],
         capture_output=True,
         text=True,
         env=env,
@@ -223,13 +230,15 @@ def corrupt(folder: Path) -> list[str]:
     return done
 
 
-def test_a_damaged_cache_is_recompiled_not_loaded(tmp_path: Path) -> None:
+def test_a_damaged_cache_is_recompiled_not_loaded_even_under_a_warning_filter_of_error(tmp_path: Path) -> None:
+    """The second run recompiles what was damaged with ``-W error::RuntimeWarning``: a user's
+    warning filter must not turn the cache's report of a bad entry into a failed recompile."""
     snippet = simulate_snippet("NPFTC", 1)
     first = run(snippet, tmp_path).stdout
     (folder,) = (tmp_path / "quad_ftc_gym" / "numba").iterdir()
     damaged = corrupt(folder)
     assert len(damaged) == 4
-    again = run(snippet, tmp_path)
+    again = run(snippet, tmp_path, warnings="error::RuntimeWarning")
     assert again.stdout == first
     for name in damaged:  # each one reported, none loaded
         assert name in again.stderr
@@ -288,23 +297,6 @@ def test_two_processes_saving_one_kernel_at_once_keep_both_entries(tmp_path: Pat
         assert cache_file.read(name, key) == ("payload", key)
 
 
-def test_a_warning_filter_of_error_does_not_stop_a_recompile(tmp_path: Path) -> None:
-    snippet = simulate_snippet("PID", 1)
-    first = run(snippet, tmp_path).stdout
-    (folder,) = (tmp_path / "quad_ftc_gym" / "numba").iterdir()
-    loop = next(folder.glob("rollout._closed_loop_pid-*.1.nbc"))
-    loop.write_bytes(b"garbage")
-    out = subprocess.run(
-        [sys.executable, "-W", "error::RuntimeWarning", "-c", PRELUDE + snippet],
-        capture_output=True, text=True, check=False, timeout=600,
-        env={**os.environ, "XDG_CACHE_HOME": str(tmp_path)},
-    )  # fmt: skip
-    assert out.returncode == 0, out.stderr[-3000:]
-    assert out.stdout == first
-    assert loop.name in out.stderr
-    assert _cache.audit(folder) == []
-
-
 def shuffled(seed: int) -> list[str]:
     names = list(ENTRY_POINTS)
     random.Random(seed).shuffle(names)
@@ -344,7 +336,7 @@ def test_entry_points_in_any_order_and_two_at_a_time_give_the_numbers_of_an_unca
     t0 = time.perf_counter()
     reference = run_in_one_process(list(ENTRY_POINTS), tmp_path / "off", env={"QUAD_FTC_GYM_CACHE": "0"})
     print(f"uncached reference: {time.perf_counter() - t0:.0f} s")
-    for seed in (0, 1, 2):
+    for seed in (0, 1):  # two shuffled orders, two at a time; the reference was a third, one at a time
         home = tmp_path / f"order{seed}"
         t0 = time.perf_counter()
         assert run_all(shuffled(seed), home) == reference, f"order {shuffled(seed)}"

@@ -34,7 +34,7 @@ def test_the_registered_settings_are_the_papers_two_and_the_realistic_one_in_tab
     ideal, digital, realistic = make_setting("ideal"), make_setting("digital"), make_setting("realistic")
     # realistic: the digital setting plus the three effects at their defaults
     assert realistic == digital.replace(name="realistic", rotor=RotorDynamics(), sensor=SensorModel(), delay=1,
-                                        description=realistic.description)  # fmt: skip
+                                        description=realistic.description, in_main_evaluation=False)  # fmt: skip
     assert realistic.rotor == RotorDynamics(0.05, None) and realistic.delay == 1
     assert (ideal.control_dt, ideal.n_substeps, ideal.actuator, ideal.continuous_time) == (
         IDEAL_DT, 1, ActuatorModel.ideal(), True,
