@@ -238,6 +238,7 @@ class Scenario:
             "control_dt": self.control_dt,
             "n_substeps": self.n_substeps,
             "horizon": self.horizon,
+            "setting_fields": self.setting.to_dict(),  # delay, rotor and sensor among them, where set
         }
 
 

@@ -55,6 +55,8 @@ def test_a_scenario_holds_its_setting_and_switches_it():
     assert ideal.with_setting("digital") == scen
     assert scen.physics_dt == pytest.approx(1e-4)
     assert json.loads(json.dumps(ideal.describe()))["setting"] == "ideal"
+    fields = json.loads(json.dumps(make_scenario("paper-tracking", "realistic").describe()))["setting_fields"]
+    assert Setting.from_dict(fields) == make_setting("realistic")  # a result file says what the effects were
 
 
 def test_replacing_a_setting_field_through_the_scenario_keeps_the_name():
