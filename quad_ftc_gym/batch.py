@@ -136,8 +136,7 @@ def hover_rotor_speeds(scen: Scenario) -> np.ndarray:
     amap = ActionMap.for_airframe(scen.nominal)
     w = D.inverse_mixer(np.asarray(amap.center, dtype=float), scen.plant.pack())
     wmin, wmax = scen.actuator.w_bounds()
-    w = np.clip(w, wmin, wmax)
-    return np.sign(w) * np.sqrt(np.abs(w))
+    return D.rotor_speeds(np.clip(w, wmin, wmax))[0]
 
 
 def truth_rows(x: np.ndarray, ebuf: np.ndarray, obs: np.ndarray) -> np.ndarray:

@@ -270,14 +270,21 @@ def _inputs(w, events, i, t, t_act, p):
     channel: ``u_f = sigma * u_act + xi``. Returns (u_f, sigma, xi, sigma_rotor).
     """
     sig, xi, sr = _faults(events, i, t, t_act)
+    return _faulty(w, (sig, xi, sr), p), sig, xi, sr
+
+
+@kernel(inline="always")
+def _faulty(w, f, p):
+    """Eq. (4) on the mixer: ``u_f = sigma * M (sigma_rotor * w) + xi`` for signed squared rotor
+    speeds ``w`` under the faults ``f = (sigma, xi, rotor sigma)`` of :func:`_faults`."""
+    sig, xi, sr = f
     ua = _mix(sr[0] * w[0], sr[1] * w[1], sr[2] * w[2], sr[3] * w[3], p)
-    uf = (
+    return (
         sig[0] * ua[0] + xi[0],
         sig[1] * ua[1] + xi[1],
         sig[2] * ua[2] + xi[2],
         sig[3] * ua[3] + xi[3],
     )
-    return uf, sig, xi, sr
 
 
 @kernel(inline="always")
@@ -292,34 +299,45 @@ def _disturbance(dist_off, dist_sin, i, t):
 
 
 @kernel(inline="always")
+def _stage(x, v, a, h):
+    """The RK4 stage state ``x + h k`` for the derivative ``k`` of the last stage: its rates ``v``
+    (zdot, phidot, thetadot, psidot) and accelerations ``a``. Returns the six entries the
+    accelerations depend on: (phi, theta, zdot, phidot, thetadot, psidot)."""
+    return x[1] + h * v[1], x[2] + h * v[2], x[4] + h * a[0], x[5] + h * a[1], x[6] + h * a[2], x[7] + h * a[3]
+
+
+@kernel(inline="always")
+def _rk4_sum(x, v2, v3, v4, a1, a2, a3, a4, h):
+    """The RK4 update of the 8-tuple ``x`` from its four stages' rates (stage 1's are ``x``'s own)
+    and accelerations."""
+    h6 = h / 6.0
+    return (
+        x[0] + h6 * (x[4] + 2.0 * v2[0] + 2.0 * v3[0] + v4[0]),
+        x[1] + h6 * (x[5] + 2.0 * v2[1] + 2.0 * v3[1] + v4[1]),
+        x[2] + h6 * (x[6] + 2.0 * v2[2] + 2.0 * v3[2] + v4[2]),
+        x[3] + h6 * (x[7] + 2.0 * v2[3] + 2.0 * v3[3] + v4[3]),
+        x[4] + h6 * (a1[0] + 2.0 * a2[0] + 2.0 * a3[0] + a4[0]),
+        x[5] + h6 * (a1[1] + 2.0 * a2[1] + 2.0 * a3[1] + a4[1]),
+        x[6] + h6 * (a1[2] + 2.0 * a2[2] + 2.0 * a3[2] + a4[2]),
+        x[7] + h6 * (a1[3] + 2.0 * a2[3] + 2.0 * a3[3] + a4[3]),
+    )
+
+
+@kernel(inline="always")
 def _rk4(x, h, u0, d0, um, dm, u1, d1, omega_t, p):
     """One classical RK4 step of eq. (1); ``x`` is an 8-tuple, inputs held (zero-order hold).
 
     The exogenous inputs are given at the step start (``u0``, ``d0``), midpoint and end.
     """
-    z, ph, th, ps, vz, vp, vt, vs = x
-    a1 = _accel(ph, th, vz, vp, vt, vs, u0, d0, omega_t, p)
     hh = 0.5 * h
-    ph2, th2 = ph + hh * vp, th + hh * vt
-    vz2, vp2, vt2, vs2 = vz + hh * a1[0], vp + hh * a1[1], vt + hh * a1[2], vs + hh * a1[3]
+    a1 = _accel(x[1], x[2], x[4], x[5], x[6], x[7], u0, d0, omega_t, p)
+    ph2, th2, vz2, vp2, vt2, vs2 = _stage(x, (x[4], x[5], x[6], x[7]), a1, hh)
     a2 = _accel(ph2, th2, vz2, vp2, vt2, vs2, um, dm, omega_t, p)
-    ph3, th3 = ph + hh * vp2, th + hh * vt2
-    vz3, vp3, vt3, vs3 = vz + hh * a2[0], vp + hh * a2[1], vt + hh * a2[2], vs + hh * a2[3]
+    ph3, th3, vz3, vp3, vt3, vs3 = _stage(x, (vz2, vp2, vt2, vs2), a2, hh)
     a3 = _accel(ph3, th3, vz3, vp3, vt3, vs3, um, dm, omega_t, p)
-    ph4, th4 = ph + h * vp3, th + h * vt3
-    vz4, vp4, vt4, vs4 = vz + h * a3[0], vp + h * a3[1], vt + h * a3[2], vs + h * a3[3]
+    ph4, th4, vz4, vp4, vt4, vs4 = _stage(x, (vz3, vp3, vt3, vs3), a3, h)
     a4 = _accel(ph4, th4, vz4, vp4, vt4, vs4, u1, d1, omega_t, p)
-    h6 = h / 6.0
-    return (
-        z + h6 * (vz + 2.0 * vz2 + 2.0 * vz3 + vz4),
-        ph + h6 * (vp + 2.0 * vp2 + 2.0 * vp3 + vp4),
-        th + h6 * (vt + 2.0 * vt2 + 2.0 * vt3 + vt4),
-        ps + h6 * (vs + 2.0 * vs2 + 2.0 * vs3 + vs4),
-        vz + h6 * (a1[0] + 2.0 * a2[0] + 2.0 * a3[0] + a4[0]),
-        vp + h6 * (a1[1] + 2.0 * a2[1] + 2.0 * a3[1] + a4[1]),
-        vt + h6 * (a1[2] + 2.0 * a2[2] + 2.0 * a3[2] + a4[2]),
-        vs + h6 * (a1[3] + 2.0 * a2[3] + 2.0 * a3[3] + a4[3]),
-    )
+    return _rk4_sum(x, (vz2, vp2, vt2, vs2), (vz3, vp3, vt3, vs3), (vz4, vp4, vt4, vs4), a1, a2, a3, a4, h)
 
 
 @kernel(inline="always")
@@ -327,18 +345,8 @@ def _airframe_inputs(om, f, p):
     """The inputs reaching the airframe from rotor speeds ``om`` (4-tuple, rad/s) under the faults
     ``f = (sigma, xi, rotor sigma)`` of :func:`_faults`: eq. (4) on ``M (sigma_rotor * w)``, and
     ``Omega_t``. Returns (u_f, Omega_t)."""
-    sig, xi, sr = f
-    ua = _mix(
-        sr[0] * om[0] * abs(om[0]), sr[1] * om[1] * abs(om[1]), sr[2] * om[2] * abs(om[2]),
-        sr[3] * om[3] * abs(om[3]), p,
-    )  # fmt: skip
-    uf = (
-        sig[0] * ua[0] + xi[0],
-        sig[1] * ua[1] + xi[1],
-        sig[2] * ua[2] + xi[2],
-        sig[3] * ua[3] + xi[3],
-    )
-    return uf, -om[0] + om[1] - om[2] + om[3]
+    w = (om[0] * abs(om[0]), om[1] * abs(om[1]), om[2] * abs(om[2]), om[3] * abs(om[3]))
+    return _faulty(w, f, p), -om[0] + om[1] - om[2] + om[3]
 
 
 @kernel(inline="always")
@@ -359,40 +367,27 @@ def _rk4_rotors(x, om, h, f0, d0, fm, dm, f1, d1, omc, tau, slew, p):
     speeds ``omc`` held): 12 states, the inputs and ``Omega_t`` of each stage from its own rotor
     speeds. The faults ``f*`` and disturbances ``d*`` are given at the step's start, midpoint and
     end. Returns (x, om) as 8- and 4-tuples."""
-    z, ph, th, ps, vz, vp, vt, vs = x
     hh = 0.5 * h
     u, ot = _airframe_inputs(om, f0, p)
-    a1 = _accel(ph, th, vz, vp, vt, vs, u, d0, ot, p)
+    a1 = _accel(x[1], x[2], x[4], x[5], x[6], x[7], u, d0, ot, p)
     r1 = _rotor_rate(om, omc, tau, slew)
     om2 = (om[0] + hh * r1[0], om[1] + hh * r1[1], om[2] + hh * r1[2], om[3] + hh * r1[3])
-    ph2, th2 = ph + hh * vp, th + hh * vt
-    vz2, vp2, vt2, vs2 = vz + hh * a1[0], vp + hh * a1[1], vt + hh * a1[2], vs + hh * a1[3]
+    ph2, th2, vz2, vp2, vt2, vs2 = _stage(x, (x[4], x[5], x[6], x[7]), a1, hh)
     u, ot = _airframe_inputs(om2, fm, p)
     a2 = _accel(ph2, th2, vz2, vp2, vt2, vs2, u, dm, ot, p)
     r2 = _rotor_rate(om2, omc, tau, slew)
     om3 = (om[0] + hh * r2[0], om[1] + hh * r2[1], om[2] + hh * r2[2], om[3] + hh * r2[3])
-    ph3, th3 = ph + hh * vp2, th + hh * vt2
-    vz3, vp3, vt3, vs3 = vz + hh * a2[0], vp + hh * a2[1], vt + hh * a2[2], vs + hh * a2[3]
+    ph3, th3, vz3, vp3, vt3, vs3 = _stage(x, (vz2, vp2, vt2, vs2), a2, hh)
     u, ot = _airframe_inputs(om3, fm, p)
     a3 = _accel(ph3, th3, vz3, vp3, vt3, vs3, u, dm, ot, p)
     r3 = _rotor_rate(om3, omc, tau, slew)
     om4 = (om[0] + h * r3[0], om[1] + h * r3[1], om[2] + h * r3[2], om[3] + h * r3[3])
-    ph4, th4 = ph + h * vp3, th + h * vt3
-    vz4, vp4, vt4, vs4 = vz + h * a3[0], vp + h * a3[1], vt + h * a3[2], vs + h * a3[3]
+    ph4, th4, vz4, vp4, vt4, vs4 = _stage(x, (vz3, vp3, vt3, vs3), a3, h)
     u, ot = _airframe_inputs(om4, f1, p)
     a4 = _accel(ph4, th4, vz4, vp4, vt4, vs4, u, d1, ot, p)
     r4 = _rotor_rate(om4, omc, tau, slew)
     h6 = h / 6.0
-    xn = (
-        z + h6 * (vz + 2.0 * vz2 + 2.0 * vz3 + vz4),
-        ph + h6 * (vp + 2.0 * vp2 + 2.0 * vp3 + vp4),
-        th + h6 * (vt + 2.0 * vt2 + 2.0 * vt3 + vt4),
-        ps + h6 * (vs + 2.0 * vs2 + 2.0 * vs3 + vs4),
-        vz + h6 * (a1[0] + 2.0 * a2[0] + 2.0 * a3[0] + a4[0]),
-        vp + h6 * (a1[1] + 2.0 * a2[1] + 2.0 * a3[1] + a4[1]),
-        vt + h6 * (a1[2] + 2.0 * a2[2] + 2.0 * a3[2] + a4[2]),
-        vs + h6 * (a1[3] + 2.0 * a2[3] + 2.0 * a3[3] + a4[3]),
-    )
+    xn = _rk4_sum(x, (vz2, vp2, vt2, vs2), (vz3, vp3, vt3, vs3), (vz4, vp4, vt4, vs4), a1, a2, a3, a4, h)
     omn = (
         om[0] + h6 * (r1[0] + 2.0 * r2[0] + 2.0 * r3[0] + r4[0]),
         om[1] + h6 * (r1[1] + 2.0 * r2[1] + 2.0 * r3[1] + r4[1]),
@@ -587,7 +582,7 @@ def _observe(x, i, t, ref_off, ref_sin, ref_step, omega_t, obs, e, measured, dm)
             obs[i, O_QD + k] = qd
             obs[i, O_E + k] = q - r
             obs[i, O_ED + k] = qd - rd
-        else:
+        else:  # not x + 0.0: that turns a -0.0 into 0.0, and the digital observation keeps its bits
             obs[i, O_Q + k] = x[i, k]
             obs[i, O_QD + k] = x[i, 4 + k]
             obs[i, O_E + k] = ek
