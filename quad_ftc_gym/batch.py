@@ -33,6 +33,7 @@ from quad_ftc_gym.signals import pack_signals
 #: dict, or False: none), ``sensor`` (a ``SensorModel``, its dict, or False: none). ``None`` keeps
 #: the scenario's own.
 EFFECTS = ("delay", "rotor", "sensor")
+_EFFECT_SET = frozenset(EFFECTS)
 
 RESET_OPTIONS = frozenset(
     {"scenario", "fault_schedule", "initial_state", "disturbance", "fault_index", "initial_index", *EFFECTS}
@@ -221,8 +222,12 @@ class SimBatch:
         self.schedules: list[FaultSchedule] = [FaultSchedule.none()] * n
         self.disturbances: list[Disturbance] = [Disturbance.none()] * n
         self._cache: dict[tuple[int, ...], tuple[Any, Any]] = {}
-        self.sensing = np.zeros(n, dtype=np.bool_)  # the env's observation is measured (a SensorModel)
         self._flat: tuple[Any, ...] | None = None
+
+    @property
+    def sensing(self) -> np.ndarray:
+        """(N,) bool: the env's observation is a measurement (its episode has a ``SensorModel``)."""
+        return self.cfg[:, D.C_SENSE] != 0.0
 
     def _horizon(self, scen: Scenario) -> int:
         return scen.max_steps if self.limit is None else min(scen.max_steps, self.limit)
@@ -311,7 +316,8 @@ class SimBatch:
         """Start episode ``i``: draw or take its scenario, faults, disturbance and initial state."""
         opts = validate_options(options)
         scen = make_scenario(opts["scenario"]) if "scenario" in opts else self.base
-        scen = with_effects(scen, **{k: opts.get(k) for k in EFFECTS})
+        if not _EFFECT_SET.isdisjoint(opts):
+            scen = with_effects(scen, **{k: opts[k] for k in EFFECTS if k in opts})
         if scen.control_dt != self.dt or scen.n_substeps != self.nsub:
             raise ValueError(
                 f"scenario {scen.name!r} has control_dt={scen.control_dt}, n_substeps={scen.n_substeps}, but this env "
@@ -339,7 +345,6 @@ class SimBatch:
         self.abuf[i] = 0.0  # nothing commanded yet: the delayed periods apply hover (action 0)
         self.info[i] = 0.0
         sensor = scen.setting.sensor
-        self.sensing[i] = sensor is not None
         if sensor is not None:  # drawn after the episode's own draws, which stay those of no sensing
             self.rng[i] = rng.integers(0, 2**64, dtype=np.uint64)
             self.sens[i, 0:3] = rng.normal(0.0, 1.0, 3) * sensor.gyro_bias  # turn-on bias

@@ -32,7 +32,7 @@ OBS_LAYOUT: tuple[tuple[str, str], ...] = (
 
 def step_info(sim: SimBatch, i: int) -> dict[str, Any]:
     """The ``info`` dict of env ``i``'s last step from the batch's arrays (copied, never views)."""
-    truth = truth_rows(sim.x[i], sim.ebuf[i], sim.obs[i]) if sim.sensing[i] else None
+    truth = truth_rows(sim.x[i], sim.ebuf[i], sim.obs[i]) if sim.cfg[i, D.C_SENSE] != 0.0 else None
     info = info_fields(sim.info[i].copy(), sim.rew[i].copy(), truth)
     reason = int(sim.reason[i])
     for key in ("t", "reward_tracking", "reward_rate", "reward_effort"):
@@ -131,9 +131,12 @@ class QuadAttitudeFaultEnv(gym.Env[np.ndarray, np.ndarray]):
 
     ``scenario`` (name or :class:`~quad_ftc_gym.scenarios.Scenario`, default
     ``"paper-tracking"``), ``setting`` (a name from ``quad_ftc_gym.setting_names()``, default ``"digital"``, or a
-    :class:`~quad_ftc_gym.settings.Setting`), ``delay`` (a command delay in whole control periods,
-    ``Setting.delay``; docs/actuators.md), ``render_mode`` (``"rgb_array"``). ``reset`` takes
-    ``options["delay"]`` for one episode.
+    :class:`~quad_ftc_gym.settings.Setting`), the effects of the realistic setting, each on its own:
+    ``delay`` (a command delay in whole control periods; docs/actuators.md), ``rotor`` (a
+    ``RotorDynamics`` or its dict: rotors that lag; docs/actuators.md) and ``sensor`` (a
+    ``SensorModel`` or its dict: a measured observation; docs/sensors.md), ``False`` for none;
+    ``render_mode`` (``"rgb_array"``). ``reset`` takes the same three as options for one episode.
+    With a sensor model, ``info`` also has ``state``, ``error`` (the truth) and ``measurement``.
 
     >>> import gymnasium as gym, quad_ftc_gym
     >>> env = gym.make("QuadAttitudeFault-v0", scenario="paper-tracking")
@@ -142,7 +145,8 @@ class QuadAttitudeFaultEnv(gym.Env[np.ndarray, np.ndarray]):
 
     ## Version History
 
-    * v0: initial release.
+    * v0: initial release. Since then, without changing the default task: the ``realistic``
+      setting and the ``delay``, ``rotor`` and ``sensor`` keywords (issue 12).
     """
 
     metadata: dict[str, Any] = {"render_modes": ["rgb_array"], "render_fps": 50}
