@@ -29,6 +29,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import prange
 
+from quad_ftc_gym._borrow import borrowed
 from quad_ftc_gym._cache import kernel, specialize
 from quad_ftc_gym.sensors import S_ALT, S_ATT, S_CLIMB, S_DRIFT_A, S_DRIFT_B, S_GYRO, S_HOLD, S_WALK, _normal
 
@@ -877,6 +878,11 @@ def _step_batch(
             truncated[i] = False
     if bad:
         return False
+    # The per-env calls take the arrays without reference counts (quad_ftc_gym._borrow): counting
+    # them was 40 % of the serial kernel's time.
+    steps, x, ebuf, abuf, rotor, sens, rng, actions, plant, cfg, events, dist_off, dist_sin, ref_off, ref_sin, ref_step, obs, rew, info, reason = borrowed(
+        (steps, x, ebuf, abuf, rotor, sens, rng, actions, plant, cfg, events, dist_off, dist_sin, ref_off, ref_sin, ref_step, obs, rew, info, reason)
+    )  # fmt: skip
     for i in prange(x.shape[0]):
         if active[i]:
             _step_one(i, steps, x, ebuf, abuf, rotor, sens, rng, actions, plant, cfg, events, dist_off, dist_sin, ref_off, ref_sin,

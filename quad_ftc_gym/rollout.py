@@ -19,6 +19,7 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from quad_ftc_gym import dynamics as D
+from quad_ftc_gym._borrow import borrowed
 from quad_ftc_gym._cache import kernel, specialize
 from quad_ftc_gym.batch import SimBatch
 from quad_ftc_gym.controllers import COMPILED_LAWS, compiled_law_name
@@ -118,6 +119,11 @@ def _closed_loop(
     :class:`LawCall`, the law's own params and state, :class:`Recording`): a named tuple costs
     about 2 us to pass in, once per run, against a flat list of 38 same-typed arrays.
     """
+    # The law and the env kernel take the arrays without reference counts (quad_ftc_gym._borrow):
+    # counting them cost each control period a few hundred ns.
+    ep, st, out, actions, active, call, law_params, law_state = borrowed(
+        (ep, st, out, actions, active, call, law_params, law_state)
+    )
     n = st.x.shape[0]
     _record(0, out, st, rec)
     r = 1
