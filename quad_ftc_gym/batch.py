@@ -44,6 +44,8 @@ PARALLEL_THRESHOLD = 64
 
 #: Position of ``active`` among ``step_batch``'s arguments (after SimState's fields and ``actions``).
 _ACTIVE_ARG = len(D.SimState._fields) + 1
+#: Position of ``obs`` (then ``rew``, ``info``) among them: after ``active``, Episode's fields, dt, nsub.
+_OBS_ARG = _ACTIVE_ARG + 1 + len(D.Episode._fields) + 2
 
 
 __all__ = [
@@ -56,7 +58,6 @@ __all__ = [
     "EFFECTS",
     "hover_rotor_speeds",
     "info_fields",
-    "truth_rows",
     "observation_space",
     "validate_options",
 ]
@@ -140,19 +141,14 @@ def hover_rotor_speeds(scen: Scenario) -> np.ndarray:
     return D.rotor_speeds(np.clip(w, wmin, wmax))[0]
 
 
-def truth_rows(x: np.ndarray, ebuf: np.ndarray, obs: np.ndarray) -> np.ndarray:
-    """One new array (..., 24) of the true state, the true (e, edot) and the measured state, from a
-    batch's (or one env's) ``x``, ``ebuf`` and ``obs`` rows: :func:`info_fields`' ``truth``."""
-    return np.concatenate([x, ebuf[..., :8], obs[..., :8]], axis=-1)
+def info_fields(inf: np.ndarray, rew: np.ndarray, obs: np.ndarray | None = None) -> dict[str, Any]:
+    """The numeric ``info`` entries as views of kernel info rows ``inf`` (..., 31 or 47) and reward
+    rows ``rew`` (..., 4): one env's rows (1-D) or a batch's (2-D). Pass copies: the kernel reuses its.
 
-
-def info_fields(inf: np.ndarray, rew: np.ndarray, truth: np.ndarray | None = None) -> dict[str, Any]:
-    """The numeric ``info`` entries as views of kernel info rows ``inf`` (..., 31) and reward rows
-    ``rew`` (..., 4): one env's rows (1-D) or a batch's (2-D). Pass copies: the kernel reuses its.
-
-    With ``truth`` (:func:`truth_rows`; the envs pass it when a ``SensorModel`` makes the
-    observation a measurement): ``state`` and ``error`` (e, edot) are the truth at the
-    observation's time, ``measurement`` what the observation says the state is."""
+    With the observation rows ``obs`` (the envs pass them when a ``SensorModel`` makes the
+    observation a measurement, and then ``inf`` has the truth columns): ``state`` and ``error``
+    (e, edot) are the truth at the observation's time, ``measurement`` what the observation says
+    the state is (a view of ``obs``, float32 as the observation)."""
     out = {
         "t": inf[..., D.I_T_OBS],
         "fault_sigma": inf[..., D.I_SIGMA : D.I_SIGMA + 4],
@@ -167,8 +163,14 @@ def info_fields(inf: np.ndarray, rew: np.ndarray, truth: np.ndarray | None = Non
         "reward_rate": rew[..., 1],
         "reward_effort": rew[..., 2],
     }
-    if truth is not None:
-        out["state"], out["error"], out["measurement"] = truth[..., :8], truth[..., 8:16], truth[..., 16:24]
+    if obs is not None:
+        if inf.shape[-1] < D.INFO_TRUTH_DIM:
+            raise ValueError(
+                f"info rows of {inf.shape[-1]} columns have no truth columns (a batch that measures has {D.INFO_TRUTH_DIM})"
+            )
+        out["state"] = inf[..., D.I_STATE : D.I_STATE + 8]
+        out["error"] = inf[..., D.I_ERROR : D.I_ERROR + 8]
+        out["measurement"] = obs[..., :8]
     return out
 
 
@@ -208,7 +210,7 @@ class SimBatch:
         self.active = np.ones(n, dtype=np.bool_)
         self.obs = np.zeros((n, D.OBS_DIM), dtype=np.float32)
         self.rew = np.zeros((n, 4))
-        self.info = np.zeros((n, D.INFO_DIM))
+        self.info = np.zeros((n, D.INFO_TRUTH_DIM if scenario.setting.sensor is not None else D.INFO_DIM))
         self.reason = np.zeros(n, dtype=np.int8)
         self.terminated = np.zeros(n, dtype=np.bool_)
         self.truncated = np.zeros(n, dtype=np.bool_)
@@ -223,11 +225,19 @@ class SimBatch:
         self.disturbances: list[Disturbance] = [Disturbance.none()] * n
         self._cache: dict[tuple[int, ...], tuple[Any, Any]] = {}
         self._flat: tuple[Any, ...] | None = None
+        self._any_sensing: bool | None = None
 
     @property
     def sensing(self) -> np.ndarray:
         """(N,) bool: the env's observation is a measurement (its episode has a ``SensorModel``)."""
         return self.cfg[:, D.C_SENSE] != 0.0
+
+    @property
+    def any_sensing(self) -> bool:
+        """Whether any env's observation is a measurement (read once per reset, not per step)."""
+        if self._any_sensing is None:
+            self._any_sensing = bool(self.sensing.any())
+        return self._any_sensing
 
     def _horizon(self, scen: Scenario) -> int:
         return scen.max_steps if self.limit is None else min(scen.max_steps, self.limit)
@@ -289,13 +299,25 @@ class SimBatch:
             self._cache[key] = hit
         return hit[1]
 
+    def _scenario_rows(self, scen: Scenario) -> tuple[np.ndarray, np.ndarray, int, np.ndarray, tuple[Any, Any]]:
+        """What a scenario fixes for its episodes, computed once per scenario: its packed plant,
+        config row, horizon, hover rotor speeds and its effects' dicts (rotor, sensor) for the reset info."""
+
+        def make(s: Scenario) -> tuple[np.ndarray, np.ndarray, int, np.ndarray, tuple[Any, Any]]:
+            rotor = None if s.setting.rotor is None else s.setting.rotor.to_dict()
+            sensor = None if s.setting.sensor is None else s.setting.sensor.to_dict()
+            return s.plant.pack(), config_row(s), self._horizon(s), hover_rotor_speeds(s), (rotor, sensor)
+
+        return self._cached(scen, (), make)
+
     def _pack(self, i: int, scen: Scenario, sched: FaultSchedule, dist: Disturbance) -> None:
         """Write episode ``i``'s scenario, schedule and disturbance into the packed arrays."""
-        plant, cfg, max_steps, hover = self._cached(
-            scen, (), lambda s: (s.plant.pack(), config_row(s), self._horizon(s), hover_rotor_speeds(s))
-        )
+        plant, cfg, max_steps, hover, _ = self._scenario_rows(scen)
         self.plant[i] = plant
         self.cfg[i] = cfg
+        self._any_sensing = None
+        if scen.setting.sensor is not None:
+            self._grow("info", 1, D.INFO_TRUTH_DIM)  # room for the truth beside a measurement
         self.rotor[i] = hover
         self.max_steps[i] = max_steps
         self._grow("abuf", 1, scen.setting.delay or 0)
@@ -352,28 +374,52 @@ class SimBatch:
         j = slice(i, i + 1)
         D.observe(self.x[j], np.zeros(1), self.ref_off[j], self.ref_sin[j], self.ref_step[j], np.zeros(1),
                   self.obs[j], self.ebuf[j], self.sens[j], self.rng[j], self.cfg[j])  # fmt: skip
+        rotor, sensor = self._scenario_rows(scen)[4]  # flat dicts, copied for each info
         return {
             "scenario": scen.id,
             "setting": scen.setting.name,
             "delay": scen.setting.delay or 0,
-            "rotor": None if scen.setting.rotor is None else scen.setting.rotor.to_dict(),
-            "sensor": None if scen.setting.sensor is None else scen.setting.sensor.to_dict(),
+            "rotor": None if rotor is None else dict(rotor),
+            "sensor": None if sensor is None else dict(sensor),
             "fault_schedule": sched.to_dict(),
             "initial_state": x0.copy(),
             "t": 0.0,
         }
 
-    def step(self, actions: np.ndarray, active: np.ndarray | None = None) -> None:
+    def step(
+        self, actions: np.ndarray, active: np.ndarray | None = None, outputs: tuple[np.ndarray, ...] | None = None
+    ) -> None:
         """Advance the active episodes by one control period (results in obs, rew, info, reason,
-        terminated and truncated; the episodes outside ``active`` read as neither)."""
+        terminated and truncated; the episodes outside ``active`` read as neither).
+
+        ``outputs``: new (obs, rew, info) arrays, shaped and typed as the current ones, to step
+        into: they become this batch's, with the rows of the envs outside ``active`` copied from
+        the current ones. The vector env steps into new arrays so that it returns them without
+        copying them out of the other core's cache afterwards.
+        """
         self.actions[:] = actions
         act = self.active if active is None else active
+        before: tuple[np.ndarray, np.ndarray, np.ndarray] = (self.obs, self.rew, self.info)
+        if outputs is not None:
+            if not act.all():
+                keep = ~act
+                for dst, src in zip(outputs, before):
+                    dst[keep] = src[keep]
+            self._use_outputs(*outputs)
         args = self._flat_args()
         if active is not None:  # another mask in the place of self.active
             args = (*args[:_ACTIVE_ARG], act, *args[_ACTIVE_ARG + 1 :])
         ok = self._kernel(*args)
         if not ok:  # nothing was stepped
+            if outputs is not None:
+                self._use_outputs(*before)
             self._raise_bad_action(act)
+
+    def _use_outputs(self, obs: np.ndarray, rew: np.ndarray, info: np.ndarray) -> None:
+        self.obs, self.rew, self.info = obs, rew, info
+        if self._flat is not None:
+            f, k = self._flat, _OBS_ARG
+            self._flat = (*f[:k], obs, rew, info, *f[k + 3 :])
 
     def _raise_bad_action(self, act: np.ndarray) -> None:
         bad = act & (self.reason == D.R_BAD_ACTION)

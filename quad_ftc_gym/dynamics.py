@@ -53,6 +53,7 @@ __all__ = [
     "OBS_LAYOUT",
     "ObsField",
     "INFO_DIM",
+    "INFO_TRUTH_DIM",
     "CFG_DIM",
     "EV_DIM",
     "REASONS",
@@ -142,11 +143,17 @@ I_SIGMA, I_XI, I_ROTOR_SIGMA, I_DIST, I_UCMD, I_UAPP, I_ROTOR_SPEED, I_SAT, I_T,
     30,
 )
 INFO_DIM = 31
+# A batch that measures (a ``SensorModel``) has 16 more info columns, the truth at the observation's
+# time, for the envs' ``info``: the true state and the true tracking error (e, edot).
+I_STATE, I_ERROR = 31, 39
+INFO_TRUTH_DIM = 47
 
 # Per-env scratch ``ebuf``: tracking errors (e, edot) of the last observation, then the
-# disturbance at the end of the last step (time, 4 values), reused at the next step's start.
+# disturbance at the end of the last step (time, 4 values), reused at the next step's start, then
+# the last observation's Omega_t (a step reads no observation: the vector env's are new arrays).
 E_DCACHE_T = 8
-EBUF_DIM = 13
+E_OMEGA_T = 13
+EBUF_DIM = 14
 
 # Termination reasons returned by the kernel (index into REASONS).
 R_NONE, R_NONFINITE, R_ATTITUDE, R_GROUND, R_RATE, R_BAD_ACTION = 0, 1, 2, 3, 4, 5
@@ -590,6 +597,7 @@ def _observe(x, i, t, ref_off, ref_sin, ref_step, omega_t, obs, e, measured, dm)
             obs[i, O_ED + k] = edk
     obs[i, O_OMEGA_T] = omega_t
     obs[i, O_T] = t
+    e[i, E_OMEGA_T] = omega_t
 
 
 @kernel()
@@ -650,7 +658,8 @@ def observe(x, t, ref_off, ref_sin, ref_step, omega_t, obs, ebuf, sens, rng, cfg
     """Observations (N, 30) of a batch at times ``t`` (N,), with no step taken yet (reset uses it;
     a step does the same). Measured where ``cfg`` says so (advancing ``sens``, ``rng``).
 
-    ``ebuf`` (N, 13): its first 8 columns receive the true tracking errors (e, edot).
+    ``ebuf`` (N, 14): its first 8 columns receive the true tracking errors (e, edot), ``E_OMEGA_T``
+    the observation's Omega_t.
     """
     for i in range(x.shape[0]):
         _observe_env(x, i, t[i], 0, ref_off, ref_sin, ref_step, omega_t[i], obs, ebuf, sens, rng, cfg)
@@ -675,7 +684,7 @@ class SimState(NamedTuple):
 
     steps: np.ndarray  # (N,) int64 control steps taken
     x: np.ndarray  # (N, 8) true state
-    ebuf: np.ndarray  # (N, 13) true (e, edot) of the last observation, cached disturbance (``E_*``)
+    ebuf: np.ndarray  # (N, 14) true (e, edot) and Omega_t of the last observation, cached disturbance (``E_*``)
     abuf: np.ndarray  # (N, K, 4) the commanded actions not yet applied (ring, ``C_DELAY`` long; K >= 1)
     rotor: np.ndarray  # (N, 4) rotor speeds [rad/s], plant states when ``C_ROTOR_TAU > 0`` (else unused)
     sens: np.ndarray  # (N, 7) sensor states: gyro bias (3), attitude-estimate error (3), held altitude sample
@@ -687,7 +696,7 @@ class StepOut(NamedTuple):
 
     obs: np.ndarray  # (N, 30) float32 observation
     rew: np.ndarray  # (N, 4) reward terms and their sum
-    info: np.ndarray  # (N, 31) info row (``I_*``)
+    info: np.ndarray  # (N, 31) info row (``I_*``); (N, 47) in a batch that measures (the truth)
     reason: np.ndarray  # (N,) int8 termination reason (index into ``REASONS``)
     terminated: np.ndarray  # (N,) bool: ``reason != 0``
     truncated: np.ndarray  # (N,) bool: not terminated and the horizon ``max_steps`` reached
@@ -746,7 +755,7 @@ def _step_one(
     # nothing finite can be integrated, so the episode ends here with the state as it was.
     inputs_finite = math.isfinite(omega_t) and math.isfinite(ucmd[0] + ucmd[1] + ucmd[2] + ucmd[3])
     if not inputs_finite:
-        omega_t = float(obs[i, O_OMEGA_T])
+        omega_t = ebuf[i, E_OMEGA_T]  # the last observation's
 
     xs = (x[i, 0], x[i, 1], x[i, 2], x[i, 3], x[i, 4], x[i, 5], x[i, 6], x[i, 7])
     t_start = steps[i] * dt
@@ -840,6 +849,10 @@ def _step_one(
     info[i, I_T_OBS] = t_end
 
     _observe_env(x, i, t_end, steps[i], ref_off, ref_sin, ref_step, omega_t, obs, ebuf, sens, rng, cfg)
+    if info.shape[1] > I_STATE:  # a batch that measures: the truth beside its observations
+        for k in range(8):
+            info[i, I_STATE + k] = x[i, k]
+            info[i, I_ERROR + k] = ebuf[i, k]
     track = 0.0
     rate = 0.0
     for k in range(4):

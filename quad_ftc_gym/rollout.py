@@ -141,7 +141,7 @@ def _closed_loop(
         if (k + 1) % rec_every == 0:
             _record(r, out, st, rec)
             for i in range(n):
-                for j in range(out.info.shape[1]):
+                for j in range(rec.info.shape[2]):  # the info columns (not a measuring batch's truth)
                     rec.info[i, r, j] = out.info[i, j]
             r += 1
         if not active.any():
@@ -241,7 +241,7 @@ def simulate(
                 sim.active[ended] = False
             if (k + 1) % record_every == 0:
                 record(slice(r, r + 1))
-                rec_info[:, r] = sim.info
+                rec_info[:, r] = sim.info[:, : D.INFO_DIM]
                 r += 1
             if not sim.active.any():
                 record(slice(r, None))

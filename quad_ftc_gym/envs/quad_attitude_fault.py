@@ -10,7 +10,7 @@ import numpy as np
 
 from quad_ftc_gym import dynamics as D
 from quad_ftc_gym.actuators import ActionMap, RotorDynamics
-from quad_ftc_gym.batch import SimBatch, action_space, info_fields, observation_space, truth_rows, with_effects
+from quad_ftc_gym.batch import SimBatch, action_space, info_fields, observation_space, with_effects
 from quad_ftc_gym.scenarios import Scenario, make_scenario
 from quad_ftc_gym.sensors import SensorModel
 
@@ -32,8 +32,8 @@ OBS_LAYOUT: tuple[tuple[str, str], ...] = (
 
 def step_info(sim: SimBatch, i: int) -> dict[str, Any]:
     """The ``info`` dict of env ``i``'s last step from the batch's arrays (copied, never views)."""
-    truth = truth_rows(sim.x[i], sim.ebuf[i], sim.obs[i]) if sim.cfg[i, D.C_SENSE] != 0.0 else None
-    info = info_fields(sim.info[i].copy(), sim.rew[i].copy(), truth)
+    obs = sim.obs[i].copy() if sim.cfg[i, D.C_SENSE] != 0.0 else None
+    info = info_fields(sim.info[i].copy(), sim.rew[i].copy(), obs)
     reason = int(sim.reason[i])
     for key in ("t", "reward_tracking", "reward_rate", "reward_effort"):
         info[key] = float(info[key])
