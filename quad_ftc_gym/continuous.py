@@ -12,6 +12,7 @@ the env and the fixed-step rollout; it is the yardstick those are checked agains
 from __future__ import annotations
 
 import itertools
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
@@ -19,6 +20,7 @@ from typing import Any
 import numpy as np
 
 from quad_ftc_gym import dynamics as D
+from quad_ftc_gym._cache import kernel
 from quad_ftc_gym.batch import SimBatch
 from quad_ftc_gym.scenarios import Scenario, make_scenario
 
@@ -38,6 +40,54 @@ class ContinuousTrajectory:
     x: np.ndarray
     error: np.ndarray
     nfev: int
+
+
+# The right-hand side's physics, compiled (the law is the controller's own kernel): few calls per
+# evaluation, the same arithmetic as the env's (``dynamics``' scalar core).
+@kernel()
+def _ode_observe(t, y, ref_off, ref_sin, ref_step, obs):
+    """The observation ``obs[0]`` (float64) of the true state ``y[:8]`` at ``t`` (Omega_t aside)."""
+    for k in range(4):
+        r, rd, rdd = D._signal3(ref_off, ref_sin, ref_step, 0, k, t)
+        obs[0, D.O_Q + k] = y[k]
+        obs[0, D.O_QD + k] = y[4 + k]
+        obs[0, D.O_R + k] = r
+        obs[0, D.O_RD + k] = rd
+        obs[0, D.O_RDD + k] = rdd
+        obs[0, D.O_E + k] = y[k] - r
+        obs[0, D.O_ED + k] = y[4 + k] - rd
+    obs[0, D.O_T] = t
+
+
+@kernel()
+def _ode_omega(u, p):
+    """The law's virtual inputs ``u[0]`` as signed squared rotor speeds ``w`` (4-tuple) and Omega_t."""
+    w = D._unmix(u[0, 0], u[0, 1], u[0, 2], u[0, 3], D._ptuple(p))
+    om = (
+        math.copysign(math.sqrt(abs(w[0])), w[0]),
+        math.copysign(math.sqrt(abs(w[1])), w[1]),
+        math.copysign(math.sqrt(abs(w[2])), w[2]),
+        math.copysign(math.sqrt(abs(w[3])), w[3]),
+    )
+    return w, -om[0] + om[1] - om[2] + om[3]
+
+
+@kernel()
+def _ode_derivative(t, y, w, omega_t, law_next, events, dist_off, dist_sin, p, probe):
+    """``dy/dt``: the rates, eq. (1)'s accelerations under the faulty inputs of ``w`` and the
+    disturbance at ``t``, and the law states' rates read off the probe step that took them from
+    ``y[8:]`` to ``law_next``."""
+    pt = D._ptuple(p)
+    uf, _, _, _ = D._inputs(w, events, 0, t, t, pt)
+    d = D._disturbance(dist_off, dist_sin, 0, t)
+    acc = D._accel(y[1], y[2], y[4], y[5], y[6], y[7], uf, d, omega_t, pt)
+    dy = np.empty(y.size)
+    for k in range(4):
+        dy[k] = y[4 + k]
+        dy[4 + k] = acc[k]
+    for k in range(law_next.size):
+        dy[8 + k] = (law_next[k] - y[8 + k]) / probe
+    return dy
 
 
 def simulate_continuous(
@@ -66,39 +116,30 @@ def simulate_continuous(
     sim = SimBatch(1, scen)
     sim.reset_one(0, np.random.default_rng(seed), options)
     p = sim.plant[0]
-    events, dist_off, dist_sin = sim.events[0], sim.dist_off[0], sim.dist_sin[0]
-    ref = (sim.ref_off[0], sim.ref_sin[0], sim.ref_step[0])
+    ref = (sim.ref_off, sim.ref_sin, sim.ref_step)  # the batch's arrays of one env (leading axis 1)
+    exo = (sim.events, sim.dist_off, sim.dist_sin)
     controller.reset(1)
     params, state0 = controller.law_args()
-    shapes = [arr.shape for arr in state0]
+    n_law = sum(arr.size for arr in state0)
+    # The law's state lives in one buffer, as views shaped like its arrays: each call starts from the
+    # ODE state's values and the law updates the views in place (Python glue was 90 % of each call).
+    buf = np.empty(n_law)
     cuts = np.cumsum([0] + [arr.size for arr in state0])
+    views = [buf[lo:hi].reshape(arr.shape) for lo, hi, arr in zip(cuts, cuts[1:], state0)]
     obs = np.zeros((1, D.OBS_DIM))
     u = np.zeros((1, 4))
     s = np.zeros((1, 4))
+    law_args = (obs, *params, *views, PROBE, controller.adapt, u, s)
 
     def rhs(t: float, y: np.ndarray) -> np.ndarray:
-        x = y[:8]
-        r = D.eval_signal(ref[0], ref[1], ref[2], t)
-        obs[0, D.O_Q : D.O_Q + 4], obs[0, D.O_QD : D.O_QD + 4] = x[:4], x[4:]
-        obs[0, D.O_R : D.O_R + 4], obs[0, D.O_RD : D.O_RD + 4], obs[0, D.O_RDD : D.O_RDD + 4] = (
-            r[:, 0],
-            r[:, 1],
-            r[:, 2],
-        )
-        obs[0, D.O_E : D.O_E + 4] = x[:4] - r[:, 0]
-        obs[0, D.O_ED : D.O_ED + 4] = x[4:] - r[:, 1]
-        obs[0, D.O_T] = t
+        _ode_observe(t, y, *ref, obs)
         omega_t = 0.0
         for _ in range(2):  # Omega_t of the command itself (it only enters through I_r, tiny)
             obs[0, D.O_OMEGA_T] = omega_t
-            st = [y[8 + lo : 8 + hi].reshape(shape).copy() for lo, hi, shape in zip(cuts, cuts[1:], shapes)]
-            controller.law(obs, *params, *st, PROBE, controller.adapt, u, s)
-            w = D.inverse_mixer(u[0], p)
-            omega_t = float(D.rotor_speeds(w)[1])
-        uf, d = D.exogenous(w, events, dist_off, dist_sin, t, p)
-        acc = D.accelerations(x, uf, d, omega_t, p)
-        d_state = [(arr.ravel() - y[8 + lo : 8 + hi]) / PROBE for arr, lo, hi in zip(st, cuts, cuts[1:])]
-        return np.concatenate([x[4:], acc, *d_state])
+            buf[:] = y[8:]
+            controller.law(*law_args)
+            w, omega_t = _ode_omega(u, p)
+        return _ode_derivative(t, y, w, omega_t, buf, *exo, p, PROBE)
 
     episode = sim.scenarios[0]  # reset options may have switched the scenario
     if episode.actuator.limited:
@@ -125,5 +166,5 @@ def simulate_continuous(
         xs[inside] = sol.y[:8, : inside.sum()].T
         y = sol.y[:, -1]
         nfev += sol.nfev
-    r_val = np.stack([D.eval_signal(ref[0], ref[1], ref[2], t)[:, 0] for t in grid])
+    r_val = np.stack([D.eval_signal(ref[0][0], ref[1][0], ref[2][0], t)[:, 0] for t in grid])
     return ContinuousTrajectory(grid, xs, xs[:, :4] - r_val, nfev)
