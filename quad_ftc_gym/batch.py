@@ -44,12 +44,15 @@ PARALLEL_THRESHOLD = 64
 
 #: Position of ``active`` among ``step_batch``'s arguments (after SimState's fields and ``actions``).
 _ACTIVE_ARG = len(D.SimState._fields) + 1
-#: Position of ``obs`` (then ``rew``, ``info``) among them: after ``active``, Episode's fields, dt, nsub.
-_OBS_ARG = _ACTIVE_ARG + 1 + len(D.Episode._fields) + 2
+#: Positions of StepOut's fields among them (after ``active``, Episode's fields, dt and nsub).
+_OUT_ARG = {name: _ACTIVE_ARG + 1 + len(D.Episode._fields) + 2 + k for k, name in enumerate(D.StepOut._fields)}
+#: The outputs a vector env steps into (``SimBatch.step(outputs=...)``) and returns.
+STEP_OUTPUTS = ("obs", "rew", "info", "saturated")
 
 
 __all__ = [
     "PARALLEL_THRESHOLD",
+    "STEP_OUTPUTS",
     "RESET_OPTIONS",
     "SimBatch",
     "action_space",
@@ -141,9 +144,10 @@ def hover_rotor_speeds(scen: Scenario) -> np.ndarray:
     return D.rotor_speeds(np.clip(w, wmin, wmax))[0]
 
 
-def info_fields(inf: np.ndarray, rew: np.ndarray, obs: np.ndarray | None = None) -> dict[str, Any]:
-    """The numeric ``info`` entries as views of kernel info rows ``inf`` (..., 31 or 47) and reward
-    rows ``rew`` (..., 4): one env's rows (1-D) or a batch's (2-D). Pass copies: the kernel reuses its.
+def info_fields(inf: np.ndarray, rew: np.ndarray, sat: Any, obs: np.ndarray | None = None) -> dict[str, Any]:
+    """The numeric ``info`` entries as views of kernel info rows ``inf`` (..., 31 or 47), reward
+    rows ``rew`` (..., 4) and the saturation flags ``sat`` (...): one env's rows (1-D and a flag) or
+    a batch's (2-D and (N,)). Pass copies: the kernel reuses its.
 
     With the observation rows ``obs`` (the envs pass them when a ``SensorModel`` makes the
     observation a measurement, and then ``inf`` has the truth columns): ``state`` and ``error``
@@ -158,7 +162,7 @@ def info_fields(inf: np.ndarray, rew: np.ndarray, obs: np.ndarray | None = None)
         "u_cmd": inf[..., D.I_UCMD : D.I_UCMD + 4],
         "u_applied": inf[..., D.I_UAPP : D.I_UAPP + 4],
         "rotor_speed": inf[..., D.I_ROTOR_SPEED : D.I_ROTOR_SPEED + 4],
-        "saturated": inf[..., D.I_SAT] != 0.0,
+        "saturated": sat,
         "reward_tracking": rew[..., 0],
         "reward_rate": rew[..., 1],
         "reward_effort": rew[..., 2],
@@ -214,6 +218,7 @@ class SimBatch:
         self.reason = np.zeros(n, dtype=np.int8)
         self.terminated = np.zeros(n, dtype=np.bool_)
         self.truncated = np.zeros(n, dtype=np.bool_)
+        self.saturated = np.zeros(n, dtype=np.bool_)
         self.ebuf = np.zeros((n, D.EBUF_DIM))
         self.ebuf[:, D.E_DCACHE_T] = np.nan
         self.abuf = np.zeros((n, max(1, scenario.setting.delay or 0), 4))
@@ -257,7 +262,7 @@ class SimBatch:
     def step_out(self) -> D.StepOut:
         return D.StepOut(
             obs=self.obs, rew=self.rew, info=self.info, reason=self.reason, terminated=self.terminated,
-            truncated=self.truncated,
+            truncated=self.truncated, saturated=self.saturated,
         )  # fmt: skip
 
     def _flat_args(self) -> tuple[Any, ...]:
@@ -361,7 +366,7 @@ class SimBatch:
         self.steps[i] = 0
         self.x[i] = x0
         self.reason[i] = 0
-        self.terminated[i] = self.truncated[i] = False
+        self.terminated[i] = self.truncated[i] = self.saturated[i] = False
         self.rew[i] = 0.0
         self.ebuf[i, D.E_DCACHE_T] = np.nan  # new disturbance: no cached value
         self.abuf[i] = 0.0  # nothing commanded yet: the delayed periods apply hover (action 0)
@@ -392,34 +397,37 @@ class SimBatch:
         """Advance the active episodes by one control period (results in obs, rew, info, reason,
         terminated and truncated; the episodes outside ``active`` read as neither).
 
-        ``outputs``: new (obs, rew, info) arrays, shaped and typed as the current ones, to step
-        into: they become this batch's, with the rows of the envs outside ``active`` copied from
-        the current ones. The vector env steps into new arrays so that it returns them without
-        copying them out of the other core's cache afterwards.
+        ``outputs``: new arrays of ``STEP_OUTPUTS`` (obs, rew, info, saturated), shaped and typed as
+        the current ones, to step into: they become this batch's, with the rows of the envs outside
+        ``active`` copied from the current ones. The vector env steps into new arrays so that it
+        returns them without copying them out of the other core's cache afterwards.
         """
         self.actions[:] = actions
         act = self.active if active is None else active
-        before: tuple[np.ndarray, np.ndarray, np.ndarray] = (self.obs, self.rew, self.info)
+        before = tuple(getattr(self, name) for name in STEP_OUTPUTS)
         if outputs is not None:
             if not act.all():
                 keep = ~act
                 for dst, src in zip(outputs, before):
                     dst[keep] = src[keep]
-            self._use_outputs(*outputs)
+            self._use_outputs(outputs)
         args = self._flat_args()
         if active is not None:  # another mask in the place of self.active
             args = (*args[:_ACTIVE_ARG], act, *args[_ACTIVE_ARG + 1 :])
         ok = self._kernel(*args)
         if not ok:  # nothing was stepped
             if outputs is not None:
-                self._use_outputs(*before)
+                self._use_outputs(before)
             self._raise_bad_action(act)
 
-    def _use_outputs(self, obs: np.ndarray, rew: np.ndarray, info: np.ndarray) -> None:
-        self.obs, self.rew, self.info = obs, rew, info
+    def _use_outputs(self, arrays: tuple[np.ndarray, ...]) -> None:
+        for name, arr in zip(STEP_OUTPUTS, arrays):
+            setattr(self, name, arr)
         if self._flat is not None:
-            f, k = self._flat, _OBS_ARG
-            self._flat = (*f[:k], obs, rew, info, *f[k + 3 :])
+            flat = list(self._flat)
+            for name, arr in zip(STEP_OUTPUTS, arrays):
+                flat[_OUT_ARG[name]] = arr
+            self._flat = tuple(flat)
 
     def _raise_bad_action(self, act: np.ndarray) -> None:
         bad = act & (self.reason == D.R_BAD_ACTION)

@@ -265,6 +265,18 @@ def _faults(events, i, t, t_act):
     return (s0, s1, s2, s3), (x0, x1, x2, x3), (r0, r1, r2, r3)
 
 
+@kernel(inline="always")
+def _any_fault(events, i, t_act):
+    """Whether any of env ``i``'s fault windows is active at ``t_act``."""
+    for e in range(events.shape[1]):  # noqa: SIM110 (a loop numba compiles to a loop)
+        if events[i, e, EV_T_ON] <= t_act < events[i, e, EV_T_OFF]:
+            return True
+    return False
+
+
+#: What :func:`_faults` returns outside every window.
+_HEALTHY = ((1.0, 1.0, 1.0, 1.0), (0.0, 0.0, 0.0, 0.0), (1.0, 1.0, 1.0, 1.0))
+
 #: The same lookup as a called function, for the rotor-dynamics path: inlining its four call sites
 #: there too doubled the env kernels' compile time; the algebraic path keeps it inlined (its speed).
 _faults_called = kernel()(specialize(_faults.py_func, "_faults_called"))
@@ -700,6 +712,7 @@ class StepOut(NamedTuple):
     reason: np.ndarray  # (N,) int8 termination reason (index into ``REASONS``)
     terminated: np.ndarray  # (N,) bool: ``reason != 0``
     truncated: np.ndarray  # (N,) bool: not terminated and the horizon ``max_steps`` reached
+    saturated: np.ndarray  # (N,) bool: a rotor command was at its limit in the step (info ``I_SAT``)
 
 
 @kernel()
@@ -796,17 +809,26 @@ def _step_one(
         tm = t0 + 0.5 * h
         dm = _disturbance(dist_off, dist_sin, i, tm)
         d1 = _disturbance(dist_off, dist_sin, i, t1)
+        faulty = _any_fault(events, i, tm)  # the windows of the whole substep are decided at tm
         if tau > 0.0:
-            if j > 0:
-                f0 = _faults_called(events, i, t0, tm)
-            fm = _faults_called(events, i, tm, tm)
-            f1 = _faults_called(events, i, t1, tm)
+            if not faulty:
+                f0 = fm = f1 = _HEALTHY
+            else:
+                if j > 0:
+                    f0 = _faults_called(events, i, t0, tm)
+                fm = _faults_called(events, i, tm, tm)
+                f1 = _faults_called(events, i, t1, tm)
             xn, omn = _rk4_rotors(xs, omr, h, f0, d0, fm, dm, f1, d1, omc, tau, slew, p)
         else:
-            if j > 0:
-                u0, _, _, _ = _inputs(w, events, i, t0, tm, p)
-            um, _, _, _ = _inputs(w, events, i, tm, tm, p)
-            u1, _, _, _ = _inputs(w, events, i, t1, tm, p)
+            if not faulty:  # healthy: the inputs are the same at every stage (the same numbers)
+                if j > 0:
+                    u0 = _faulty(w, _HEALTHY, p)
+                um = u1 = u0
+            else:
+                if j > 0:
+                    u0, _, _, _ = _inputs(w, events, i, t0, tm, p)
+                um, _, _, _ = _inputs(w, events, i, tm, tm, p)
+                u1, _, _, _ = _inputs(w, events, i, t1, tm, p)
             xn = _rk4(xs, h, u0, d0, um, dm, u1, d1, omega_t, p)
             omn = omr
         finite = True
@@ -866,7 +888,7 @@ def _step_one(
 
 def _step_batch(
     steps, x, ebuf, abuf, rotor, sens, rng, actions, active, plant, cfg, events, dist_off, dist_sin, ref_off, ref_sin, ref_step,
-    max_steps, dt, nsub, obs, rew, info, reason, terminated, truncated,
+    max_steps, dt, nsub, obs, rew, info, reason, terminated, truncated, saturated,
 ):  # fmt: skip
     """Advance every active env of a batch by one control period ``dt`` (``nsub`` RK4 substeps).
 
@@ -903,6 +925,7 @@ def _step_batch(
             # How an episode ends, decided here once: a reason, or the horizon.
             terminated[i] = reason[i] != R_NONE
             truncated[i] = reason[i] == R_NONE and steps[i] >= max_steps[i]
+            saturated[i] = info[i, I_SAT] != 0.0
     return True
 
 
@@ -919,10 +942,10 @@ def advance(ep, st, out, actions, active, dt, nsub, parallel):
         return step_batch_parallel(
             st.steps, st.x, st.ebuf, st.abuf, st.rotor, st.sens, st.rng, actions, active, ep.plant, ep.cfg, ep.events, ep.dist_off, ep.dist_sin,
             ep.ref_off, ep.ref_sin, ep.ref_step, ep.max_steps, dt, nsub, out.obs, out.rew, out.info, out.reason,
-            out.terminated, out.truncated,
+            out.terminated, out.truncated, out.saturated,
         )  # fmt: skip
     return step_batch(
         st.steps, st.x, st.ebuf, st.abuf, st.rotor, st.sens, st.rng, actions, active, ep.plant, ep.cfg, ep.events, ep.dist_off, ep.dist_sin,
         ep.ref_off, ep.ref_sin, ep.ref_step, ep.max_steps, dt, nsub, out.obs, out.rew, out.info, out.reason,
-        out.terminated, out.truncated,
+        out.terminated, out.truncated, out.saturated,
     )  # fmt: skip

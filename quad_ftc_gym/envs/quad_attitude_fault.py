@@ -33,7 +33,7 @@ OBS_LAYOUT: tuple[tuple[str, str], ...] = (
 def step_info(sim: SimBatch, i: int) -> dict[str, Any]:
     """The ``info`` dict of env ``i``'s last step from the batch's arrays (copied, never views)."""
     obs = sim.obs[i].copy() if sim.cfg[i, D.C_SENSE] != 0.0 else None
-    info = info_fields(sim.info[i].copy(), sim.rew[i].copy(), obs)
+    info = info_fields(sim.info[i].copy(), sim.rew[i].copy(), sim.saturated[i], obs)
     reason = int(sim.reason[i])
     for key in ("t", "reward_tracking", "reward_rate", "reward_effort"):
         info[key] = float(info[key])

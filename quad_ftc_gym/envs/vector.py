@@ -13,7 +13,7 @@ from gymnasium.vector.utils import batch_space
 
 from quad_ftc_gym import dynamics as D
 from quad_ftc_gym.actuators import RotorDynamics
-from quad_ftc_gym.batch import SimBatch, action_space, info_fields, observation_space, with_effects
+from quad_ftc_gym.batch import STEP_OUTPUTS, SimBatch, action_space, info_fields, observation_space, with_effects
 from quad_ftc_gym.envs.quad_attitude_fault import QuadAttitudeFaultEnv
 from quad_ftc_gym.scenarios import Scenario, make_scenario
 from quad_ftc_gym.sensors import SensorModel
@@ -33,7 +33,8 @@ def _holders(arrays: tuple[np.ndarray, ...]) -> int:
 
 
 class _OutputPool:
-    """The arrays ``step`` returns (observations, reward rows, info rows), reused without copying.
+    """The arrays ``step`` returns (``batch.STEP_OUTPUTS``: observations, reward and info rows,
+    saturation flags), reused without copying.
 
     Each step writes into a set of arrays that nothing outside this pool refers to any more
     (``sys.getrefcount``): an observation or info that a caller kept is never written again, and in
@@ -47,17 +48,17 @@ class _OutputPool:
     def __init__(self, sim: SimBatch, size: int = 4) -> None:
         self._sim = sim
         self._size = size
-        self._sets: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+        self._sets: list[tuple[np.ndarray, ...]] = []
         self._free = _holders((np.empty(1),))  # an array held by one tuple only
 
-    def take(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def take(self) -> tuple[np.ndarray, ...]:
         sim = self._sim
         if self._sets and self._sets[0][2].shape != sim.info.shape:  # the batch grew its info rows
             self._sets.clear()
         for arrays in self._sets:
             if arrays[0] is not sim.obs and _holders(arrays) <= self._free:
                 return arrays
-        arrays = (np.empty_like(sim.obs), np.empty_like(sim.rew), np.empty_like(sim.info))
+        arrays = tuple(np.empty_like(getattr(sim, name)) for name in STEP_OUTPUTS)
         if len(self._sets) < self._size:
             self._sets.append(arrays)
         return arrays
@@ -208,7 +209,7 @@ class QuadAttitudeFaultVectorEnv(VectorEnv):
         """Gymnasium's batched info: one copy of the kernel's info rows, the arrays are views of it."""
         sim = self._sim
         out = info_fields(
-            sim.info, sim.rew, sim.obs if sim.any_sensing else None
+            sim.info, sim.rew, sim.saturated, sim.obs if sim.any_sensing else None
         )  # this step's own arrays (_OutputPool)
         if terminated.any():
             out["termination_reason"] = self._reason_names[np.where(terminated, self._sim.reason, 0)]
@@ -252,7 +253,8 @@ class QuadAttitudeFaultVectorEnv(VectorEnv):
         infos = self._step_infos(stepping, terminated)
         ended = terminated | truncated
         if self.autoreset_mode == AutoresetMode.NEXT_STEP:
-            self.restart(resetting, infos)
+            if any_reset:
+                self.restart(resetting, infos)
             self._autoreset = ended
         elif ended.any():
             # The returned observation of an ended env starts its next episode: its step info moves
