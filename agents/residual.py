@@ -295,7 +295,7 @@ def residual_policy(
             f"{where} was trained in the {trained.get('setting')!r} setting and runs only there; scenario {scen.id} "
             f"differs ({differs}). Evaluate it in the {trained.get('setting')} setting"
         )
-    base = CONTROLLERS[spec.base](scen.nominal, scen.control_dt)
+    base = CONTROLLERS[spec.base].for_scenario(scen)
     return ResidualPolicy(residual_fn, base, spec.beta, spec.agent_period, clip=scen.actuator.limited, name=name)
 
 

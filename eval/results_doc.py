@@ -205,6 +205,9 @@ The digital setting plus three effects (`setting="realistic"`): rotor speeds wit
 estimate's error, a 50 Hz barometer; docs/sensors.md) and the command applied one control period
 late. Every metric uses the true state. The residual agents were trained in the digital setting, and
 a checkpoint runs only in its training setting, so this section has the fixed controllers only.
+Each is built for the scenario (`Controller.for_scenario`): the paper's laws, NSMPDC and PID with
+their default gains, INDI with the model of the rotors' lag and of the delay that it takes from the
+setting, and its poles capped at half the rotors' bandwidth (docs/controllers.md, "INDI").
 `docs/realistic.md` switches the effects on one at a time, to show which one breaks which controller.
 
 ### Which controllers fly

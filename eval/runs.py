@@ -133,7 +133,7 @@ def run_one(policy: str, scenario: str, setting: str, seeds: Sequence[int], held
         agent = load_policy_checkpoint(policy).policy(scen, name=policy_label(policy))
     if agent is None and _yardstick(scenario, setting):
         ctrl_cls = CONTROLLERS[policy]
-        trajs = [simulate_continuous(ctrl_cls(scen.nominal, scen.control_dt), scen, seed=s, options=o) for s, o in eps]
+        trajs = [simulate_continuous(ctrl_cls.for_scenario(scen), scen, seed=s, options=o) for s, o in eps]
         t = trajs[0].t
         x = np.stack([tr.x for tr in trajs])
         err = np.stack([tr.error for tr in trajs])
@@ -146,7 +146,7 @@ def run_one(policy: str, scenario: str, setting: str, seeds: Sequence[int], held
     else:
         every = max(1, round(1e-4 / scen.control_dt))  # 0.1 ms grid in the ideal setting
         tr = simulate(
-            agent if agent is not None else CONTROLLERS[policy](scen.nominal, scen.control_dt),
+            agent if agent is not None else CONTROLLERS[policy].for_scenario(scen),
             scen,
             seeds=[s for s, _ in eps],
             options=[o for _, o in eps],

@@ -33,7 +33,7 @@ def test_with_a_perfect_model_and_no_delay_the_acceleration_is_the_commanded_one
         obs[0, D.O_E : D.O_E + 4], obs[0, D.O_ED : D.O_ED + 4], obs[0, D.O_RDD : D.O_RDD + 4] = e, ed, rdd
         x = np.zeros(8)  # level, at rest: what the observation's state says (z does not enter)
         u = ctrl.command(obs)[0]
-        kp, kd = ctrl.gains.pack()[:4], ctrl.gains.pack()[4:]
+        kp, kd = ctrl.gains.pack()[:4], ctrl.gains.pack()[4:8]
         nu = rdd - kp * e - kd * ed
         acc = D.accelerations(x, u, np.zeros(4), 0.0, p.pack())
         np.testing.assert_allclose(acc, nu, rtol=1e-12, atol=1e-12)
@@ -95,3 +95,49 @@ def test_gains_are_validated(kwargs, match):
 def test_a_cut_off_above_the_control_rates_nyquist_frequency_is_refused():
     with pytest.raises(ValueError, match=r"cut-off 800.0 Hz must be in \(0, 500\) Hz"):
         INDI(QuadParams(), 1e-3, gains=INDIGains(f_cut=800.0))
+
+
+@pytest.mark.parametrize("delay, tau", [(0, 0.0), (1, 0.0), (3, 0.0), (1, 0.05), (2, 0.02)])
+def test_the_modelled_applied_input_is_the_delayed_command_through_a_first_order_lag(delay, tau):
+    """After each step the model holds what the vehicle applied over it: the command of ``delay``
+    periods before (hover before the first), clipped to the box, through the lag
+    ``tau du/dt = u_cmd - u`` held over a period (exact: ``1 - exp(-dt / tau)`` of the gap)."""
+    p, dt = QuadParams(), 1e-3
+    ctrl = INDI(p, dt, gains=INDIGains(actuator_tau=tau, delay=delay))
+    ctrl.reset(1)
+    lo = np.asarray(ctrl.action_map.center) - np.asarray(ctrl.action_map.half)
+    hi = np.asarray(ctrl.action_map.center) + np.asarray(ctrl.action_map.half)
+    rng = np.random.default_rng(1)
+    sent: list[np.ndarray] = []
+    model = np.asarray(ctrl.action_map.center, dtype=float).copy()
+    lag = 1.0 if tau == 0 else 1.0 - math.exp(-dt / tau)
+    for k in range(40):
+        obs = np.zeros((1, D.OBS_DIM))
+        obs[0, D.O_E : D.O_E + 4] = rng.uniform(-0.3, 0.3, 4)  # large errors: some commands clip
+        obs[0, D.O_QD : D.O_QD + 4] = rng.uniform(-1, 1, 4)
+        arrived = np.clip(sent[k - 1 - delay], lo, hi) if k - 1 - delay >= 0 else np.asarray(ctrl.action_map.center)
+        model = arrived if tau == 0 else model + lag * (arrived - model)
+        sent.append(ctrl.command(obs)[0].copy())
+        np.testing.assert_allclose(ctrl.state.u_act[0], model, rtol=1e-12, atol=1e-9)
+    assert any((s < lo).any() or (s > hi).any() for s in sent)  # the clip was exercised
+
+
+def test_bad_actuator_model_values_are_refused_with_the_value():
+    with pytest.raises(ValueError, match=r"actuator_tau = -0\.01"):
+        INDIGains(actuator_tau=-0.01)
+    with pytest.raises(ValueError, match=r"delay = 1\.5"):
+        INDIGains(delay=1.5)  # type: ignore[arg-type]
+
+
+def test_for_the_realistic_setting_it_models_the_rotors_and_flies_where_the_default_gains_crash():
+    """The default gains assume rotors that act at once: with 50 ms rotors and a period of delay
+    they crash. ``INDI.for_scenario`` models both and keeps its poles at 1 / (2 tau) = 10 rad/s."""
+    scen = make_scenario("heldout-faults", "realistic").replace(horizon=20.0)
+    gains = INDI.gains_for(scen)
+    assert gains.actuator_tau == 0.05 and gains.delay == 1 and gains.omega == (10.0,) * 4
+    assert INDI.gains_for(make_scenario("paper-tracking", "digital")) == INDIGains()
+    seeds = [0, 1, 2, 3]
+    tuned = simulate(INDI.for_scenario(scen), scen, seeds=seeds)
+    assert tuned.reason == [""] * len(seeds)
+    default = simulate(INDI(scen.nominal, scen.control_dt), scen, seeds=seeds)
+    assert any(default.reason)

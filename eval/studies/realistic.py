@@ -60,7 +60,7 @@ def measure(n_heldout: int = 20) -> dict[str, dict[str, dict[str, Any]]]:
                 (make_scenario("paper-tracking").replace(**changes), [0], [{}]),
                 (make_scenario("heldout-faults").replace(**changes), idx, [{"fault_index": k} for k in idx]),
             ):
-                tr = simulate(CONTROLLERS[name](scen.nominal, scen.control_dt), scen, seeds=seeds, options=opts)
+                tr = simulate(CONTROLLERS[name].for_scenario(scen), scen, seeds=seeds, options=opts)
                 ok = np.array([not r for r in tr.reason])
                 itae.append(trajectory_metrics(tr, ["itae"])["itae"][ok])
                 reasons.update(r for r in tr.reason if r)

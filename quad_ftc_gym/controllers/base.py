@@ -41,10 +41,16 @@ class Controller(ABC):
         self.n_envs = 0
 
     @classmethod
+    def for_scenario(cls, scenario: Any, **kwargs: Any) -> Self:
+        """Build for a scenario's vehicle: its nominal airframe, control period and action map.
+        A controller with a model of the vehicle's actuators (INDI) also takes what its setting
+        says of them."""
+        return cls(scenario.nominal, scenario.control_dt, ActionMap.for_airframe(scenario.nominal), **kwargs)
+
+    @classmethod
     def for_env(cls, env: Any, **kwargs: Any) -> Self:
-        """Build for a (single or vector) env: its nominal airframe, control period, action map."""
-        base = env.unwrapped
-        return cls(base.scenario.nominal, base.dt, ActionMap.for_airframe(base.scenario.nominal), **kwargs)
+        """Build for a (single or vector) env: :meth:`for_scenario` of its scenario."""
+        return cls.for_scenario(env.unwrapped.scenario, **kwargs)
 
     def reset(self, n_envs: int = 1, mask: np.ndarray | None = None) -> None:
         """Start new episodes: all ``n_envs`` of them, or those where ``mask`` is True."""

@@ -14,6 +14,16 @@ disturbance and any fault are all in the measured ``acc_f``. So a loss of effect
 only slows the increment loop (``acc_{k+1} - nu ~ (1 - sigma)(acc_k - nu)``, stable for
 0 < sigma < 2) and a bias is measured and cancelled: no fault model, no fault detection.
 
+**Rotors that lag, a command that is late.** INDI's increment is relative to the input that
+produced the measured acceleration. With slow rotors or a late command that is not the last
+command, and an increment on top of the command keeps adding what the rotors have not delivered
+yet. Smeur et al. therefore put a model of the actuator in front of the input filter; here:
+``actuator_tau`` (a first-order lag of the applied input, exact over one period:
+``u_a <- u_a + (1 - exp(-dt / tau)) (u_arrived - u_a)``) and ``delay`` (the command arrives that
+many periods late, as the env's ``delay``). Both 0 by default (the command acts at once, the
+filter gets it exactly as above); :meth:`INDI.for_scenario` sets them from the scenario's rotor
+time constant and delay, what a practitioner identifies on the vehicle.
+
 Both filters are the same second-order Butterworth low-pass (bilinear transform, prewarped to
 ``f_cut``), so ``acc_f`` and ``u_f`` carry the same delay (synchronised filtering, Smeur et al.).
 The applied input is estimated as the command clipped to the action box (``center +- half``, the
@@ -26,16 +36,18 @@ rotors. Defaults: ``f_cut = 15 Hz`` (Indiflight's 2nd-order 15 Hz sync filter), 
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from typing import NamedTuple
 
 import numpy as np
+from typing_extensions import Self
 
 from quad_ftc_gym._cache import kernel
 from quad_ftc_gym.actuators import ActionMap
 from quad_ftc_gym.controllers.base import CompiledController
 from quad_ftc_gym.dynamics import O_E, O_ED, O_QD, O_RDD, _affine_obs
 from quad_ftc_gym.params import QuadParams
+from quad_ftc_gym.scenarios import Scenario
 
 __all__ = ["INDI", "INDIGains", "butterworth2", "indi_law"]
 
@@ -54,11 +66,18 @@ class INDIGains:
     f_cut : float
         Cut-off of the synchronised 2nd-order Butterworth filters [Hz]; below the Nyquist
         frequency of the control rate.
+    actuator_tau : float
+        Time constant of the first-order model of how the applied input follows the command [s];
+        0: at once.
+    delay : int
+        Control periods between a command and its application (the env's ``delay``).
     """
 
     omega: tuple[float, float, float, float] = (20.0, 20.0, 20.0, 20.0)
     zeta: float = 0.8
     f_cut: float = 15.0
+    actuator_tau: float = 0.0
+    delay: int = 0
 
     def __post_init__(self) -> None:
         if len(self.omega) != 4 or not all(
@@ -69,11 +88,18 @@ class INDIGains:
             raise ValueError(f"INDIGains.zeta = {self.zeta!r} must be a finite number > 0")
         if not (isinstance(self.f_cut, (int, float)) and math.isfinite(self.f_cut) and self.f_cut > 0):
             raise ValueError(f"INDIGains.f_cut = {self.f_cut!r} must be a finite number > 0 [Hz]")
+        tau = self.actuator_tau
+        if isinstance(tau, bool) or not (isinstance(tau, (int, float)) and math.isfinite(tau) and tau >= 0):
+            raise ValueError(
+                f"INDIGains.actuator_tau = {tau!r} must be a finite number >= 0 [s] (0: no actuator model)"
+            )
+        if isinstance(self.delay, bool) or not (isinstance(self.delay, (int, np.integer)) and self.delay >= 0):
+            raise ValueError(f"INDIGains.delay = {self.delay!r} must be a whole number of control periods >= 0")
 
     def pack(self) -> np.ndarray:
-        """(kp(4), kd(4)) for the compiled law."""
+        """(kp(4), kd(4), actuator_tau, delay) for the compiled law."""
         w = np.asarray(self.omega, dtype=float)
-        return np.concatenate([w**2, 2 * self.zeta * w])
+        return np.concatenate([w**2, 2 * self.zeta * w, [float(self.actuator_tau), float(self.delay)]])
 
     def to_dict(self) -> dict[str, object]:
         return asdict(self)
@@ -107,13 +133,14 @@ class INDIParams(NamedTuple):
 
 class INDIState(NamedTuple):
     """Per episode (N, 4, ...): the rate filter's two states, its last output, the input
-    filter's two states, the last applied-input estimate, and whether the filters have started."""
+    filter's two states, the last commands, the modelled applied input, the steps taken."""
 
     rate_z: np.ndarray  # (N, 4, 2) transposed direct form II states of LPF(rate)
     rate_y: np.ndarray  # (N, 4) its last output
     u_z: np.ndarray  # (N, 4, 2) states of LPF(u)
-    u_last: np.ndarray  # (N, 4) the input applied at the last step (the command, clipped to the box)
-    started: np.ndarray  # (N,) 0 until the first step, which starts the filters at rest
+    cmd: np.ndarray  # (N, delay + 1, 4) the last commands, clipped to the box (a ring)
+    u_act: np.ndarray  # (N, 4) the modelled applied input over the last period
+    steps: np.ndarray  # (N,) steps taken; 0: the first step starts the filters at rest
 
 
 @kernel(inline="always")
@@ -138,33 +165,44 @@ def indi_core(obs, prm, st, dt, adapt, u_out, s_out):
     ``st`` (:class:`INDIState`). ``adapt`` has no role (INDI adapts nothing) and is ignored.
     ``s_out`` (N, 4) receives the acceleration error ``nu - acc_f``."""
     p, g, f, center, half = prm.p, prm.g, prm.filt, prm.center, prm.half
+    tau = g[8]
+    lag = 1.0 if tau == 0.0 else 1.0 - math.exp(-dt / tau)  # the actuator model over one period
+    ring = st.cmd.shape[1]  # delay + 1
     for i in range(obs.shape[0]):
         _, b = _affine_obs(obs, i, p)
-        first = st.started[i] == 0.0
+        k = int(st.steps[i])
+        slot = k % ring  # holds the command of `delay` periods before the last: applied over it
         for ch in range(4):
             rate = float(obs[i, O_QD + ch])
-            if first:  # at rest on the current rate and the hover input
+            if k == 0:  # at rest on the current rate and the hover input
                 _rest(f, st.rate_z, i, ch, rate)
                 st.rate_y[i, ch] = rate
                 _rest(f, st.u_z, i, ch, center[ch])
-                st.u_last[i, ch] = center[ch]
+                for j in range(ring):
+                    st.cmd[i, j, ch] = center[ch]
+                st.u_act[i, ch] = center[ch]
+            arrived = st.cmd[i, slot, ch]
+            if tau == 0.0:
+                st.u_act[i, ch] = arrived
+            else:
+                st.u_act[i, ch] += lag * (arrived - st.u_act[i, ch])
             y = _biquad(f, st.rate_z, i, ch, rate)
             acc_f = (y - st.rate_y[i, ch]) / dt
             st.rate_y[i, ch] = y
-            u_f = _biquad(f, st.u_z, i, ch, st.u_last[i, ch])
+            u_f = _biquad(f, st.u_z, i, ch, st.u_act[i, ch])
             nu = float(obs[i, O_RDD + ch]) - g[ch] * float(obs[i, O_E + ch]) - g[4 + ch] * float(obs[i, O_ED + ch])
             u = u_f + (nu - acc_f) / b[ch]
             u_out[i, ch] = u
             s_out[i, ch] = nu - acc_f
-            st.u_last[i, ch] = min(center[ch] + half[ch], max(center[ch] - half[ch], u))
-        st.started[i] = 1.0
+            st.cmd[i, slot, ch] = min(center[ch] + half[ch], max(center[ch] - half[ch], u))
+        st.steps[i] = k + 1
 
 
 @kernel()
-def indi_law(obs, p, g, filt, center, half, rate_z, rate_y, u_z, u_last, started, dt, adapt, u_out, s_out):
+def indi_law(obs, p, g, filt, center, half, rate_z, rate_y, u_z, cmd, u_act, steps, dt, adapt, u_out, s_out):
     """Flat entry of :func:`indi_core` (bundle fields in order), for calls from Python."""
     indi_core(
-        obs, INDIParams(p, g, filt, center, half), INDIState(rate_z, rate_y, u_z, u_last, started), dt, adapt,
+        obs, INDIParams(p, g, filt, center, half), INDIState(rate_z, rate_y, u_z, cmd, u_act, steps), dt, adapt,
         u_out, s_out,
     )  # fmt: skip
 
@@ -201,5 +239,29 @@ class INDI(CompiledController):
             np.asarray(amap.center, dtype=float), np.asarray(amap.half, dtype=float),
         )  # fmt: skip
 
+    @classmethod
+    def for_scenario(cls, scenario: Scenario, gains: INDIGains | None = None) -> Self:  # type: ignore[override]
+        """INDI for ``scenario``'s vehicle: its nominal airframe, control period and action map and,
+        unless ``gains`` are given, :meth:`gains_for` its setting."""
+        gains = cls.gains_for(scenario) if gains is None else gains
+        return cls(scenario.nominal, scenario.control_dt, ActionMap.for_airframe(scenario.nominal), gains)
+
+    @staticmethod
+    def gains_for(scenario: Scenario) -> INDIGains:
+        """The default gains with the actuator model a practitioner identifies on the vehicle: the
+        rotor time constant ``tau`` and the command delay of ``scenario``'s setting; with rotors that
+        lag, the error poles at most ``1 / (2 tau)`` (half the actuator's bandwidth: 10 rad/s for
+        50 ms rotors, where the default 20 rad/s crashes; docs/controllers.md, "INDI")."""
+        rotor, default = scenario.setting.rotor, INDIGains()
+        if rotor is None:
+            return replace(default, delay=scenario.setting.delay or 0)
+        cap = 0.5 / rotor.tau
+        w0, w1, w2, w3 = default.omega
+        omega = (min(w0, cap), min(w1, cap), min(w2, cap), min(w3, cap))
+        return replace(default, omega=omega, actuator_tau=rotor.tau, delay=scenario.setting.delay or 0)
+
     def _new_state(self, n: int) -> INDIState:
-        return INDIState(np.zeros((n, 4, 2)), np.zeros((n, 4)), np.zeros((n, 4, 2)), np.zeros((n, 4)), np.zeros(n))
+        return INDIState(
+            np.zeros((n, 4, 2)), np.zeros((n, 4)), np.zeros((n, 4, 2)), np.zeros((n, self.gains.delay + 1, 4)),
+            np.zeros((n, 4)), np.zeros(n),
+        )  # fmt: skip
