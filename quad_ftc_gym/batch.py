@@ -47,7 +47,7 @@ _ACTIVE_ARG = len(D.SimState._fields) + 1
 #: Positions of StepOut's fields among them (after ``active``, Episode's fields, dt and nsub).
 _OUT_ARG = {name: _ACTIVE_ARG + 1 + len(D.Episode._fields) + 2 + k for k, name in enumerate(D.StepOut._fields)}
 #: The outputs a vector env steps into (``SimBatch.step(outputs=...)``) and returns.
-STEP_OUTPUTS = ("obs", "rew", "info", "saturated")
+STEP_OUTPUTS = ("obs", "rew", "info", "saturated", "terminated", "truncated")
 
 
 __all__ = [
@@ -219,6 +219,7 @@ class SimBatch:
         self.terminated = np.zeros(n, dtype=np.bool_)
         self.truncated = np.zeros(n, dtype=np.bool_)
         self.saturated = np.zeros(n, dtype=np.bool_)
+        self.n_ended = 0  # episodes the last step ended (terminated or truncated)
         self.ebuf = np.zeros((n, D.EBUF_DIM))
         self.ebuf[:, D.E_DCACHE_T] = np.nan
         self.abuf = np.zeros((n, max(1, scenario.setting.delay or 0), 4))
@@ -366,7 +367,8 @@ class SimBatch:
         self.steps[i] = 0
         self.x[i] = x0
         self.reason[i] = 0
-        self.terminated[i] = self.truncated[i] = self.saturated[i] = False
+        # terminated, truncated and saturated keep saying how the last step went (the vector env
+        # returns those arrays; a same-step autoreset must not clear them): the next step sets them.
         self.rew[i] = 0.0
         self.ebuf[i, D.E_DCACHE_T] = np.nan  # new disturbance: no cached value
         self.abuf[i] = 0.0  # nothing commanded yet: the delayed periods apply hover (action 0)
@@ -395,9 +397,10 @@ class SimBatch:
         self, actions: np.ndarray, active: np.ndarray | None = None, outputs: tuple[np.ndarray, ...] | None = None
     ) -> None:
         """Advance the active episodes by one control period (results in obs, rew, info, reason,
-        terminated and truncated; the episodes outside ``active`` read as neither).
+        terminated and truncated; the episodes outside ``active`` read as neither; ``n_ended``
+        counts the episodes that ended).
 
-        ``outputs``: new arrays of ``STEP_OUTPUTS`` (obs, rew, info, saturated), shaped and typed as
+        ``outputs``: new arrays of ``STEP_OUTPUTS`` (obs, rew, info and the flags), shaped and typed as
         the current ones, to step into: they become this batch's, with the rows of the envs outside
         ``active`` copied from the current ones. The vector env steps into new arrays so that it
         returns them without copying them out of the other core's cache afterwards.
@@ -414,11 +417,12 @@ class SimBatch:
         args = self._flat_args()
         if active is not None:  # another mask in the place of self.active
             args = (*args[:_ACTIVE_ARG], act, *args[_ACTIVE_ARG + 1 :])
-        ok = self._kernel(*args)
-        if not ok:  # nothing was stepped
+        ended = self._kernel(*args)
+        if ended < 0:  # nothing was stepped
             if outputs is not None:
                 self._use_outputs(before)
             self._raise_bad_action(act)
+        self.n_ended = ended
 
     def _use_outputs(self, arrays: tuple[np.ndarray, ...]) -> None:
         for name, arr in zip(STEP_OUTPUTS, arrays):

@@ -898,8 +898,10 @@ def _step_batch(
     in that order (``tests/test_dynamics.py`` checks it). Arrays are updated in place; envs
     outside ``active`` are left as they are and read as neither terminated nor truncated.
 
-    Returns False, having stepped nothing, if an active env's action is not finite (its
-    ``reason`` is then ``R_BAD_ACTION``), so a bad batch leaves every env as it was.
+    Returns the number of stepped envs whose episode ended (terminated or truncated), so a caller
+    looks at the flags only when one did; or -1, having stepped nothing, if an active env's
+    action is not finite (its ``reason`` is then ``R_BAD_ACTION``), so a bad batch leaves every
+    env as it was.
     """
     bad = False
     for i in range(x.shape[0]):
@@ -912,12 +914,13 @@ def _step_batch(
             terminated[i] = False
             truncated[i] = False
     if bad:
-        return False
+        return -1
     # The per-env calls take the arrays without reference counts (quad_ftc_gym._borrow): counting
     # them was 40 % of the serial kernel's time.
     steps, x, ebuf, abuf, rotor, sens, rng, actions, plant, cfg, events, dist_off, dist_sin, ref_off, ref_sin, ref_step, obs, rew, info, reason = borrowed(
         (steps, x, ebuf, abuf, rotor, sens, rng, actions, plant, cfg, events, dist_off, dist_sin, ref_off, ref_sin, ref_step, obs, rew, info, reason)
     )  # fmt: skip
+    ended = 0
     for i in prange(x.shape[0]):
         if active[i]:
             _step_one(i, steps, x, ebuf, abuf, rotor, sens, rng, actions, plant, cfg, events, dist_off, dist_sin, ref_off, ref_sin,
@@ -926,7 +929,9 @@ def _step_batch(
             terminated[i] = reason[i] != R_NONE
             truncated[i] = reason[i] == R_NONE and steps[i] >= max_steps[i]
             saturated[i] = info[i, I_SAT] != 0.0
-    return True
+            if terminated[i] or truncated[i]:
+                ended += 1
+    return ended
 
 
 #: Serial batch step (single env, small batches: no thread start-up cost).

@@ -13,15 +13,18 @@ def test_kept_results_are_never_written_again():
     kept = []
     actions = np.full((3, 4), 0.05)
     for k in range(12):
-        obs, rew, _, _, info = vec.step(actions)
+        obs, rew, term, trunc, info = vec.step(actions)
         if k % 3 == 0:  # keep some steps' results, drop the others (their arrays are reused)
-            kept.append(((obs, rew, info), (obs.copy(), rew.copy(), {key: np.copy(v) for key, v in info.items()})))
-    for (obs, rew, info), (obs_c, rew_c, info_c) in kept:
+            copies = (obs.copy(), rew.copy(), term.copy(), trunc.copy(), {key: np.copy(v) for key, v in info.items()})
+            kept.append(((obs, rew, term, trunc, info), copies))
+    for (obs, rew, term, trunc, info), (obs_c, rew_c, term_c, trunc_c, info_c) in kept:
         np.testing.assert_array_equal(obs, obs_c)
         np.testing.assert_array_equal(rew, rew_c)
+        np.testing.assert_array_equal(term, term_c)
+        np.testing.assert_array_equal(trunc, trunc_c)
         for key, value in info_c.items():
             np.testing.assert_array_equal(info[key], value)
-    assert len({id(o) for (o, _, _), _ in kept}) == len(kept)
+    assert len({id(o) for (o, *_), _ in kept}) == len(kept)
 
 
 def test_stepping_into_reused_arrays_gives_the_bits_of_fresh_ones():

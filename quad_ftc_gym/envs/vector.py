@@ -121,6 +121,7 @@ class QuadAttitudeFaultVectorEnv(VectorEnv):
         self._autoreset = np.zeros(self.num_envs, dtype=np.bool_)
         self._all = np.ones(self.num_envs, dtype=np.bool_)
         self._none = np.zeros(self.num_envs, dtype=np.bool_)
+        self._none.flags.writeable = False  # shared: no sub-env resets, no episode ended
         self._reason_names = np.array(D.REASONS, dtype=object)
         self._no_reasons = np.full(self.num_envs, "", dtype=object)
         self._no_reasons.flags.writeable = False
@@ -180,7 +181,7 @@ class QuadAttitudeFaultVectorEnv(VectorEnv):
             resets.append((int(i), self._sim.reset_one(int(i), self._rngs[i], opts)))
         self._add_reset_infos(info, resets)
         self._started = True
-        self._autoreset[mask] = False
+        self._autoreset = self._autoreset & ~mask
         return self._sim.obs.copy(), info
 
     def _add_reset_infos(self, infos: dict[str, Any], resets: list[tuple[int, dict[str, Any]]]) -> None:
@@ -205,13 +206,13 @@ class QuadAttitudeFaultVectorEnv(VectorEnv):
                 mask[i] = True
             infos["_" + key] = mask
 
-    def _step_infos(self, stepping: np.ndarray, terminated: np.ndarray) -> dict[str, Any]:
+    def _step_infos(self, stepping: np.ndarray, terminated: np.ndarray, any_ended: bool = True) -> dict[str, Any]:
         """Gymnasium's batched info: one copy of the kernel's info rows, the arrays are views of it."""
         sim = self._sim
         out = info_fields(
             sim.info, sim.rew, sim.saturated, sim.obs if sim.any_sensing else None
         )  # this step's own arrays (_OutputPool)
-        if terminated.any():
+        if any_ended and terminated.any():
             out["termination_reason"] = self._reason_names[np.where(terminated, self._sim.reason, 0)]
         else:  # the common case: one shared read-only array of "" instead of 4096 new strings
             out["termination_reason"] = self._no_reasons
@@ -246,17 +247,18 @@ class QuadAttitudeFaultVectorEnv(VectorEnv):
         any_reset = bool(resetting.any())
         stepping = ~resetting if any_reset else self._all
         sim.step(actions, stepping, self._outputs.take())
-        terminated, truncated = sim.terminated.copy(), sim.truncated.copy()  # as the kernel decided
+        terminated, truncated = sim.terminated, sim.truncated  # this step's own arrays, as the kernel decided
         reward = sim.rew[:, 3].copy()
         if any_reset:
             reward[resetting] = 0.0
-        infos = self._step_infos(stepping, terminated)
-        ended = terminated | truncated
+        any_ended = sim.n_ended > 0
+        infos = self._step_infos(stepping, terminated, any_ended)
+        ended = terminated | truncated if any_ended else self._none
         if self.autoreset_mode == AutoresetMode.NEXT_STEP:
             if any_reset:
                 self.restart(resetting, infos)
             self._autoreset = ended
-        elif ended.any():
+        elif any_ended:
             # The returned observation of an ended env starts its next episode: its step info moves
             # to final_info and its top-level entries carry only the reset info (as SyncVectorEnv).
             live = stepping & ~ended
