@@ -14,7 +14,7 @@ PAGES = {
     "integration_study": ("integration.md", {"ideal tracking", "ideal regulation", "digital closed loop", "digital replay", "rotor replay"}),
     "gain_study": ("gain_study.md", {"gains"}),
     "controllers": ("controllers.md", {"implicit-targets", "implicit-values", "implicit-start", "implicit-consistency", "compare"}),
-    "realistic": ("realistic.md", {"effects"}),
+    "realistic": ("realistic.md", {"effects", "search", "retuned"}),
 }  # fmt: skip
 
 
@@ -126,3 +126,8 @@ def test_the_realistic_study_runs_on_one_schedule(monkeypatch):
     assert results["digital"]["npftc"]["failed"] == 0 and results["digital"]["npftc"]["episodes"] == 2
     rows = realistic.table(results).splitlines()[2:]
     assert len(rows) == 4 and all(r.count("|") == 9 for r in rows)
+    # the paper's laws with the retuned sliding surface fly where the paper's gains crash
+    assert results["realistic"]["npftc"]["failed"] == 2
+    retuned = realistic.measure_retuned(n_heldout=1)
+    assert list(retuned) == ["digital", "realistic"]
+    assert [m["failed"] for m in retuned["realistic"].values()] == [0, 0]
