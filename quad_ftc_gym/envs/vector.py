@@ -207,7 +207,7 @@ class QuadAttitudeFaultVectorEnv(VectorEnv):
             infos["_" + key] = mask
 
     def _step_infos(self, stepping: np.ndarray, terminated: np.ndarray, any_ended: bool = True) -> dict[str, Any]:
-        """Gymnasium's batched info: one copy of the kernel's info rows, the arrays are views of it."""
+        """Gymnasium's batched info: views of this step's own info and reward rows (``_OutputPool``)."""
         sim = self._sim
         out = info_fields(
             sim.info, sim.rew, sim.saturated, sim.obs if sim.any_sensing else None
