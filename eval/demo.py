@@ -1,8 +1,8 @@
 """Demo episode: the paper's tracking scenario under NPFTC, stepped through the Gymnasium API.
 
-Until the evaluation command lands (issue 4) this is the README's main job. It runs one episode
-of ``paper-tracking`` (Section IV faults, disturbances, model uncertainty) with the paper's
-controller as a fixed policy and prints Table I's metrics for it.
+The smallest end-to-end example of the package: one episode of ``paper-tracking`` (Section IV
+faults, disturbances, model uncertainty) with the paper's controller as a fixed policy, stepped
+through ``gym.make``, and Table I's metrics for it. ``python -m eval`` is the full evaluation.
 
     python -m eval.demo [--scenario paper-tracking] [--setting digital] [--seed 0]
 """

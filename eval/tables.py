@@ -141,19 +141,29 @@ def monte_carlo(rows: list[dict[str, Any]]) -> str:
                 lines.append(f"| {scen} | {setting} | {pol} | {ch} | {n} | {n - len(ok)} | all failed | - | - | - "
                              "| - | - | - | - | - |")  # fmt: skip
                 continue
-            it, conv = stat("itae"), stat("convergence_time")
-            worst_fault = (
-                np.nanmax(stat("max_abs_in_faults"))
-                if ok and np.isfinite(stat("max_abs_in_faults")).any()
-                else math.nan
+            it, conv, in_faults = stat("itae"), stat("convergence_time"), stat("max_abs_in_faults")
+            faulty = np.isfinite(in_faults)  # the episodes with samples inside a fault window
+            worst_fault = f"{in_faults[faulty].max():.4f}" if faulty.any() else "no fault"
+            rec = stat("recovery_time")[faulty]
+            if not faulty.any():
+                worst_rec = "no fault"
+            else:
+                worst_rec = "not recovered" if np.isnan(rec).any() else f"{rec.max():.3f}"
+            converged = conv[np.isfinite(conv)]
+            t_conv = (
+                f"{converged.mean():.3f} +- {converged.std():.3f}"
+                + ("" if converged.size == conv.size else f" ({converged.size} of {conv.size})")
+                if converged.size
+                else "not converged"
             )
-            rec = stat("recovery_time")
-            worst_rec = "not recovered" if np.isnan(rec).any() else f"{rec.max():.3f}" if rec.size else "-"
+            energy = stat("control_energy")
+            # no inputs recorded (the continuous-time yardstick integrates the law inside the ODE)
+            energy_cell = f"{energy.mean():.1f}" if np.isfinite(energy).all() else "- (yardstick)"
             lines.append(
                 f"| {scen} | {setting} | {pol} | {ch} | {n} | {n - len(ok)} | {it.mean():.4f} +- {it.std():.4f} | {it.max():.4f} "
-                f"| {np.nanmean(conv):.3f} +- {np.nanstd(conv):.3f} | {worst_fault:.4f} | {worst_rec} | {stat('control_energy').mean():.1f} "
+                f"| {t_conv} | {worst_fault} | {worst_rec} | {energy_cell} "
                 f"| {_g(stat('input_tv_rate').mean())} | {stat('input_hf_share').mean():.3f} | {_pct(stat('saturated_fraction').mean())} |"
-            )
+            )  # fmt: skip
     if not lines:
         return ""
     return (

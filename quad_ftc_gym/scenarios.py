@@ -63,6 +63,12 @@ def _state8(value: Any, what: str) -> np.ndarray:
         )
     if not np.all(np.isfinite(arr)):
         raise ValueError(f"{what} must be finite, got {arr}")
+    for k, name in ((1, "roll phi"), (2, "pitch theta")):
+        if abs(arr[k]) >= 0.5 * np.pi:  # cos(phi) cos(theta) = 0: the thrust has no vertical part
+            raise ValueError(
+                f"{what} has {name} = {float(arr[k])!r} rad, at or beyond the model's singularity at pi/2 "
+                "(eq. (1) uses Euler angles); use |roll|, |pitch| < pi/2"
+            )
     return arr
 
 

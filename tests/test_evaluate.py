@@ -3,6 +3,7 @@
 import csv
 import json
 import re
+import warnings
 
 import pytest
 
@@ -97,6 +98,26 @@ def test_a_policy_that_fails_every_episode_gets_a_row_not_a_crash(tmp_path):
     table = monte_carlo(rows)
     assert table.count("| s | realistic | p |") == 4
     assert "| 3 | 3 | all failed |" in table
+
+
+def test_the_monte_carlo_row_says_what_is_missing_and_warns_about_nothing():
+    """Seen running `python -m eval` as a new user would: numpy's "Mean of empty slice" and "Degrees
+    of freedom" warnings, "not recovered" for episodes without any fault, "nan" for the energy of
+    the continuous-time yardstick (which records no inputs)."""
+    from eval.tables import monte_carlo
+
+    metrics = {**dict.fromkeys(EPISODE_METRICS, 0.5), "convergence_time": float("nan"), "max_abs_in_faults": float("nan"),
+               "recovery_time": float("nan"), "control_energy": float("nan")}  # fmt: skip
+    rows = [{"scenario": "s", "setting": "ideal", "policy": "p", "episode": e, "channel": ch, "failed": False, **metrics}
+            for e in range(3) for ch in ("z", "phi", "theta", "psi")]  # fmt: skip
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        table = monte_carlo(rows)
+    row = next(line for line in table.splitlines() if line.startswith("| s | ideal | p | z |"))
+    assert "| not converged | no fault | no fault | - (yardstick) |" in row
+    assert "nan" not in table
+    rows[0]["convergence_time"] = 0.25  # one of three episodes converged: its mean, and how many
+    assert "| 0.250 +- 0.000 (1 of 3) |" in monte_carlo(rows)
 
 
 def test_table_i_says_an_episode_failed_instead_of_showing_its_cut_short_itae():

@@ -5,9 +5,11 @@ from __future__ import annotations
 import json
 import math
 
+import gymnasium as gym
 import numpy as np
 import pytest
 
+import quad_ftc_gym  # noqa: F401  (registers the env)
 from quad_ftc_gym.disturbances import Disturbance, RandomSinusoids
 from quad_ftc_gym.faults import FaultSchedule, HeldOutFaults, RandomFaults
 from quad_ftc_gym.params import NO_UNCERTAINTY, PAPER_UNCERTAINTY, QuadParams
@@ -156,3 +158,13 @@ def test_reward_weights_validation():
 def test_replace_keeps_the_reference_type():
     scen = make_scenario("nominal").replace(reference=Reference.constant(z=0.0))
     assert scen.reference == Reference.constant()
+
+
+def test_an_initial_attitude_at_the_models_singularity_is_refused():
+    """Seen as a new user would: ``options={"initial_state": ...}`` took a roll of 2 rad without a word."""
+    env = gym.make("QuadAttitudeFault-v0")
+    with pytest.raises(ValueError, match=r"roll phi = 2\.0 rad, at or beyond the model's singularity at pi/2"):
+        env.reset(seed=0, options={"initial_state": [1.0, 2.0, 0.0, 0.0]})
+    with pytest.raises(ValueError, match="pitch theta"):
+        env.reset(seed=0, options={"initial_state": [1.0, 0.0, -1.6, 0.0, 0, 0, 0, 0]})
+    env.reset(seed=0, options={"initial_state": [1.0, 1.5, 0.0, 0.0]})  # inside: accepted
