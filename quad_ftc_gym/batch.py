@@ -413,18 +413,20 @@ class SimBatch:
                 keep = ~act
                 for dst, src in zip(outputs, before):
                     dst[keep] = src[keep]
-            self._use_outputs(outputs)
+            self.use_outputs(outputs)
         args = self._flat_args()
         if active is not None:  # another mask in the place of self.active
             args = (*args[:_ACTIVE_ARG], act, *args[_ACTIVE_ARG + 1 :])
         ended = self._kernel(*args)
         if ended < 0:  # nothing was stepped
             if outputs is not None:
-                self._use_outputs(before)
+                self.use_outputs(before)
             self._raise_bad_action(act)
         self.n_ended = ended
 
-    def _use_outputs(self, arrays: tuple[np.ndarray, ...]) -> None:
+    def use_outputs(self, arrays: tuple[np.ndarray, ...]) -> None:
+        """Make ``arrays`` (of ``STEP_OUTPUTS``, shaped and typed as the current ones) the batch's
+        output arrays from now on, as they are."""
         for name, arr in zip(STEP_OUTPUTS, arrays):
             setattr(self, name, arr)
         if self._flat is not None:

@@ -44,3 +44,21 @@ def test_stepping_into_reused_arrays_gives_the_bits_of_fresh_ones():
         np.testing.assert_array_equal(ra[1], rb[1])
         for key in ("t", "u_applied", "rotor_speed", "state", "measurement"):
             np.testing.assert_array_equal(ra[4][key], rb[4][key])
+
+
+def test_a_reset_or_the_batch_interface_after_a_step_leaves_the_returned_arrays_alone():
+    """The arrays a step returned are the batch's own until the next step: a reset, ``advance``
+    or ``restart`` must not write into them."""
+    vec = QuadAttitudeFaultVectorEnv(num_envs=3, scenario="paper-tracking")
+    vec.reset(seed=0)
+    actions = np.full((3, 4), 0.05)
+    for call in (
+        lambda: vec.reset(seed=5),
+        lambda: vec.advance(actions, np.ones(3, dtype=bool)),
+        lambda: vec.restart(np.ones(3, dtype=bool)),
+    ):
+        obs, rew, term, _, info = vec.step(actions)
+        copies = obs.copy(), rew.copy(), term.copy(), info["t"].copy(), info["u_applied"].copy()
+        call()
+        for kept, copy in zip((obs, rew, term, info["t"], info["u_applied"]), copies):
+            np.testing.assert_array_equal(kept, copy)

@@ -127,6 +127,7 @@ class QuadAttitudeFaultVectorEnv(VectorEnv):
         self._no_reasons.flags.writeable = False
         self._started = False
         self._outputs = _OutputPool(self._sim)
+        self._returned = False  # the batch's output arrays are the ones the last step returned
 
     @property
     def dt(self) -> float:
@@ -160,7 +161,20 @@ class QuadAttitudeFaultVectorEnv(VectorEnv):
         """Termination reason codes (N,) (index into ``dynamics.REASONS``; 0: none)."""
         return _readonly(self._sim.reason)
 
+    def _detach(self) -> None:
+        """Before anything but a step writes the batch's outputs (a reset, the batch interface): if
+        they are the arrays the last step returned, continue in copies, so that the caller's stay
+        as they were."""
+        if self._returned:
+            sim = self._sim
+            arrays = self._outputs.take()
+            for dst, name in zip(arrays, STEP_OUTPUTS):
+                np.copyto(dst, getattr(sim, name))
+            sim.use_outputs(arrays)
+            self._returned = False
+
     def reset(self, *, seed: int | Sequence[int | None] | None = None, options: dict[str, Any] | None = None):
+        self._detach()
         opts = dict(options or {})
         mask = np.asarray(opts.pop("reset_mask", np.ones(self.num_envs, dtype=np.bool_)), dtype=np.bool_)
         if mask.shape != (self.num_envs,):
@@ -226,6 +240,7 @@ class QuadAttitudeFaultVectorEnv(VectorEnv):
         """Batch interface: one control period for the sub-envs where ``mask``, no autoreset, no
         info dicts (results in ``observations``, ``rewards``, ``times``, ``reasons``). Returns
         (terminated, truncated) as the kernel decided them, False outside ``mask``."""
+        self._detach()
         sim = self._sim
         sim.step(actions, mask)
         return sim.terminated.copy(), sim.truncated.copy()  # the kernel decides; False outside mask
@@ -234,6 +249,10 @@ class QuadAttitudeFaultVectorEnv(VectorEnv):
         """Batch interface: start the next episode of every sub-env where ``mask``, each from its own
         generator (as autoreset does); their reset infos are merged, in the batched form, into
         ``infos`` (a new dict if None), which is returned."""
+        self._detach()
+        return self._restart(mask, infos)
+
+    def _restart(self, mask: np.ndarray, infos: dict[str, Any] | None = None) -> dict[str, Any]:
         out: dict[str, Any] = {} if infos is None else infos
         self._add_reset_infos(out, [(int(i), self._sim.reset_one(int(i), self._rngs[i])) for i in np.flatnonzero(mask)])
         return out
@@ -247,6 +266,7 @@ class QuadAttitudeFaultVectorEnv(VectorEnv):
         any_reset = bool(resetting.any())
         stepping = ~resetting if any_reset else self._all
         sim.step(actions, stepping, self._outputs.take())
+        self._returned = True
         terminated, truncated = sim.terminated, sim.truncated  # this step's own arrays, as the kernel decided
         reward = sim.rew[:, 3].copy()
         if any_reset:
@@ -256,7 +276,7 @@ class QuadAttitudeFaultVectorEnv(VectorEnv):
         ended = terminated | truncated if any_ended else self._none
         if self.autoreset_mode == AutoresetMode.NEXT_STEP:
             if any_reset:
-                self.restart(resetting, infos)
+                self._restart(resetting, infos)  # into this step's own arrays
             self._autoreset = ended
         elif any_ended:
             # The returned observation of an ended env starts its next episode: its step info moves
@@ -272,7 +292,7 @@ class QuadAttitudeFaultVectorEnv(VectorEnv):
             final.update({"_" + k: ended.copy() for k in list(final)})
             infos["final_info"] = final
             infos["_final_info"] = ended.copy()
-            self.restart(ended, infos)
+            self._restart(ended, infos)
         return sim.obs, reward, terminated, truncated, infos
 
     def call(self, name: str, *args: Any, **kwargs: Any) -> tuple[Any, ...]:
