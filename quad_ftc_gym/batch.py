@@ -407,8 +407,8 @@ class SimBatch:
         """
         self.actions[:] = actions
         act = self.active if active is None else active
-        before = tuple(getattr(self, name) for name in STEP_OUTPUTS)
         if outputs is not None:
+            before = tuple(getattr(self, name) for name in STEP_OUTPUTS)
             if not act.all():
                 keep = ~act
                 for dst, src in zip(outputs, before):

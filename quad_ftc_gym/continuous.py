@@ -12,7 +12,6 @@ the env and the fixed-step rollout; it is the yardstick those are checked agains
 from __future__ import annotations
 
 import itertools
-import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
@@ -63,13 +62,7 @@ def _ode_observe(t, y, ref_off, ref_sin, ref_step, obs):
 def _ode_omega(u, p):
     """The law's virtual inputs ``u[0]`` as signed squared rotor speeds ``w`` (4-tuple) and Omega_t."""
     w = D._unmix(u[0, 0], u[0, 1], u[0, 2], u[0, 3], D._ptuple(p))
-    om = (
-        math.copysign(math.sqrt(abs(w[0])), w[0]),
-        math.copysign(math.sqrt(abs(w[1])), w[1]),
-        math.copysign(math.sqrt(abs(w[2])), w[2]),
-        math.copysign(math.sqrt(abs(w[3])), w[3]),
-    )
-    return w, -om[0] + om[1] - om[2] + om[3]
+    return w, D._speeds(w)[1]
 
 
 @kernel()

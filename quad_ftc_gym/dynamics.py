@@ -370,6 +370,19 @@ def _airframe_inputs(om, f, p):
 
 
 @kernel(inline="always")
+def _speeds(w):
+    """Signed rotor speeds ``sgn(w_i) sqrt(|w_i|)`` (4-tuple) [rad/s] of the signed squared
+    speeds ``w`` and their ``Omega_t = -Omega_1 + Omega_2 - Omega_3 + Omega_4``."""
+    om = (
+        math.copysign(math.sqrt(abs(w[0])), w[0]),
+        math.copysign(math.sqrt(abs(w[1])), w[1]),
+        math.copysign(math.sqrt(abs(w[2])), w[2]),
+        math.copysign(math.sqrt(abs(w[3])), w[3]),
+    )
+    return om, -om[0] + om[1] - om[2] + om[3]
+
+
+@kernel(inline="always")
 def _rotor_rate(om, omc, tau, slew):
     """First-order rotor dynamics ``tau dOmega/dt = Omega_cmd - Omega``, each rotor's
     acceleration limited to ``slew`` [rad/s^2]."""
@@ -493,10 +506,8 @@ def inverse_mixer(u, p):
 @kernel()
 def rotor_speeds(w):
     """Signed rotor speeds ``sgn(w_i) sqrt(|w_i|)`` [rad/s] and ``Omega_t`` [rad/s]."""
-    om = np.empty(4)
-    for k in range(4):
-        om[k] = math.copysign(math.sqrt(abs(w[k])), w[k])
-    return om, -om[0] + om[1] - om[2] + om[3]
+    om, omega_t = _speeds((w[0], w[1], w[2], w[3]))
+    return np.array(om), omega_t
 
 
 @kernel()
@@ -759,11 +770,7 @@ def _step_one(
         if wc[0] != w[0] or wc[1] != w[1] or wc[2] != w[2] or wc[3] != w[3]:
             sat = 1.0
         w = wc
-    om0 = math.copysign(math.sqrt(abs(w[0])), w[0])
-    om1 = math.copysign(math.sqrt(abs(w[1])), w[1])
-    om2 = math.copysign(math.sqrt(abs(w[2])), w[2])
-    om3 = math.copysign(math.sqrt(abs(w[3])), w[3])
-    omega_t = -om0 + om1 - om2 + om3
+    (om0, om1, om2, om3), omega_t = _speeds(w)
     # An action so large that the inputs overflow (ideal actuators apply any finite action):
     # nothing finite can be integrated, so the episode ends here with the state as it was.
     inputs_finite = math.isfinite(omega_t) and math.isfinite(ucmd[0] + ucmd[1] + ucmd[2] + ucmd[3])
