@@ -186,14 +186,10 @@ _ZIG_R = float(_ZX[1])
 
 
 @kernel()
-def _normal(s):
-    """(A standard normal draw, next state) from SplitMix64 state ``s`` (ziggurat, 128 strips):
-    one 64-bit draw gives the strip (low 7 bits) and the abscissa (top 53 bits); about 99 % of
-    draws return at the first comparison. The state is a value, not an array element, so a
-    kernel keeps it in a register across draws."""
+def _normal_slow(s, z):
+    """The rest of the ziggurat for a draw ``z`` that missed the fast accept (about 1 % of draws):
+    (a standard normal draw, next state)."""
     while True:
-        s = s + _GAMMA
-        z = _mix(s)
         j = int(z & _U7)
         u = 2.0 * (float(z >> _U11) * _TWO_M53) - 1.0
         if abs(u) < _ZR[j]:
@@ -212,6 +208,23 @@ def _normal(s):
         uw, s = _uniform(s)
         if g0 + uw * (g1 - g0) < 1.0:
             return x, s
+        s = s + _GAMMA
+        z = _mix(s)
+
+
+@kernel(inline="always")
+def _normal(s):
+    """(A standard normal draw, next state) from SplitMix64 state ``s`` (ziggurat, 128 strips):
+    one 64-bit draw gives the strip (low 7 bits) and the abscissa (top 53 bits); about 99 % of
+    draws return at the first comparison, inlined where the draw is made; the rest is a call.
+    The state is a value, not an array element, so a kernel keeps it in a register across draws."""
+    s = s + _GAMMA
+    z = _mix(s)
+    j = int(z & _U7)
+    u = 2.0 * (float(z >> _U11) * _TWO_M53) - 1.0
+    if abs(u) < _ZR[j]:
+        return u * _ZX[j], s
+    return _normal_slow(s, z)
 
 
 @kernel()
