@@ -124,6 +124,7 @@ def config_row(scen: Scenario) -> np.ndarray:
     c[D.C_W_TRACK : D.C_W_TRACK + 4] = scen.reward.track
     c[D.C_W_RATE] = scen.reward.rate
     c[D.C_W_EFFORT] = scen.reward.effort
+    c[D.C_W_FAIL] = scen.reward.failure
     c[D.C_DELAY] = scen.setting.delay or 0
     rotor = scen.setting.rotor
     c[D.C_ROTOR_TAU] = 0.0 if rotor is None else rotor.tau
@@ -146,7 +147,7 @@ def hover_rotor_speeds(scen: Scenario) -> np.ndarray:
 
 def info_fields(inf: np.ndarray, rew: np.ndarray, sat: Any, obs: np.ndarray | None = None) -> dict[str, Any]:
     """The numeric ``info`` entries as views of kernel info rows ``inf`` (..., 31 or 47), reward
-    rows ``rew`` (..., 4) and the saturation flags ``sat`` (...): one env's rows (1-D and a flag) or
+    rows ``rew`` (..., 5) and the saturation flags ``sat`` (...): one env's rows (1-D and a flag) or
     a batch's (2-D and (N,)). Pass copies: the kernel reuses its.
 
     With the observation rows ``obs`` (the envs pass them when a ``SensorModel`` makes the
@@ -166,6 +167,7 @@ def info_fields(inf: np.ndarray, rew: np.ndarray, sat: Any, obs: np.ndarray | No
         "reward_tracking": rew[..., 0],
         "reward_rate": rew[..., 1],
         "reward_effort": rew[..., 2],
+        "reward_termination": rew[..., 4],
     }
     if obs is not None:
         if inf.shape[-1] < D.INFO_TRUTH_DIM:
@@ -213,7 +215,7 @@ class SimBatch:
         self.ref_step[..., 1] = 1.0
         self.active = np.ones(n, dtype=np.bool_)
         self.obs = np.zeros((n, D.OBS_DIM), dtype=np.float32)
-        self.rew = np.zeros((n, 4))
+        self.rew = np.zeros((n, 5))
         self.info = np.zeros((n, D.INFO_TRUTH_DIM if scenario.setting.sensor is not None else D.INFO_DIM))
         self.reason = np.zeros(n, dtype=np.int8)
         self.terminated = np.zeros(n, dtype=np.bool_)

@@ -79,7 +79,8 @@ C_ROTOR_TAU = 21  # rotor time constant [s]; 0: no rotor dynamics (the commanded
 C_ROTOR_SLEW = 22  # rotor acceleration limit [rad/s^2] (inf: none); used only with C_ROTOR_TAU > 0
 C_SENSE = 23  # 1.0: the observation is measured (``sensors.SensorModel``); 0.0: it is the true state
 C_SENSOR = 24  # 8 entries: the sensor model's per-sample numbers (``sensors.S_*``)
-CFG_DIM = 32
+C_W_FAIL = 32  # failure weight: reward per control step left in the horizon when a failure ends the episode
+CFG_DIM = 33
 
 # Columns of a fault-event row.
 EV_TARGET, EV_T_ON, EV_T_OFF, EV_S_OFF, EV_S_AMP, EV_S_OMEGA, EV_S_PHASE, EV_XI = range(8)
@@ -936,6 +937,9 @@ def _step_batch(
             terminated[i] = reason[i] != R_NONE
             truncated[i] = reason[i] == R_NONE and steps[i] >= max_steps[i]
             saturated[i] = info[i, I_SAT] != 0.0
+            # A failure costs the rest of the horizon (RewardWeights.failure per step left).
+            rew[i, 4] = -cfg[i, C_W_FAIL] * max(max_steps[i] - steps[i], 0) if terminated[i] else 0.0
+            rew[i, 3] += rew[i, 4]
             if terminated[i] or truncated[i]:
                 ended += 1
     return ended

@@ -114,18 +114,28 @@ class UniformInitialState:
 
 @dataclass(frozen=True)
 class RewardWeights:
-    """``reward = tracking + rate + effort`` per step, each term in ``info``:
+    """``reward = tracking + rate + effort + termination`` per step, each term in ``info``:
 
     tracking = -sum_i track_i |e_i|, rate = -rate * sum_i edot_i^2, effort = -effort * |a|^2
-    (``a`` the normalised action after clipping).
+    (``a`` the normalised action after clipping), and termination = -failure * (control steps
+    left in the horizon) on the step where a failure (``attitude_limit``, ``ground``,
+    ``rate_limit``, ``non_finite_state``) ends the episode, 0 on every other step.
+
+    The termination term makes a crash cost what flying the rest of the horizon with a total
+    weighted error of ``failure`` (1 rad or 1 m) per step would: without it every reward is
+    negative and an episode ended early by a crash returns about what a poor controller that
+    flies the whole horizon returns (on ``random-faults``, tipping over at full roll torque in
+    0.5 s and PID flying 30 s both return about -1,000), so a learner is pulled toward crashing.
+    ``failure=0`` gives the reward of the first release.
     """
 
     track: tuple[float, float, float, float] = (1.0, 1.0, 1.0, 1.0)
     rate: float = 0.01
     effort: float = 0.001
+    failure: float = 1.0
 
     def __post_init__(self) -> None:
-        vals = (*self.track, self.rate, self.effort)
+        vals = (*self.track, self.rate, self.effort, self.failure)
         if len(self.track) != 4 or not all(math.isfinite(v) and v >= 0 for v in vals):
             raise ValueError(f"RewardWeights must be finite and >= 0 (track has 4 entries), got {self}")
 

@@ -554,3 +554,60 @@ def test_reset_without_seed_continues_the_generator():
     np.testing.assert_array_equal(again.reset(seed=5)[0], first)
     np.testing.assert_array_equal(again.reset()[0], second)
     assert not np.array_equal(first, second)
+
+
+def _episode_return(scenario: str, seed: int, act) -> tuple[float, str, float]:
+    """(return, termination reason, end time) of one episode of ``act(obs)``, on the vector env
+    (30 s episodes at 1 kHz: the single env's Python loop would take seconds per episode)."""
+    env = gym.make_vec("QuadAttitudeFault-v0", num_envs=1, scenario=scenario)
+    obs, _ = env.reset(seed=seed)
+    total = 0.0
+    while True:
+        obs, reward, terminated, truncated, info = env.step(act(obs))
+        total += float(reward[0])
+        if terminated[0] or truncated[0]:
+            return total, D.REASONS[int(env.unwrapped.reasons[0])], float(info["t"][0])
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_crashing_early_returns_less_than_flying_the_horizon_with_a_modest_error(seed):
+    """Issue 13: every step's reward is negative, so without a termination penalty tipping over
+    at full roll torque (about 0.5 s, -1,074 on seed 0) returned about what a poor controller
+    flying all 30 s returns. A crash must cost more than surviving with a modest error (PID)."""
+    from quad_ftc_gym.controllers import PID
+
+    tip_over = np.array([[0.0, 1.0, 0.0, 0.0]], dtype=np.float32)
+    crash, reason, t_crash = _episode_return("random-faults", seed, lambda obs: tip_over)
+    assert reason == "attitude_limit" and t_crash < 1.0
+    scen = make_scenario("random-faults")
+    pid = PID.for_scenario(scen)
+    pid.reset(1)
+    fly, reason, t_end = _episode_return("random-faults", seed, pid.act)
+    assert reason == "" and t_end == pytest.approx(scen.horizon)
+    # the crash costs at least the failure weight per step left, and PID's modest error costs less
+    steps_left = round((scen.horizon - t_crash) / scen.control_dt)
+    assert crash < -scen.reward.failure * steps_left + 1e-9 < fly
+
+
+def test_the_termination_term_is_in_info_and_zero_at_truncation():
+    env = QuadAttitudeFaultEnv(make_scenario("paper-tracking").replace(horizon=0.01))
+    env.reset(seed=0)
+    for _ in range(9):
+        _, r, terminated, truncated, info = env.step(ZERO_ACTION)
+        assert info["reward_termination"] == 0.0 and not terminated
+    _, r, terminated, truncated, info = env.step(ZERO_ACTION)
+    assert truncated and not terminated and info["reward_termination"] == 0.0
+    env = QuadAttitudeFaultEnv("paper-tracking")
+    env.reset(seed=0)
+    a = np.array([0.0, 1.0, 0.0, 0.0], dtype=np.float32)
+    steps = 0
+    while True:
+        steps += 1
+        _, r, terminated, truncated, info = env.step(a)
+        if terminated or truncated:
+            break
+    assert terminated and info["termination_reason"] == "attitude_limit"
+    left = env.unwrapped.active_scenario.max_steps - steps
+    assert info["reward_termination"] == -1.0 * left
+    terms = (info["reward_tracking"], info["reward_rate"], info["reward_effort"], info["reward_termination"])
+    assert r == pytest.approx(sum(terms), rel=1e-15)

@@ -35,7 +35,7 @@ def step_info(sim: SimBatch, i: int) -> dict[str, Any]:
     obs = sim.obs[i].copy() if sim.cfg[i, D.C_SENSE] != 0.0 else None
     info = info_fields(sim.info[i].copy(), sim.rew[i].copy(), sim.saturated[i], obs)
     reason = int(sim.reason[i])
-    for key in ("t", "reward_tracking", "reward_rate", "reward_effort"):
+    for key in ("t", "reward_tracking", "reward_rate", "reward_effort", "reward_termination"):
         info[key] = float(info[key])
     info["saturated"] = bool(info["saturated"])
     info["termination_reason"] = D.REASONS[reason]
@@ -93,10 +93,14 @@ class QuadAttitudeFaultEnv(gym.Env[np.ndarray, np.ndarray]):
 
     ## Rewards
 
-    ``reward = tracking + rate + effort`` with ``tracking = -sum_i w_i |e_i|``,
+    ``reward = tracking + rate + effort + termination`` with ``tracking = -sum_i w_i |e_i|``,
     ``rate = -w_rate sum_i edot_i^2`` and ``effort = -w_effort |a|^2`` (``a`` after clipping),
-    at the end of the step; weights in :class:`~quad_ftc_gym.scenarios.RewardWeights`
-    (default w = 1, w_rate = 0.01, w_effort = 0.001). Each term is in ``info``.
+    at the end of the step, and ``termination = -w_failure * (control steps left in the
+    horizon)`` on the step a failure ends the episode (0 otherwise and at truncation): a crash
+    costs the rest of the episode, as if it were flown at a weighted error of ``w_failure``.
+    Weights in :class:`~quad_ftc_gym.scenarios.RewardWeights` (default w = 1, w_rate = 0.01,
+    w_effort = 0.001, w_failure = 1). Each term is in ``info`` (``reward_tracking``,
+    ``reward_rate``, ``reward_effort``, ``reward_termination``).
 
     ## Starting State
 
@@ -146,7 +150,13 @@ class QuadAttitudeFaultEnv(gym.Env[np.ndarray, np.ndarray]):
     ## Version History
 
     * v0: initial release. Since then, without changing the default task: the ``realistic``
-      setting and the ``delay``, ``rotor`` and ``sensor`` keywords (issue 12).
+      setting and the ``delay``, ``rotor`` and ``sensor`` keywords (issue 12). Changing the
+      reward (issue 13): the termination term (``RewardWeights.failure``, default 1). Before it,
+      a crash ended the episode with no penalty and, every step's reward being negative, crashing
+      early returned about what flying the whole horizon badly did, which pulls a learner toward
+      crashing. Observations, dynamics, episode ends and every evaluation metric are unchanged;
+      ``RewardWeights(failure=0.0)`` gives the old reward. The id stays ``v0``: the package has not
+      been released with the old reward.
     """
 
     metadata: dict[str, Any] = {"render_modes": ["rgb_array"], "render_fps": 50}
