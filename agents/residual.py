@@ -31,7 +31,7 @@ from stable_baselines3.common.vec_env import VecEnv, VecMonitor, VecNormalize
 
 from agents.hyperparams import ZOO_KEYS
 from agents.vec_env import Sb3VecEnv
-from quad_ftc_gym.controllers import CONTROLLERS
+from quad_ftc_gym.controllers import BASES
 from quad_ftc_gym.residual import (
     AGENT_OBS_DIM,
     DEFAULT_AGENT_PERIOD,
@@ -94,8 +94,8 @@ class ResidualSpec:
     def __post_init__(self) -> None:
         if self.algo not in ALGOS:
             raise ValueError(f"unknown algorithm {self.algo!r}; valid: {sorted(ALGOS)}")
-        if self.base not in CONTROLLERS:
-            raise ValueError(f"unknown base controller {self.base!r}; valid: {sorted(CONTROLLERS)}")
+        if self.base not in BASES:
+            raise ValueError(f"unknown base controller {self.base!r}; valid: {sorted(BASES)}")
         validate_beta(self.beta)
         object.__setattr__(self, "beta", tuple(float(b) for b in self.beta))
 
@@ -295,7 +295,7 @@ def residual_policy(
             f"{where} was trained in the {trained.get('setting')!r} setting and runs only there; scenario {scen.id} "
             f"differs ({differs}). Evaluate it in the {trained.get('setting')} setting"
         )
-    base = CONTROLLERS[spec.base].for_scenario(scen)
+    base = BASES[spec.base].for_scenario(scen)
     return ResidualPolicy(residual_fn, base, spec.beta, spec.agent_period, clip=scen.actuator.limited, name=name)
 
 

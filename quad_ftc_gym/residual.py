@@ -32,7 +32,7 @@ from gymnasium.vector.utils import batch_space
 
 from quad_ftc_gym import dynamics as D
 from quad_ftc_gym.batch import action_space
-from quad_ftc_gym.controllers import CONTROLLERS
+from quad_ftc_gym.controllers import BASES
 from quad_ftc_gym.controllers.base import Controller
 from quad_ftc_gym.envs.vector import QuadAttitudeFaultVectorEnv
 from quad_ftc_gym.scenarios import Scenario
@@ -78,9 +78,9 @@ def make_base(base: str | Controller, env: Any) -> Controller:
     if isinstance(base, Controller):
         return base
     name = {"baseline": "pid"}.get(base, base)
-    if name not in CONTROLLERS:
-        raise ValueError(f"unknown base controller {base!r}; valid: {sorted(CONTROLLERS)} (or 'baseline' for pid)")
-    return CONTROLLERS[name].for_env(env)
+    if name not in BASES:
+        raise ValueError(f"unknown base controller {base!r}; valid: {sorted(BASES)} (or 'baseline' for pid)")
+    return BASES[name].for_env(env)
 
 
 def agent_observation(obs: np.ndarray, base_action: np.ndarray) -> np.ndarray:
@@ -341,9 +341,9 @@ VALIDATION_START = 900
 
 
 def validation_metrics(policy: Any, scenario: Any, indices: Sequence[int]) -> dict[str, Any]:
-    """ITAE and control energy per channel (means over episodes) and failures of ``policy`` on
-    held-out schedules ``indices`` (seed k and schedule k for index k), with the metrics of
-    ``python -m eval`` (``metrics.EPISODE_METRICS``)."""
+    """ITAE and control energy per channel (means over episodes), failures and the mean time
+    flown (``survival`` [s]) of ``policy`` on held-out schedules ``indices`` (seed k and schedule
+    k for index k), with the metrics of ``python -m eval`` (``metrics.EPISODE_METRICS``)."""
     from quad_ftc_gym.metrics import trajectory_metrics
     from quad_ftc_gym.rollout import simulate
 
@@ -354,4 +354,5 @@ def validation_metrics(policy: Any, scenario: Any, indices: Sequence[int]) -> di
         "itae": m["itae"].mean(axis=0),
         "energy": m["control_energy"].mean(axis=0),
         "failures": sum(bool(r) for r in tr.reason),
+        "survival": float(np.mean(tr.end_step) * tr.dt),
     }

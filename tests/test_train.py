@@ -97,8 +97,32 @@ def test_ship_copies_the_best_run_by_validation_score(tmp_path):
     assert shipped.name == "sac-npftc"
     assert (shipped / "model.zip").read_text() == "weights of seed 1"
     assert (
-        "| `sac-npftc` | `sac-npftc-seed1` | 100 | 0.800 | 3 |" in (tmp_path / "checkpoints" / "README.md").read_text()
+        "| `sac-npftc` | `sac-npftc-seed1` | 100 | 0.800 | - | 3 |"
+        in (tmp_path / "checkpoints" / "README.md").read_text()
     )
+
+
+def test_ship_picks_from_scratch_runs_by_failures_then_flight_and_keeps_other_rows(tmp_path):
+    from train.experiment import ship
+
+    out = tmp_path / "scratch"
+    dest = tmp_path / "checkpoints"
+    dest.mkdir()
+    (dest / "README.md").write_text("| `sac-npftc` | `sac-npftc-seed1` | 100 | 0.800 | 3 |\n")  # an older row
+    # seed 0: lowest score but crashes sooner; seed 1 flies longest; seed 2 fails fewer episodes
+    for seed, score, failures, survival in ((0, 0.1, 8, 2.0), (1, 5.0, 8, 20.0), (2, 9.0, 7, 3.0)):
+        run = out / f"sac-none-seed{seed}"
+        (run / "best").mkdir(parents=True)
+        (run / "config.json").write_text(json.dumps({"config": {"algo": "sac", "base": "none", "seed": seed}}))
+        (run / "summary.json").write_text(json.dumps({"best_score": score}))
+        meta = {"num_timesteps": seed, "validation": {"score": score, "failures": failures, "survival": survival}}
+        (run / "best" / "checkpoint.json").write_text(json.dumps(meta))
+        (run / "best" / "model.zip").write_text(f"weights of seed {seed}")
+    (shipped,) = ship(out, dest)
+    assert shipped.name == "sac-scratch" and (shipped / "model.zip").read_text() == "weights of seed 2"
+    readme = (dest / "README.md").read_text()
+    assert "| `sac-scratch` | `sac-none-seed2` | 2 | 9.000 | 7 failed, 3.0 s | 3 |" in readme
+    assert "| `sac-npftc` | `sac-npftc-seed1` | 100 | 0.800 | - | 3 |" in readme
 
 
 def test_resume_after_an_unclean_exit_drops_rows_newer_than_latest(tmp_path):

@@ -1,10 +1,13 @@
-"""The residual-agent experiment of docs/results.md: every algorithm x base controller x seed.
+"""The agent experiments of docs/results.md: every algorithm x base controller x seed.
 
     python -m train.experiment                     # 2 algorithms x 2 bases x 3 seeds, 2 runs at a time
     python -m train.experiment --algos sac --bases npftc --seeds 0
+    python -m train.experiment --bases none        # from scratch (agents/hyperparams/scratch/)
+    python -m train.experiment --algos ppo --bases none --budget 5   # 5x the hyperparameter file's steps
 
 Runs ``python -m train`` for each combination into ``<out>/<algo>-<base>-seed<seed>`` (total steps
-from the hyperparameter files), ``--jobs`` at a time, one torch thread each; a finished run
+from the hyperparameter files, times ``--budget``, which then suffixes the name: ``-x5``; base
+``none`` trains from scratch with ``agents/hyperparams/scratch/<algo>.yml``), ``--jobs`` at a time, one torch thread each; a finished run
 (with ``summary.json``) is skipped, an unfinished one is resumed. Each run's output goes to
 ``<out>/<algo>-<base>-seed<seed>.log``. Then evaluate the best checkpoints:
 
@@ -28,55 +31,152 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
+
 EVAL_FREQ = {"ppo": 50_000, "sac": 10_000}
+HYPERPARAMS = Path(__file__).resolve().parents[1] / "agents" / "hyperparams"
 
 
-def command(algo: str, base: str, seed: int, out: Path) -> list[str]:
-    run = out / f"{algo}-{base}-seed{seed}"
+def hyperparams_file(algo: str, base: str) -> Path:
+    """The residual agents' file, or the from-scratch one for base ``none``."""
+    return HYPERPARAMS / ("scratch" if base == "none" else "") / f"{algo}.yml"
+
+
+def run_name(algo: str, base: str, seed: int, budget: float = 1.0) -> str:
+    return f"{algo}-{base}-seed{seed}" + ("" if budget == 1.0 else f"-x{budget:g}")
+
+
+def command(algo: str, base: str, seed: int, out: Path, budget: float = 1.0) -> list[str]:
+    run = out / run_name(algo, base, seed, budget)
     if (run / "checkpoints" / "latest" / "checkpoint.json").is_file():
         return [sys.executable, "-m", "train", "--resume", str(run), "--no-progress"]
     if run.exists():  # crashed before its first checkpoint: keep it aside, start again
         run.rename(run.with_name(f"{run.name}.failed-{time.strftime('%Y%m%d-%H%M%S', time.gmtime())}"))
+    from agents.hyperparams import load_hyperparams
+
+    hp = hyperparams_file(algo, base)
+    steps = round(float(load_hyperparams(algo, hp)["n_timesteps"]) * budget)
     return [sys.executable, "-m", "train", "--algo", algo, "--base", base, "--seed", str(seed),
-            "--eval-freq", str(EVAL_FREQ[algo]), "--out", str(out), "--name", run.name, "--no-progress"]  # fmt: skip
+            "--hyperparams", str(hp), "--timesteps", str(steps), "--eval-freq", str(EVAL_FREQ[algo]),
+            "--out", str(out), "--name", run.name, "--no-progress"]  # fmt: skip
+
+
+def ship_name(algo: str, base: str, budget: float = 1.0) -> str:
+    """``checkpoints/`` folder of an algorithm x base (x budget): ``sac-npftc``, ``ppo-scratch-x5``."""
+    return f"{algo}-{'scratch' if base == 'none' else base}" + ("" if budget == 1.0 else f"-x{budget:g}")
 
 
 SHIP_DIR = Path(__file__).resolve().parents[1] / "checkpoints"
 
 
+def reselect(run: Path, eval_episodes: int = 8) -> Path | None:
+    """Re-validate every saved checkpoint (``checkpoints/step_*`` and ``final``) of a from-scratch
+    run with the current selection rule (``python -m train``: fewest failures, longest mean flight,
+    lowest score against PID) and make the winner the run's ``best``; returns it (None: the run is
+    not from scratch). For runs whose ``best`` was picked by an earlier rule."""
+    from agents.residual import load_checkpoint
+    from quad_ftc_gym.controllers import CONTROLLERS
+    from quad_ftc_gym.residual import VALIDATION_START, validation_metrics
+    from quad_ftc_gym.scenarios import make_scenario
+    from train.train import SCRATCH_REFERENCE
+
+    cfg = json.loads((run / "config.json").read_text())["config"]
+    if cfg["base"] != "none":
+        return None
+    scen = make_scenario("heldout-faults", cfg["setting"]).replace(n_substeps=cfg["n_substeps"])
+    idx = list(range(VALIDATION_START, VALIDATION_START + eval_episodes))
+    ref = validation_metrics(CONTROLLERS[SCRATCH_REFERENCE].for_scenario(scen), scen, idx)
+    ranked = []
+    candidates = sorted(run.glob("checkpoints/step_*"), key=lambda p: int(p.name[5:])) + [run / "final"]
+    for folder in candidates:
+        ck = load_checkpoint(folder)
+        m = validation_metrics(ck.policy(scen), scen, idx)
+        score = float(np.mean(m["itae"] / ref["itae"]))
+        ranked.append(((m["failures"], -m["survival"], score), folder, m, score))
+        print(f"{folder}: {m['failures']} failed, {m['survival']:.2f} s flown, score {score:.3f}", flush=True)
+    (failures, _, score), folder, m, _ = min(ranked, key=lambda r: r[0])
+    best = run / "best"
+    tmp = run / ".best-reselected"
+    shutil.rmtree(tmp, ignore_errors=True)
+    shutil.copytree(folder, tmp)
+    meta = json.loads((tmp / "checkpoint.json").read_text())
+    meta["validation"] = {"score": score, "itae_ratio": (m["itae"] / ref["itae"]).tolist(), "failures": int(failures),
+                          "survival": m["survival"], "reselected_from": folder.name}  # fmt: skip
+    (tmp / "checkpoint.json").write_text(json.dumps(meta, indent=1))
+    shutil.rmtree(best, ignore_errors=True)
+    tmp.rename(best)
+    summary_file = run / "summary.json"
+    summary = json.loads(summary_file.read_text())
+    summary.update(best_step=int(meta["num_timesteps"]), best_score=score, best_failures=int(failures),
+                   best_survival=m["survival"], reselected=True)  # fmt: skip
+    summary_file.write_text(json.dumps(summary, indent=1))
+    print(f"{run}: best is now {folder.name} ({failures} failed, {m['survival']:.2f} s flown, score {score:.3f})")
+    return best
+
+
+def _budget(run: Path, cfg: dict) -> float:
+    """The run's total steps as a multiple of its hyperparameter file's ``n_timesteps``."""
+    from agents.hyperparams import load_hyperparams
+
+    if "timesteps" not in cfg or not (run / "hyperparams.yml").is_file():
+        return 1.0
+    nominal = float(load_hyperparams(cfg["algo"], run / "hyperparams.yml")["n_timesteps"])
+    return round(float(cfg["timesteps"]) / nominal, 3)
+
+
 def ship(out: Path, dest: Path = SHIP_DIR) -> list[Path]:
-    """Copy the best run's ``best`` checkpoint of every algorithm x base (lowest validation score)
-    to ``dest/<algo>-<base>`` and list their provenance in ``dest/README.md``."""
-    groups: dict[tuple[str, str], list[tuple[float, Path]]] = {}
+    """Copy the best run's ``best`` checkpoint of every algorithm x base x budget to
+    ``dest/<ship_name>`` and list their provenance in ``dest/README.md`` (rows of checkpoints
+    shipped from other experiments are kept). Residual runs: the lowest validation score; from
+    scratch: the fewest validation failures, then the longest mean flight, then the score."""
+    groups: dict[tuple[str, str, float], list[tuple[tuple[float, ...], Path]]] = {}
     for summary in sorted(out.glob("*/summary.json")):
         run = summary.parent
         cfg = json.loads((run / "config.json").read_text())["config"]
-        score = json.loads(summary.read_text())["best_score"]
-        if score is None or not (run / "best" / "checkpoint.json").is_file():
+        best = run / "best" / "checkpoint.json"
+        if not best.is_file():
             print(f"skipping {run}: no best checkpoint (no validation qualified)")
             continue
-        groups.setdefault((cfg["algo"], cfg["base"]), []).append((score, run))
+        score = json.loads(summary.read_text())["best_score"]
+        val = json.loads(best.read_text()).get("validation", {})
+        rank: tuple[float, ...] = (score,)
+        if cfg["base"] == "none":
+            rank = (val.get("failures", 0), -val.get("survival", 0.0), score)
+        groups.setdefault((cfg["algo"], cfg["base"], _budget(run, cfg)), []).append((rank, run))
     if not groups:
         raise SystemExit(f"no finished runs (summary.json) in {out}")
-    rows, shipped = [], []
-    for (algo, base), runs in sorted(groups.items()):
-        score, run = min(runs)
-        target = dest / f"{algo}-{base}"
+    rows: dict[str, list[str]] = {}
+    readme = dest / "README.md"
+    if readme.is_file():  # keep the rows of checkpoints shipped from elsewhere
+        for line in readme.read_text().splitlines():
+            if line.startswith("| `"):
+                cells = [c.strip() for c in line.strip("|").split("|")]
+                if len(cells) == 5:  # written before the validation-flights column
+                    cells.insert(4, "-")
+                rows[cells[0].strip("`")] = cells
+    shipped = []
+    for (algo, base, budget), runs in sorted(groups.items()):
+        _, run = min(runs)
+        target = dest / ship_name(algo, base, budget)
         shutil.rmtree(target, ignore_errors=True)
         shutil.copytree(run / "best", target)  # best/ never holds a replay buffer
-        steps = json.loads((run / "best" / "checkpoint.json").read_text())["num_timesteps"]
-        rows.append(f"| `{target.name}` | `{run.name}` | {steps} | {score:.3f} | {len(runs)} |")
+        meta = json.loads((run / "best" / "checkpoint.json").read_text())
+        val = meta.get("validation", {})
+        flown = f"{val['failures']} failed, {val['survival']:.1f} s" if base == "none" else "-"
+        rows[target.name] = [f"`{target.name}`", f"`{run.name}`", str(meta["num_timesteps"]),
+                             f"{min(runs)[0][-1]:.3f}", flown, str(len(runs))]  # fmt: skip
         shipped.append(target)
-    (dest / "README.md").write_text(
-        "# Shipped residual agents\n\n"
-        "Written by `python -m train.experiment --ship` from the runs of `python -m train.experiment` "
-        f"(`{out}`): for every algorithm x base, the run whose `best` checkpoint has the lowest validation score "
-        "(mean ITAE / base ITAE over channels on held-out schedules 900-907; never the test schedules 0-99). "
-        "`python -m eval` evaluates them beside their base controllers. To retrain them, run the two commands "
-        "again (about 35 minutes on 2 cores).\n\n"
-        "| checkpoint | from run | agent steps | validation score | seeds |\n|---|---|--:|--:|--:|\n"
-        + "\n".join(rows)
-        + "\n"
+    header = "| checkpoint | from run | agent steps | validation score | validation flights | seeds |"
+    body = ["| " + " | ".join(cells) + " |" for _, cells in sorted(rows.items())]
+    readme.write_text(
+        "# Shipped agents\n\n"
+        "Written by `python -m train.experiment --ship` from the runs of `python -m train.experiment`: for every "
+        "algorithm x base (x budget), the run whose `best` checkpoint is best on the validation schedules "
+        "(held-out schedules 900-907; never the test schedules 0-99). Residual agents: the lowest validation score "
+        "(mean ITAE / base ITAE over channels). From scratch (`*-scratch*`, base `none`): the fewest failed "
+        "validation episodes, then the longest mean flight, then the score (mean ITAE / PID ITAE). "
+        "`python -m eval` evaluates the residual agents beside their base controllers; docs/results.md says how "
+        "long the experiments take.\n\n" + header + "\n|---|---|--:|--:|---|--:|\n" + "\n".join(body) + "\n"
     )
     return shipped
 
@@ -86,27 +186,37 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--algos", nargs="+", default=["ppo", "sac"], choices=["ppo", "sac"])
     p.add_argument("--bases", nargs="+", default=["nsmpdc", "npftc"])
     p.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2])
+    p.add_argument("--budget", type=float, default=1.0, help="multiple of the hyperparameter file's n_timesteps")
     p.add_argument("--jobs", type=int, default=2)
     p.add_argument("--out", type=Path, default=Path("runs/experiment"))
     p.add_argument("--ship", action="store_true", help="only copy the best checkpoints to checkpoints/")
+    p.add_argument("--reselect", action="store_true",
+                   help="only re-validate the saved checkpoints of the from-scratch runs in --out and reselect best")  # fmt: skip
     a = p.parse_args(argv)
+    if a.reselect:
+        for summary in sorted(a.out.glob("*/summary.json")):
+            reselect(summary.parent)
+        return
     if a.ship:
         for target in ship(a.out):
             print(f"shipped {target}")
         return
     a.out.mkdir(parents=True, exist_ok=True)
+    if not a.budget > 0:
+        p.error(f"--budget must be > 0, got {a.budget}")
     todo = [c for c in itertools.product(a.algos, a.bases, a.seeds)
-            if not (a.out / f"{c[0]}-{c[1]}-seed{c[2]}" / "summary.json").is_file()]  # fmt: skip
+            if not (a.out / run_name(*c, a.budget) / "summary.json").is_file()]  # fmt: skip
     running: list[tuple[tuple[str, str, int], subprocess.Popen, float]] = []
     failed = []
     t0 = time.perf_counter()
     while todo or running:
         while todo and len(running) < a.jobs:
             algo, base, seed = todo.pop(0)
-            log = (a.out / f"{algo}-{base}-seed{seed}.log").open("a")
-            proc = subprocess.Popen(command(algo, base, seed, a.out), stdout=log, stderr=subprocess.STDOUT)
+            name = run_name(algo, base, seed, a.budget)
+            log = (a.out / f"{name}.log").open("a")
+            proc = subprocess.Popen(command(algo, base, seed, a.out, a.budget), stdout=log, stderr=subprocess.STDOUT)
             running.append(((algo, base, seed), proc, time.perf_counter()))
-            print(f"started {algo}-{base}-seed{seed}", flush=True)
+            print(f"started {name}", flush=True)
         time.sleep(2.0)
         for item in list(running):
             combo, proc, start = item

@@ -20,6 +20,13 @@ qualifies for ``best`` only if no more of its episodes fail than the base's and 
 control energy is more than ``--energy-margin`` (10 %) above the base controller's. The first validation (step 0) is the
 base controller itself, since the residual starts at zero, so ``best`` is never worse than the
 base on the validation schedules.
+
+From scratch (``--base none``): the agent's action is the env's action (``beta`` 1 on every
+channel unless given, held for ``--agent-period`` control steps like a residual), there is no base
+to start from, and the score is the same ratio against PID (the benchmark's 0 point,
+``quad_ftc_gym.benchmark``); ``best`` is the validation with the fewest failed episodes, then the
+longest mean time flown, then the lowest score (an early crash has a small ITAE: among failing
+candidates the score alone would pick the one that crashes first).
 """
 
 from __future__ import annotations
@@ -45,6 +52,10 @@ from quad_ftc_gym.settings import setting_names
 __all__ = ["TrainConfig", "main", "parse_args", "train", "validation_metrics"]
 
 ENERGY_MARGIN = 0.10
+#: Residual scale of an agent without a base (``--base none``): the whole action range.
+SCRATCH_BETA = (1.0, 1.0, 1.0, 1.0)
+#: What a from-scratch agent's validation score is measured against.
+SCRATCH_REFERENCE = "pid"
 
 
 @dataclass
@@ -74,15 +85,17 @@ class TrainConfig:
 
     def validate(self) -> None:
         from agents.residual import ALGOS
-        from quad_ftc_gym.controllers import CONTROLLERS
+        from quad_ftc_gym.controllers import BASES
         from quad_ftc_gym.scenarios import scenario_names
 
         if self.algo not in ALGOS:
             raise ValueError(f"unknown algorithm {self.algo!r}; valid: {sorted(ALGOS)}")
         if self.base == "baseline":
             self.base = "pid"
-        if self.base not in CONTROLLERS:
-            raise ValueError(f"unknown base controller {self.base!r}; valid: {sorted(CONTROLLERS)} or 'baseline'")
+        if self.base == "none" and tuple(self.beta) == DEFAULT_BETA:
+            self.beta = SCRATCH_BETA
+        if self.base not in BASES:
+            raise ValueError(f"unknown base controller {self.base!r}; valid: {sorted(BASES)} or 'baseline'")
         if self.scenario not in scenario_names():
             raise ValueError(f"unknown scenario {self.scenario!r}; valid scenarios: {scenario_names()}")
         for key in ("eval_freq", "eval_episodes", "checkpoint_freq", "threads", "agent_period", "n_substeps"):
@@ -107,7 +120,11 @@ def parse_args(argv: list[str] | None = None) -> tuple[TrainConfig, Path | None]
         prog="python -m train", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
     p.add_argument("--algo", choices=["ppo", "sac"], default=d.algo)
-    p.add_argument("--base", default=d.base, help="npftc, nsmpdc, pid (or 'baseline')")
+    p.add_argument(
+        "--base",
+        default=d.base,
+        help="a fixed controller (npftc, nsmpdc, pid or 'baseline', ...) or 'none' (from scratch)",
+    )
     p.add_argument("--scenario", default=d.scenario, help="training scenario (default random-faults)")
     p.add_argument("--setting", choices=setting_names(), default=d.setting)
     p.add_argument("--timesteps", type=int, default=None, help="agent steps (default: from the hyperparameters)")
@@ -159,9 +176,11 @@ def _callback(run: Path, cfg: TrainConfig, spec: Any, state: dict[str, Any], tot
     from stable_baselines3.common.callbacks import BaseCallback
 
     from agents.residual import live_policy, save_checkpoint
+    from quad_ftc_gym.controllers import CONTROLLERS
     from quad_ftc_gym.scenarios import make_scenario
 
     val_scen = make_scenario("heldout-faults", spec.setting).replace(n_substeps=spec.n_substeps)
+    scratch = spec.base == "none"
     indices = list(range(VALIDATION_START, VALIDATION_START + cfg.eval_episodes))
     csv_path = run / "evaluations.csv"
 
@@ -211,19 +230,32 @@ def _callback(run: Path, cfg: TrainConfig, spec: Any, state: dict[str, Any], tot
             fps = self.throughput()  # before this validation's own time
             t0 = time.perf_counter()
             m = validation_metrics(live_policy(self.model, self._vecnorm(), spec, val_scen), val_scen, indices)
-            if "base_itae" not in state:  # step 0: the zero residual is the base controller
-                state["base_itae"] = m["itae"].tolist()
-                state["base_energy"] = m["energy"].tolist()
-                state["base_failures"] = int(m["failures"])
+            if "base_itae" not in state:
+                # step 0: the zero residual is the base controller; from scratch, PID is measured
+                ref = m
+                if scratch:
+                    ref = validation_metrics(CONTROLLERS[SCRATCH_REFERENCE].for_scenario(val_scen), val_scen, indices)
+                state["base_itae"] = ref["itae"].tolist()
+                state["base_energy"] = ref["energy"].tolist()
+                state["base_failures"] = int(ref["failures"])
             ratio = m["itae"] / np.asarray(state["base_itae"])
             energy_ratio = m["energy"] / np.asarray(state["base_energy"])
             score = float(ratio.mean())
-            ok = m["failures"] <= state["base_failures"] and bool(np.all(energy_ratio <= 1.0 + cfg.energy_margin))
-            best = ok and score < state.get("best_score", math.inf)
+            if scratch:  # nothing to stay close to: the fewest failures, the longest flight, the lowest score
+                ok = True
+                rank = (m["failures"], -m["survival"], score)
+                best = rank < (state.get("best_failures", math.inf), -state.get("best_survival", -math.inf),
+                              state.get("best_score", math.inf))  # fmt: skip
+            else:
+                ok = m["failures"] <= state["base_failures"] and bool(np.all(energy_ratio <= 1.0 + cfg.energy_margin))
+                best = ok and score < state.get("best_score", math.inf)
             if best:  # the state records a best score only once its checkpoint exists
                 save_checkpoint(run / "best", self.model, self._vecnorm(), spec,
-                                extra={"validation": {"score": score, "itae_ratio": ratio.tolist()}})  # fmt: skip
+                                extra={"validation": {"score": score, "itae_ratio": ratio.tolist(),
+                                                      "failures": int(m["failures"]), "survival": m["survival"]}})  # fmt: skip
                 state["best_score"] = score
+                state["best_failures"] = int(m["failures"])
+                state["best_survival"] = m["survival"]
                 state["best_step"] = int(self.num_timesteps)
             val_s = time.perf_counter() - t0
             self.validation_time += val_s
@@ -234,6 +266,7 @@ def _callback(run: Path, cfg: TrainConfig, spec: Any, state: dict[str, Any], tot
                 **{f"itae_{c}": float(v) for c, v in zip(("z", "phi", "theta", "psi"), m["itae"])},
                 **{f"energy_ratio_{c}": float(v) for c, v in zip(("z", "phi", "theta", "psi"), energy_ratio)},
                 "failures": int(m["failures"]),
+                "survival_s": round(m["survival"], 3),
                 "qualifies": ok,
                 "best": best,
                 "agent_steps_per_s": round(fps, 1),
@@ -278,9 +311,13 @@ def _reconcile(run: Path, state: dict[str, Any], step: int) -> dict[str, Any]:
     best = run / "best" / "checkpoint.json"
     if best.is_file():
         meta = json.loads(best.read_text())
-        score = meta.get("validation", {}).get("score")
-        if score is not None and score < state.get("best_score", math.inf):
+        val = meta.get("validation", {})
+        score = val.get("score")
+        if score is not None and int(meta["num_timesteps"]) > state.get("best_step", -1):
             state["best_score"], state["best_step"] = score, int(meta["num_timesteps"])
+            for key in ("failures", "survival"):
+                if key in val:
+                    state[f"best_{key}"] = val[key]
     return state
 
 
@@ -371,7 +408,7 @@ def train(cfg: TrainConfig, resume: Path | None = None) -> Path:
     }
     (run / "summary.json").write_text(json.dumps(summary, indent=1))
     print(f"wrote {run}: best validation score {summary['best_score']} at step {summary['best_step']} "
-          f"(1.0 = the base controller), {summary['agent_steps_per_s']} agent steps/s")  # fmt: skip
+          f"(1.0 = {SCRATCH_REFERENCE if spec.base == 'none' else 'the base controller'}), {summary['agent_steps_per_s']} agent steps/s")  # fmt: skip
     return run
 
 

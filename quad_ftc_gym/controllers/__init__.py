@@ -9,7 +9,7 @@ line in ``CONTROLLERS`` (docs/design.md, "How to add").
 
 from typing import Any
 
-from quad_ftc_gym.controllers.base import CompiledController, Controller, NoState
+from quad_ftc_gym.controllers.base import CompiledController, Controller, Hover, NoState
 from quad_ftc_gym.controllers.indi import INDI, INDIGains
 from quad_ftc_gym.controllers.npftc import NPFTC, NPFTCGains
 from quad_ftc_gym.controllers.npftc_implicit import ImplicitNPFTC, ImplicitNPFTCGains
@@ -23,6 +23,11 @@ CONTROLLERS: dict[str, type[Controller]] = {
     "pid": PID,
     "indi": INDI,
 }
+
+#: What an agent can sit on (``quad_ftc_gym.residual``, ``agents.residual``): every fixed controller,
+#: and ``"none"`` (:class:`~quad_ftc_gym.controllers.base.Hover`, action 0) for an agent that learns
+#: from scratch with full authority.
+BASES: dict[str, type[Controller]] = {**CONTROLLERS, "none": Hover}
 
 #: The compiled law (its bundle entry ``core``) of each compiled controller in ``CONTROLLERS``,
 #: by the controller's name.
@@ -54,7 +59,9 @@ def compiled_law_name(controller: Controller) -> str | None:
 
 __all__ = [
     "COMPILED_LAWS",
+    "BASES",
     "CONTROLLERS",
+    "Hover",
     "INDI",
     "INDIGains",
     "ImplicitNPFTC",

@@ -19,7 +19,7 @@ from quad_ftc_gym.actuators import ActionMap
 from quad_ftc_gym.dynamics import OBS_DIM
 from quad_ftc_gym.params import QuadParams
 
-__all__ = ["CompiledController", "Controller", "NoState"]
+__all__ = ["CompiledController", "Controller", "Hover", "NoState"]
 
 
 class Controller(ABC):
@@ -191,3 +191,23 @@ class CompiledController(Controller):
         out = np.zeros((o.shape[0], 4))
         out[idx] = (u - self._center) / self._half
         return out
+
+
+class Hover(Controller):
+    """No controller: the action 0 always (hover thrust of the nominal airframe, no torques).
+
+    The base of an agent that learns from scratch (``agents.residual`` with ``base="none"`` and
+    full authority, ``beta = 1``): the agent's action is then the env's action itself. Not a
+    fixed controller of ``CONTROLLERS``: it falls over at once (the initial attitude error and the
+    disturbances are never corrected)."""
+
+    name = "none"
+
+    def command(self, obs: np.ndarray) -> np.ndarray:
+        return np.broadcast_to(self._center, (obs.shape[0], 4)).copy()
+
+    def act_where(self, obs: np.ndarray, mask: np.ndarray) -> np.ndarray:
+        return np.zeros((np.asarray(obs).shape[0], 4))
+
+    def _reset_state(self, mask: np.ndarray, fresh: bool) -> None:
+        pass
