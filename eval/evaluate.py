@@ -5,10 +5,20 @@
     python -m eval --policies npftc --scenarios heldout-faults --settings digital --seeds 0 1 2
     python -m eval --settings realistic  # rotors that lag, measured states, a late command
     python -m eval --policies runs/train/<run>/best --scenarios heldout-faults --heldout 100
+    python -m eval --tasks all                   # the benchmark tasks: scores.json and scores.md
+    python -m eval --policies my_pkg.my_module:make_policy model.zip --tasks heldout-faults-digital
 
-A policy is a fixed controller's name or a checkpoint folder written by ``python -m train``. A
-residual agent runs only in the setting it was trained in (its control rate), and its base
-controller is evaluated with it on the same episodes: ``residual_vs_base.md`` compares the pairs.
+A policy is a fixed controller's name, a checkpoint folder written by ``python -m train``, a
+factory's import path (``module:function``, returning an object with ``act(obs)`` or
+``predict(obs)``) or a stable-baselines3 model file (``.zip``, with ``vecnormalize.pkl`` beside it
+if it was trained with one; ``eval.external``). A residual agent runs only in the setting it was
+trained in (its control rate), and its base controller is evaluated with it on the same episodes:
+``residual_vs_base.md`` compares the pairs.
+
+``--tasks`` runs benchmark tasks (``quad_ftc_gym.benchmark``, docs/benchmark.md) instead of
+``--scenarios``: each fixes its scenario, setting and episodes; the run adds ``scores.json`` (the
+score of every policy on every task, with the tasks' definitions and this command) and
+``scores.md``. ``python -m eval.leaderboard`` builds docs/leaderboard.md from such files.
 This module is the command; the runs are in ``eval.runs``, the tables in ``eval.tables`` and the
 paper's numbers in ``eval.paper``.
 
@@ -37,9 +47,22 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
+from eval.external import is_external
 from eval.paper import PAPER_TABLE_I
-from eval.runs import METRICS, Run, load_policy_checkpoint, metric_rows, policy_label, run_all, skip_reason
+from eval.runs import (
+    METRICS,
+    Run,
+    load_external_policy,
+    load_policy_checkpoint,
+    metric_rows,
+    policy_kind,
+    policy_label,
+    run_all,
+    skip_reason,
+)
+from eval.scores import scores_record, scores_table
 from eval.tables import monte_carlo, residual_vs_base, table_i, table_i_extended
+from quad_ftc_gym.benchmark import make_task, task_names
 from quad_ftc_gym.controllers import CONTROLLERS
 from quad_ftc_gym.scenarios import scenario_names
 from quad_ftc_gym.settings import main_evaluation_settings, setting_names
@@ -83,6 +106,8 @@ class EvalConfig:
     """Write the PNG figures (needs matplotlib: pip install -e '.[plot]')."""
     jobs: int = 0
     """Worker processes (0: one per core for runs of PARALLEL_FROM jobs or more, else 1)."""
+    tasks: list[str] = field(default_factory=list)
+    """Benchmark task names or ids (``all``: every task); given, they replace scenarios and settings."""
 
 
 def parse_args(argv: list[str] | None = None) -> EvalConfig:
@@ -99,8 +124,12 @@ def parse_args(argv: list[str] | None = None) -> EvalConfig:
     p.add_argument("--tag", default=d.tag)
     p.add_argument("--no-figures", action="store_true")
     p.add_argument("--jobs", type=int, default=d.jobs, help="worker processes (default: one per core for large runs)")
+    p.add_argument("--tasks", nargs="+", default=[], metavar="TASK",
+                   help=f"benchmark tasks instead of scenarios ('all', or of {task_names()})")  # fmt: skip
     a = p.parse_args(argv)
-    cfg = EvalConfig(a.policies, a.scenarios, a.settings, a.seeds, a.heldout, a.out, a.tag, not a.no_figures, a.jobs)
+    tasks = task_names() if a.tasks == ["all"] else a.tasks
+    cfg = EvalConfig(a.policies, a.scenarios, a.settings, a.seeds, a.heldout, a.out, a.tag, not a.no_figures, a.jobs,
+                     tasks)  # fmt: skip
     validate(cfg, p)
     return cfg
 
@@ -114,19 +143,33 @@ def validate(cfg: EvalConfig, parser: argparse.ArgumentParser | None = None) -> 
     for name in cfg.policies:
         if name in CONTROLLERS:
             continue
+        if is_external(name):
+            try:
+                load_external_policy(name)
+            except (FileNotFoundError, ValueError, ImportError, TypeError) as e:
+                fail(str(e))
+            continue
         looks_like_path = os.sep in name or Path(name).exists() or name.endswith(".json")
         if not looks_like_path:
-            fail(f"unknown policy {name!r}; valid policies: {sorted(CONTROLLERS)} or a checkpoint folder")
+            fail(
+                f"unknown policy {name!r}; valid policies: {sorted(CONTROLLERS)}, a checkpoint folder, "
+                "a factory import path (module:function) or a stable-baselines3 model file (.zip)"
+            )
         try:
             ckpt = load_policy_checkpoint(name)
         except (FileNotFoundError, ValueError, ImportError) as e:
             fail(f"policy {name!r}: {e}. Fixed controllers: {sorted(CONTROLLERS)}")
         else:
-            if ckpt.spec.base not in cfg.policies:
-                cfg.policies.append(ckpt.spec.base)  # compared pairwise with its base
+            if ckpt.spec.base in CONTROLLERS and ckpt.spec.base not in cfg.policies:
+                cfg.policies.append(ckpt.spec.base)  # compared pairwise with its base (none: from scratch)
     for name in cfg.scenarios:
         if name not in scenario_names():
             fail(f"unknown scenario {name!r}; valid scenarios: {scenario_names()}")
+    for name in cfg.tasks:
+        try:
+            make_task(name)
+        except ValueError as e:
+            fail(str(e))
     if cfg.jobs < 0:
         fail(f"--jobs must be >= 0 (0: automatic), got {cfg.jobs}")
     if not 0 <= cfg.heldout <= 900:
@@ -163,17 +206,28 @@ def main(argv: list[str] | None = None) -> Path:
             sys.exit("figures need matplotlib: pip install -e '.[plot]' (or pass --no-figures)")
     tmp, final = new_run_folder(cfg.out, cfg.tag)
     try:
-        jobs = [(p, s, st) for s in cfg.scenarios for st in cfg.settings for p in cfg.policies]
+        jobs: list[tuple[str, ...]]
+        if cfg.tasks:
+            chosen = [make_task(t) for t in cfg.tasks]
+            jobs = [(p, t.scenario, t.setting, t.id) for t in chosen for p in cfg.policies]
+        else:
+            jobs = [(p, s, st) for s in cfg.scenarios for st in cfg.settings for p in cfg.policies]
         runs: list[Run] = []
         skipped: list[str] = []
-        for (p, s, st), run in zip(jobs, run_all(jobs, cfg.seeds, cfg.heldout, cfg.jobs)):
+        for job, run in zip(jobs, run_all(jobs, cfg.seeds, cfg.heldout, cfg.jobs)):
+            p, s, st = job[:3]
             if run is None:
                 skipped.append(f"{policy_label(p)} on {s} ({st}): {skip_reason(p, s, st)}")
             else:
                 runs.append(run)
-        bases = {policy_label(p): load_policy_checkpoint(p).spec.base for p in cfg.policies if p not in CONTROLLERS}
+        bases = {
+            policy_label(p): load_policy_checkpoint(p).spec.base
+            for p in cfg.policies
+            if p not in CONTROLLERS and not is_external(p) and load_policy_checkpoint(p).spec.base in CONTROLLERS
+        }
         rows = [r for run in runs for r in metric_rows(run)]
-        (tmp / "config.json").write_text(json.dumps({**asdict(cfg), "out": str(cfg.out)}, indent=1))
+        command = " ".join(["python -m eval", *(sys.argv[1:] if argv is None else argv)])
+        (tmp / "config.json").write_text(json.dumps({**asdict(cfg), "out": str(cfg.out), "command": command}, indent=1))
         write_csv(tmp / "results.csv", rows)
         (tmp / "results.json").write_text(json.dumps(rows, indent=1))
         table = table_i(rows)
@@ -187,6 +241,14 @@ def main(argv: list[str] | None = None) -> Path:
         pairs = residual_vs_base(rows, bases)
         if pairs:
             (tmp / "residual_vs_base.md").write_text(pairs)
+        scored = ""
+        if cfg.tasks:
+            kinds = {policy_label(p): policy_kind(p) for p in cfg.policies}
+            record = scores_record(rows, command, run=final.name, kinds=kinds)
+            (tmp / "scores.json").write_text(json.dumps(record, indent=1))
+            scored = "## Benchmark scores (0 and 1: each task's reference policies; docs/benchmark.md)\n\n"
+            scored += scores_table(record)
+            (tmp / "scores.md").write_text(scored)
         if cfg.figures:
             from eval.figures import write_figures
 
@@ -200,6 +262,8 @@ def main(argv: list[str] | None = None) -> Path:
         print(mc)
     if pairs:
         print(pairs)
+    if scored:
+        print(scored)
     for note in skipped:
         print(f"skipped: {note}")
     failures = [r for r in rows if r["failed"] and r["channel"] == "z"]

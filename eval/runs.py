@@ -1,7 +1,8 @@
 """Evaluation runs: one policy x scenario x setting on its episodes, and their per-episode rows.
 
-A policy is a fixed controller's name (``quad_ftc_gym.controllers.CONTROLLERS``) or a checkpoint
-folder. :func:`run_one` simulates one policy on the episodes of one scenario in one setting
+A policy is a fixed controller's name (``quad_ftc_gym.controllers.CONTROLLERS``), a checkpoint
+folder, a factory's import path (``module:function``) or a stable-baselines3 model file
+(``eval.external``). :func:`run_one` simulates one policy on the episodes of one scenario in one setting
 (:class:`Run`, the true errors and states on a common grid); :func:`metric_rows` turns a run into
 the rows of ``results.csv`` (``quad_ftc_gym.metrics.EPISODE_METRICS`` per episode and channel);
 :func:`run_all` runs many on a process pool. ``eval.evaluate`` is the command around them.
@@ -20,6 +21,8 @@ from typing import Any
 import numpy as np
 from tqdm.auto import tqdm
 
+from eval.external import ExternalPolicy, is_external, load_external
+from quad_ftc_gym.benchmark import make_task
 from quad_ftc_gym.channels import CHANNELS
 from quad_ftc_gym.continuous import simulate_continuous
 from quad_ftc_gym.controllers import CONTROLLERS
@@ -34,6 +37,7 @@ __all__ = [
     "episodes",
     "load_policy_checkpoint",
     "metric_rows",
+    "policy_kind",
     "policy_label",
     "run_all",
     "run_one",
@@ -57,11 +61,20 @@ def load_policy_checkpoint(path: str) -> Any:
     return _LOADED[path]
 
 
+def load_external_policy(name: str) -> ExternalPolicy:
+    """An external policy (cached per name for the run)."""
+    if name not in _LOADED:
+        _LOADED[name] = load_external(name)
+    return _LOADED[name]
+
+
 def policy_label(name: str) -> str:
-    """Table name of a policy: the controller's name, or the checkpoint's folder (with its run's
-    name for best/final/latest folders of a training run)."""
+    """Table name of a policy: the controller's name, the checkpoint's folder (with its run's
+    name for best/final/latest folders of a training run), or an external policy's name."""
     if name in CONTROLLERS:
         return name
+    if is_external(name):
+        return load_external_policy(name).name
     folder = Path(name)
     folder = folder.parent if folder.name == "checkpoint.json" else folder
     folder = folder.resolve()
@@ -69,6 +82,17 @@ def policy_label(name: str) -> str:
         parent = folder.parent.parent if folder.parent.name == "checkpoints" else folder.parent
         return f"{parent.name}/{folder.name}"
     return folder.name
+
+
+def policy_kind(name: str) -> str:
+    """What a policy is, for the leaderboard: ``fixed controller``, ``residual on <base>``,
+    ``from scratch``, ``external``."""
+    if name in CONTROLLERS:
+        return "fixed controller"
+    if is_external(name):
+        return "external"
+    base = load_policy_checkpoint(name).spec.base
+    return "from scratch" if base == "none" else f"residual on {base}"
 
 
 def episodes(scenario: str, seeds: Sequence[int], heldout: int = 0) -> list[tuple[int, dict[str, Any]]]:
@@ -101,11 +125,17 @@ class Run:
     windows: list[list[tuple[str, float, float]]]
     episodes: list[tuple[int, dict[str, Any]]]
     wall: float
+    task: str = ""
+    """The benchmark task (``quad_ftc_gym.benchmark``) these episodes are, with its version; "" if none."""
 
 
 def skip_reason(policy: str, scenario: str, setting: str) -> str | None:
     """Why a checkpoint policy is not evaluated on ``scenario`` in ``setting`` (None: it is)."""
     if policy in CONTROLLERS:
+        return None
+    if is_external(policy):
+        if _yardstick(scenario, setting):
+            return f"{setting} paper-regulation runs the continuous-time yardstick, which takes fixed controllers only"
         return None
     if load_policy_checkpoint(policy).spec.setting != setting:
         return "trained in the other setting (a checkpoint runs only in its training setting)"
@@ -120,16 +150,29 @@ def _yardstick(scenario: str, setting: str) -> bool:
     return scenario == "paper-regulation" and make_setting(setting).continuous_time
 
 
-def run_one(policy: str, scenario: str, setting: str, seeds: Sequence[int], heldout: int = 0) -> Run | None:
-    """Evaluate one policy on the ``episodes`` of one scenario and setting; None where
+def run_one(
+    policy: str,
+    scenario: str,
+    setting: str,
+    seeds: Sequence[int],
+    heldout: int = 0,
+    task: str = "",
+) -> Run | None:
+    """Evaluate one policy on the ``episodes`` of one scenario and setting, or on the episodes of
+    a benchmark ``task`` (its id; ``scenario`` and ``setting`` are then the task's); None where
     ``skip_reason`` gives one."""
     if skip_reason(policy, scenario, setting) is not None:
         return None
     scen = make_scenario(scenario, setting)
-    eps = episodes(scenario, seeds, heldout)
+    if task:
+        eps = [(s, dict(o)) for s, o in make_task(task).episodes]
+    else:
+        eps = episodes(scenario, seeds, heldout)
     t0 = time.perf_counter()
-    agent = None
-    if policy not in CONTROLLERS:
+    agent: Any = None
+    if is_external(policy):
+        agent = load_external_policy(policy)
+    elif policy not in CONTROLLERS:
         agent = load_policy_checkpoint(policy).policy(scen, name=policy_label(policy))
     if agent is None and _yardstick(scenario, setting):
         ctrl_cls = CONTROLLERS[policy]
@@ -163,7 +206,7 @@ def run_one(policy: str, scenario: str, setting: str, seeds: Sequence[int], held
         end_time = tr.end_step * scen.control_dt
         sched = tr.schedules
     return Run(policy_label(policy), scenario, setting, t, err, x, ref, u, sat, reason, end_time,
-               [s.windows for s in sched], eps, time.perf_counter() - t0)  # fmt: skip
+               [s.windows for s in sched], eps, time.perf_counter() - t0, task)  # fmt: skip
 
 
 def metric_rows(run: Run) -> list[dict[str, Any]]:
@@ -175,7 +218,7 @@ def metric_rows(run: Run) -> list[dict[str, Any]]:
         vals = episode_metrics(episode_samples(run.t, run.error[k], run.u[k], end, run.windows[k], sat))
         for ch, name in enumerate(CHANNELS):
             rows.append({
-                "policy": run.policy, "scenario": run.scenario, "setting": run.setting, "seed": seed,
+                "policy": run.policy, "task": run.task, "scenario": run.scenario, "setting": run.setting, "seed": seed,
                 "episode": k, "options": json.dumps(opts), "channel": name,
                 **{m: float(vals[m][ch]) for m in METRICS},
                 "failed": bool(run.reason[k]),
@@ -197,15 +240,20 @@ def _init_worker() -> None:
         pass
 
 
+def _args(job: Sequence[str], seeds: Sequence[int], heldout: int) -> tuple[str, str, str, list[int], int, str]:
+    """``run_one``'s arguments for a (policy, scenario, setting[, task]) job."""
+    return job[0], job[1], job[2], list(seeds), heldout, job[3] if len(job) > 3 else ""
+
+
 def run_all(
-    jobs: list[tuple[str, str, str]], seeds: Sequence[int], heldout: int = 0, processes: int = 0
+    jobs: Sequence[tuple[str, ...]], seeds: Sequence[int], heldout: int = 0, processes: int = 0
 ) -> list[Run | None]:
-    """``run_one`` for every (policy, scenario, setting) job, in job order, on ``processes``
+    """``run_one`` for every (policy, scenario, setting[, task]) job, in job order, on ``processes``
     worker processes (0: one per core for PARALLEL_FROM jobs or more, else 1; a progress bar
     counts finished jobs). Workers are spawned, not forked: the parent may hold torch threads."""
     n = processes or ((os.cpu_count() or 1) if len(jobs) >= PARALLEL_FROM else 1)
     if n <= 1:
-        return [run_one(p, s, st, seeds, heldout) for p, s, st in tqdm(jobs, desc="evaluating", unit="run")]
+        return [run_one(*_args(job, seeds, heldout)) for job in tqdm(jobs, desc="evaluating", unit="run")]
     import multiprocessing as mp
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
@@ -213,7 +261,7 @@ def run_all(
     order = sorted(range(len(jobs)), key=lambda i: make_setting(jobs[i][2]).control_dt)
     results: list[Run | None] = [None] * len(jobs)
     with ProcessPoolExecutor(n, mp_context=mp.get_context("spawn"), initializer=_init_worker) as pool:
-        futures = {pool.submit(run_one, *jobs[i], list(seeds), heldout): i for i in order}
+        futures = {pool.submit(run_one, *_args(jobs[i], seeds, heldout)): i for i in order}
         for fut in tqdm(as_completed(futures), total=len(jobs), desc=f"evaluating ({n} processes)", unit="run"):
             results[futures[fut]] = fut.result()
     return results

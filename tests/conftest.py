@@ -31,15 +31,19 @@ settings.register_profile(
 settings.load_profile("quad-ftc-gym")
 
 
+#: Markers whose tests run only when asked for by name (``-m "stress or long"``, as ``.ci/run``
+#: does): the stress test starts dozens of processes two at a time and would only compete with the
+#: suite's workers; ``long`` tests take minutes of simulation each.
+ON_REQUEST = ("stress", "long")
+
+
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
-    """The stress test runs only when asked for by name (``-m stress``, as ``.ci/run`` does): it
-    starts dozens of processes two at a time and would only compete with the suite's workers."""
-    if "stress" in (config.option.markexpr or ""):
-        return
-    keep = [item for item in items if item.get_closest_marker("stress") is None]
-    if len(keep) < len(items):
-        config.hook.pytest_deselected(items=[item for item in items if item.get_closest_marker("stress")])
-        items[:] = keep
+    asked = config.option.markexpr or ""
+    skip = [m for m in ON_REQUEST if m not in asked]
+    dropped = [item for item in items if any(item.get_closest_marker(m) for m in skip)]
+    if dropped:
+        config.hook.pytest_deselected(items=dropped)
+        items[:] = [item for item in items if item not in dropped]
 
 
 @pytest.fixture(scope="session")

@@ -63,7 +63,7 @@ def test_an_interrupted_run_leaves_no_folder_and_keeps_earlier_runs(tmp_path, mo
     ("argv", "match"),
     [
         (["--policies", "lqr"], "unknown policy 'lqr'.*valid policies: " + re.escape(str(sorted(CONTROLLERS)))),
-        (["--policies", "runs/agent.zip"], r"policy 'runs/agent.zip': no checkpoint at .*Fixed controllers"),
+        (["--policies", "runs/agent.zip"], r"no stable-baselines3 model file at 'runs/agent.zip'"),
         (["--scenarios", "mars"], r"unknown scenario 'mars'.*valid scenarios"),
     ],
 )

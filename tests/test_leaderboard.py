@@ -1,0 +1,74 @@
+"""docs/leaderboard.md is generated from result files, never typed (eval.leaderboard)."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from eval.leaderboard import LEADERBOARD, RESULTS_DIR, load_results, main, render
+from eval.scores import scores_record
+from quad_ftc_gym.benchmark import TASKS
+from quad_ftc_gym.channels import CHANNELS
+
+
+def test_docs_leaderboard_is_what_its_result_files_give():
+    assert RESULTS_DIR.is_dir() and list(RESULTS_DIR.glob("*.json")), "docs/leaderboard/ has no result files"
+    assert LEADERBOARD.read_text() == render(load_results(RESULTS_DIR)), (
+        "docs/leaderboard.md is stale or edited by hand: run python -m eval.leaderboard"
+    )
+
+
+def _rows(policy: str, task_id: str, factor: float, failed: bool = False) -> list[dict]:
+    """Evaluation rows of one episode whose ITAE is the task's first reference's divided by ``factor``."""
+    task = next(t for t in TASKS.values() if t.id == task_id)
+    zero = task.references[task.reference_policies[0]]["itae"]
+    return [
+        {"policy": policy, "task": task_id, "episode": 0, "channel": c, "itae": zero[k] / factor, "failed": failed,
+         "control_energy": 1.0, "input_tv_rate": 2.0, "saturated_fraction": 0.0}
+        for k, c in enumerate(CHANNELS)
+    ]  # fmt: skip
+
+
+def _write(folder, name, rows, created):
+    rec = scores_record(rows, f"python -m eval --made-by {name}", run=name, kinds={"a": "external", "b": "external"})
+    rec["created"] = created
+    (folder / f"{name}.json").write_text(json.dumps(rec))
+
+
+def test_rows_are_ranked_the_newest_file_wins_and_old_versions_are_left_out(tmp_path):
+    task = "paper-tracking-digital-v1"
+    _write(tmp_path, "run1", _rows("a", task, 1.0) + _rows("b", task, 10.0), "2026-01-01T00:00:00Z")
+    _write(tmp_path, "run2", _rows("a", task, 100.0), "2026-02-01T00:00:00Z")
+    old = json.loads((tmp_path / "run1.json").read_text())
+    old["rows"][0]["task"] = "paper-tracking-digital-v0"
+    (tmp_path / "run0.json").write_text(json.dumps({**old, "created": "2025-01-01T00:00:00Z"}))
+    text = render(load_results(tmp_path))
+    section = text.split(f"## {task}")[1].split("\n## ")[0]
+    ranked = [
+        line.split("|")[2].strip()
+        for line in section.splitlines()
+        if line.startswith("| 1 ") or line.startswith("| 2 ")
+    ]
+    assert ranked == ["a", "b"]  # a from run2 (ITAE 100x below PID) above b (10x)
+    assert (
+        "`python -m eval --made-by run2`" in text
+        and "superseded by a newer file: a on paper-tracking-digital-v1 in `run1.json`" in text
+    )
+    assert "1 row(s) of task versions that are no longer current" in text
+    out = tmp_path / "board.md"
+    main(["--results", str(tmp_path), "--out", str(out)])
+    assert out.read_text() == text
+    main(["--results", str(tmp_path), "--out", str(out), "--check"])
+    out.write_text(text + "edited by hand\n")
+    with pytest.raises(SystemExit, match="stale"):
+        main(["--results", str(tmp_path), "--out", str(out), "--check"])
+
+
+def test_a_file_that_is_not_a_scores_file_is_refused(tmp_path):
+    (tmp_path / "x.json").write_text(json.dumps({"format": "something else"}))
+    with pytest.raises(ValueError, match="is not a 'quad-ftc-gym scores' file"):
+        load_results(tmp_path)
+    (tmp_path / "x.json").write_text("{broken")
+    with pytest.raises(ValueError, match="not valid JSON"):
+        load_results(tmp_path)
