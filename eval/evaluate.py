@@ -40,9 +40,11 @@ import argparse
 import csv
 import json
 import os
+import shlex
 import shutil
 import sys
 import time
+from collections import Counter
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -226,7 +228,7 @@ def main(argv: list[str] | None = None) -> Path:
             if p not in CONTROLLERS and not is_external(p) and load_policy_checkpoint(p).spec.base in CONTROLLERS
         }
         rows = [r for run in runs for r in metric_rows(run)]
-        command = " ".join(["python -m eval", *(sys.argv[1:] if argv is None else argv)])
+        command = shlex.join(["python", "-m", "eval", *(sys.argv[1:] if argv is None else argv)])
         (tmp / "config.json").write_text(json.dumps({**asdict(cfg), "out": str(cfg.out), "command": command}, indent=1))
         write_csv(tmp / "results.csv", rows)
         (tmp / "results.json").write_text(json.dumps(rows, indent=1))
@@ -266,9 +268,17 @@ def main(argv: list[str] | None = None) -> Path:
         print(scored)
     for note in skipped:
         print(f"skipped: {note}")
-    failures = [r for r in rows if r["failed"] and r["channel"] == "z"]
-    for r in failures:
-        print(f"FAILED: {r['policy']} on {r['scenario']} ({r['setting']}) episode {r['episode']}: {r['reason']}")
+    failures: dict[tuple[str, str, str], list[dict[str, Any]]] = {}
+    for r in rows:
+        if r["failed"] and r["channel"] == "z":
+            failures.setdefault((r["policy"], r["scenario"], r["setting"]), []).append(r)
+    for (policy, scenario, setting), failed in failures.items():
+        if len(failed) <= 3:
+            for r in failed:
+                print(f"FAILED: {policy} on {scenario} ({setting}) episode {r['episode']}: {r['reason']}")
+        else:
+            reasons = ", ".join(f"{n} {why}" for why, n in Counter(r["reason"] for r in failed).most_common())
+            print(f"FAILED: {policy} on {scenario} ({setting}): {len(failed)} episodes ({reasons})")
     print(f"wrote {final} ({sum(run.wall for run in runs):.1f} s of simulation)")
     return final
 

@@ -1,4 +1,4 @@
-"""What a flight computer measures: noisy, biased, late (issue 12 item 2).
+"""What a flight computer measures: noisy, biased, late.
 
 A :class:`SensorModel` turns the true state into the observation a policy gets:
 

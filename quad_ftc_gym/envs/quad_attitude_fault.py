@@ -150,8 +150,8 @@ class QuadAttitudeFaultEnv(gym.Env[np.ndarray, np.ndarray]):
     ## Version History
 
     * v0: initial release. Since then, without changing the default task: the ``realistic``
-      setting and the ``delay``, ``rotor`` and ``sensor`` keywords (issue 12). Changing the
-      reward (issue 13): the termination term (``RewardWeights.failure``, default 1). Before it,
+      setting and the ``delay``, ``rotor`` and ``sensor`` keywords. Changing the reward: the
+      termination term (``RewardWeights.failure``, default 1). Before it,
       a crash ended the episode with no penalty and, every step's reward being negative, crashing
       early returned about what flying the whole horizon badly did, which pulls a learner toward
       crashing. Observations, dynamics, episode ends and every evaluation metric are unchanged;
