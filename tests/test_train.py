@@ -60,6 +60,27 @@ def test_resume_continues_the_step_count(run):
     assert json.loads((run / "config.json").read_text())["config"]["timesteps"] == 256  # the original record
 
 
+def test_from_scratch_has_full_authority_and_is_measured_against_pid(tmp_path):
+    """--base none: the agent's action is the env's (beta 1), its scores are ITAE / PID's, and the
+    checkpoint evaluates with its zero base (python -m eval takes it like any agent)."""
+    from quad_ftc_gym.controllers import PID
+    from quad_ftc_gym.residual import VALIDATION_START, validation_metrics
+    from quad_ftc_gym.scenarios import make_scenario
+
+    run = main(["--algo", "ppo", "--base", "none", "--timesteps", "128", "--out", str(tmp_path), "--name", "s",
+                *TINY, "--hyperparams", str(small_ppo(tmp_path))])  # fmt: skip
+    ckpt = load_checkpoint(run / "best")
+    assert ckpt.spec.base == "none" and ckpt.spec.beta == (1.0, 1.0, 1.0, 1.0)
+    scen = make_scenario("heldout-faults")
+    pid = validation_metrics(PID.for_scenario(scen), scen, [VALIDATION_START])
+    agent = validation_metrics(ckpt.policy(scen), scen, [VALIDATION_START])
+    val = ckpt.meta["validation"]
+    # (the live agent normalises with VecNormalize, the checkpoint with its saved statistics: 1e-9 apart)
+    assert val["score"] == pytest.approx(float((agent["itae"] / pid["itae"]).mean()), rel=1e-6)
+    assert val["survival"] == pytest.approx(agent["survival"], abs=0.01) and val["failures"] == agent["failures"]
+    assert float(rows(run)[0]["survival_s"]) < 5.0  # a fresh agent commands hover and falls over
+
+
 def test_an_existing_run_folder_is_never_overwritten(run):
     with pytest.raises(SystemExit, match="exists; continue it with --resume"):
         main(["--algo", "ppo", "--base", "nsmpdc", "--out", str(run.parent), "--name", run.name, *TINY])

@@ -11,7 +11,11 @@
 - ``python -m eval.studies.gain_study``: NPFTC's tracking against its chatter over its smoothing
   gains (docs/gain_study.md);
 - ``python -m eval.studies.controllers``: the implicit NPFTC against its targets, and every fixed
-  controller side by side (docs/controllers.md).
+  controller side by side (docs/controllers.md);
+- ``python -m eval.studies.realistic``: each realistic effect's cost and the gains that fly the
+  realistic setting (docs/realistic.md);
+- ``python -m eval.studies.from_scratch``: what PPO and SAC learn without a base controller
+  (docs/from-scratch.md).
 """
 
 from __future__ import annotations
