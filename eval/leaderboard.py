@@ -22,7 +22,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from eval.scores import SCORES_FORMAT, SCORES_VERSION
+from eval.scores import SCORES_FORMAT, SCORES_VERSION, fmt_score
 from quad_ftc_gym.benchmark import TASKS
 
 __all__ = ["LEADERBOARD", "RESULTS_DIR", "load_results", "render"]
@@ -100,7 +100,7 @@ def render(records: Sequence[dict[str, Any]]) -> str:
                 commands.append(cmd)
             itae = ", ".join(_fmt(v, ".3g") for v in row["itae"])
             out.append(
-                f"| {rank} | {row['policy']} | {row.get('kind') or '-'} | {row['score']:.3f} | {row['score_std']:.3f} | "
+                f"| {rank} | {row['policy']} | {row.get('kind') or '-'} | {fmt_score(row['score'])} | {row['score_std']:.3f} | "
                 f"{row['failures']}/{row['episodes']} | {itae} | {_fmt(row['control_energy'], '.4g')} | "
                 f"{_fmt(row['input_tv_rate'], '.4g')} | {_fmt(row['saturated_fraction'], '.1%')} | "
                 f"[{commands.index(cmd) + 1}] |"

@@ -34,7 +34,15 @@ from quad_ftc_gym.benchmark import (
 )
 from quad_ftc_gym.channels import CHANNELS
 
-__all__ = ["SCORES_FORMAT", "SCORES_VERSION", "measure_references", "score_rows", "scores_record", "scores_table"]
+__all__ = [
+    "SCORES_FORMAT",
+    "SCORES_VERSION",
+    "fmt_score",
+    "measure_references",
+    "score_rows",
+    "scores_record",
+    "scores_table",
+]
 
 SCORES_FORMAT = "quad-ftc-gym scores"
 SCORES_VERSION = 1
@@ -106,6 +114,11 @@ def scores_record(
     }
 
 
+def fmt_score(v: float) -> str:
+    """Three decimals, without a sign for what rounds to zero."""
+    return f"{round(v, 3) + 0.0:.3f}"
+
+
 def scores_table(record: dict[str, Any]) -> str:
     """A markdown table of a scores record (per task, best score first)."""
     lines = [
@@ -114,7 +127,7 @@ def scores_table(record: dict[str, Any]) -> str:
     ]
     for r in sorted(record["rows"], key=lambda r: (r["task"], -r["score"])):
         itae = ", ".join(f"{v:.3g}" for v in r["itae"])
-        lines.append(f"| {r['task']} | {r['policy']} | {r['score']:.3f} | {r['score_std']:.3f} | "
+        lines.append(f"| {r['task']} | {r['policy']} | {fmt_score(r['score'])} | {r['score_std']:.3f} | "
                      f"{r['failures']}/{r['episodes']} | {itae} |")  # fmt: skip
     return "\n".join(lines) + "\n"
 

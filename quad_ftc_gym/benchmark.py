@@ -221,7 +221,10 @@ def episode_scores(itae: npt.ArrayLike, failed: npt.ArrayLike, task: Task) -> np
     f = np.asarray(failed, dtype=np.bool_)
     if i.ndim != 2 or i.shape[1] != len(CHANNELS) or f.shape != (i.shape[0],):
         raise ValueError(f"episode_scores takes ITAE (E, 4) and failure flags (E,), got {i.shape} and {f.shape}")
-    zero, one = (np.asarray(task.references[p]["itae"]) for p in task.reference_policies)
+    refs = [task.references[p]["itae"] for p in task.reference_policies]
+    if any(r is None or None in r for r in refs):
+        raise ValueError(f"task {task.id}: a reference policy of {task.reference_policies} flew none of its episodes")
+    zero, one = (np.asarray(r, dtype=np.float64) for r in refs)
     with np.errstate(divide="ignore", invalid="ignore"):
         per_channel = np.log(zero / i) / np.log(zero / one)
     per_channel = np.where(np.isnan(per_channel), FLOOR, np.maximum(per_channel, FLOOR))
