@@ -76,7 +76,9 @@ SHIPPED_CHECKPOINTS = Path(__file__).resolve().parents[1] / "checkpoints"
 
 
 def shipped_checkpoints() -> list[str]:
-    """The shipped checkpoint folders, if this is a source checkout with the RL extra installed."""
+    """The shipped residual agents' folders, if this is a source checkout with the RL extra
+    installed. (The from-scratch agents, base ``none``, fail every episode of the paper's
+    scenarios; they are on the leaderboard, docs/leaderboard.md, not in the paper's table.)"""
     if not SHIPPED_CHECKPOINTS.is_dir():
         return []
     try:
@@ -84,7 +86,11 @@ def shipped_checkpoints() -> list[str]:
     except ImportError:
         print("note: the shipped residual agents need the rl extra (pip install -e '.[rl]'); skipping them")
         return []
-    return [os.path.relpath(p.parent) for p in sorted(SHIPPED_CHECKPOINTS.glob("*/checkpoint.json"))]
+    return [
+        os.path.relpath(p.parent)
+        for p in sorted(SHIPPED_CHECKPOINTS.glob("*/checkpoint.json"))
+        if json.loads(p.read_text())["spec"]["base"] != "none"
+    ]
 
 
 @dataclass

@@ -137,6 +137,9 @@ def ship(out: Path, dest: Path = SHIP_DIR) -> list[Path]:
         if not best.is_file():
             print(f"skipping {run}: no best checkpoint (no validation qualified)")
             continue
+        if Path(cfg.get("hyperparams") or "").parent.name == "variants":
+            print(f"skipping {run}: a hyperparameter variant (agents/hyperparams/variants/), not the shipped protocol")
+            continue
         score = json.loads(summary.read_text())["best_score"]
         val = json.loads(best.read_text()).get("validation", {})
         rank: tuple[float, ...] = (score,)
