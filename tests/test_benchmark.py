@@ -97,10 +97,10 @@ def test_geometric_mean_over_flown_episodes():
     assert all(math.isnan(x) for x in geometric_mean(v, [False] * 3))
 
 
-@pytest.mark.parametrize("name", ["paper-tracking-digital", "heldout-faults-digital"])
+@pytest.mark.parametrize("name", ["paper-tracking-digital"])
 def test_the_stored_references_are_what_the_reference_policies_score(name):
     """The references are measured (python -m eval.scores --write-references), not typed: the
-    evaluation reproduces them. (The realistic tasks' check is ``long``: minutes.)"""
+    evaluation reproduces them. (The 100-episode tasks' check is ``long``: a minute or more each.)"""
     from eval.scores import measure_references
 
     task = TASKS[name]
@@ -111,6 +111,6 @@ def test_the_stored_references_are_what_the_reference_policies_score(name):
 
 
 @pytest.mark.long
-@pytest.mark.parametrize("name", ["paper-tracking-realistic", "heldout-faults-realistic"])
-def test_the_stored_realistic_references_are_what_the_reference_policies_score(name):
+@pytest.mark.parametrize("name", ["heldout-faults-digital", "paper-tracking-realistic", "heldout-faults-realistic"])
+def test_the_stored_long_references_are_what_the_reference_policies_score(name):
     test_the_stored_references_are_what_the_reference_policies_score(name)

@@ -267,7 +267,7 @@ def test_observe_reports_state_reference_and_errors():
     ref_step = np.zeros((1, 4, 1, 3))
     ref_step[..., 1] = 1.0
     obs = np.zeros((1, D.OBS_DIM), dtype=np.float32)
-    ebuf = np.zeros((1, 8))
+    ebuf = np.zeros((1, D.EBUF_DIM))  # errors and the kernel's own columns (Omega_t at E_OMEGA_T)
     t = 0.3
     cfg = np.zeros((1, D.CFG_DIM))  # C_SENSE 0: the true state
     D.observe(x, np.array([t]), ref_off, ref_sin, ref_step, np.array([7.0]), obs, ebuf, np.zeros((1, 7)),
@@ -281,8 +281,8 @@ def test_observe_reports_state_reference_and_errors():
     np.testing.assert_allclose(o[D.O_RD : D.O_RD + 4], rd, rtol=1e-6)
     np.testing.assert_allclose(o[D.O_RDD : D.O_RDD + 4], rdd, rtol=1e-6)
     np.testing.assert_allclose(ebuf[0, :4], x[0, :4] - r, rtol=1e-14)
-    np.testing.assert_allclose(ebuf[0, 4:], x[0, 4:] - rd, rtol=1e-14)
-    assert o[D.O_OMEGA_T] == 7.0
+    np.testing.assert_allclose(ebuf[0, 4:8], x[0, 4:] - rd, rtol=1e-14)
+    assert o[D.O_OMEGA_T] == 7.0 and ebuf[0, D.E_OMEGA_T] == 7.0
     assert o[D.O_T] == pytest.approx(t)
 
 
