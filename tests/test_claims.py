@@ -13,7 +13,11 @@ from quad_ftc_gym.rollout import simulate
 from quad_ftc_gym.scenarios import make_scenario
 
 
-@pytest.mark.parametrize(("cls", "period"), [(NPFTC, None), (ImplicitNPFTC, 1e-4)])
+@pytest.mark.parametrize(
+    ("cls", "period"),
+    # the paper's NPFTC at the setting's 10 us control period takes 1-2 minutes: a long test
+    [pytest.param(NPFTC, None, marks=pytest.mark.long), (ImplicitNPFTC, 1e-4)],
+)
 def test_predefined_time_from_200_random_initial_states(cls, period):
     """Ideal setting, disturbances and uncertainty on, no faults: every channel is inside
     abs(e) <= 0.01 from before Tc1 + Tc2 = 4 s on, from 200 random starts; for the paper's NPFTC
