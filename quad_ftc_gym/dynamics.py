@@ -719,7 +719,7 @@ class StepOut(NamedTuple):
     """What a step returns, per env along axis 0; written for the envs it steps."""
 
     obs: np.ndarray  # (N, 30) float32 observation
-    rew: np.ndarray  # (N, 4) reward terms and their sum
+    rew: np.ndarray  # (N, 5) reward terms: tracking, rate, effort, their sum (with the termination), termination
     info: np.ndarray  # (N, 31) info row (``I_*``); (N, 47) in a batch that measures (the truth)
     reason: np.ndarray  # (N,) int8 termination reason (index into ``REASONS``)
     terminated: np.ndarray  # (N,) bool: ``reason != 0``
