@@ -130,14 +130,10 @@ class Run:
 
 
 def skip_reason(policy: str, scenario: str, setting: str) -> str | None:
-    """Why a checkpoint policy is not evaluated on ``scenario`` in ``setting`` (None: it is)."""
+    """Why a checkpoint or external policy is not evaluated on ``scenario`` in ``setting`` (None: it is)."""
     if policy in CONTROLLERS:
         return None
-    if is_external(policy):
-        if _yardstick(scenario, setting):
-            return f"{setting} paper-regulation runs the continuous-time yardstick, which takes fixed controllers only"
-        return None
-    if load_policy_checkpoint(policy).spec.setting != setting:
+    if not is_external(policy) and load_policy_checkpoint(policy).spec.setting != setting:
         return "trained in the other setting (a checkpoint runs only in its training setting)"
     if _yardstick(scenario, setting):
         return f"{setting} paper-regulation runs the continuous-time yardstick, which takes fixed controllers only"
