@@ -5,7 +5,9 @@
     python -m train.experiment --bases none        # from scratch (agents/hyperparams/scratch/)
     python -m train.experiment --algos ppo --bases none --budget 5   # 5x the hyperparameter file's steps
 
-Runs ``python -m train`` for each combination into ``<out>/<algo>-<base>-seed<seed>`` (total steps
+The experiment is a grid sweep (``train.sweep``, one mechanism for both): ``--engine local``
+(the default) runs ``python -m train`` for each combination, ``--engine ray`` the same trials on
+Ray Tune (``python -m train.sweep``; the runs then carry Tune's files too). Runs go into ``<out>/<algo>-<base>-seed<seed>`` (total steps
 from the hyperparameter files, times ``--budget``, which then suffixes the name: ``-x5``; base
 ``none`` trains from scratch with ``agents/hyperparams/scratch/<algo>.yml``), ``--jobs`` at a time, one torch thread each; a finished run
 (with ``summary.json``) is skipped, an unfinished one is resumed. Each run's output goes to
@@ -23,42 +25,23 @@ and ship, for every algorithm x base, the best checkpoint by *validation* score 
 from __future__ import annotations
 
 import argparse
-import itertools
 import json
 import shutil
-import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
 
-EVAL_FREQ = {"ppo": 50_000, "sac": 10_000}
-HYPERPARAMS = Path(__file__).resolve().parents[1] / "agents" / "hyperparams"
+from train.sweep import EVAL_FREQ, SweepSpec, hyperparams_file, run_local, run_name, run_sweep
+
+__all__ = ["EVAL_FREQ", "experiment_sweep", "hyperparams_file", "reselect", "run_name", "ship", "ship_name"]
 
 
-def hyperparams_file(algo: str, base: str) -> Path:
-    """The residual agents' file, or the from-scratch one for base ``none``."""
-    return HYPERPARAMS / ("scratch" if base == "none" else "") / f"{algo}.yml"
-
-
-def run_name(algo: str, base: str, seed: int, budget: float = 1.0) -> str:
-    return f"{algo}-{base}-seed{seed}" + ("" if budget == 1.0 else f"-x{budget:g}")
-
-
-def command(algo: str, base: str, seed: int, out: Path, budget: float = 1.0) -> list[str]:
-    run = out / run_name(algo, base, seed, budget)
-    if (run / "checkpoints" / "latest" / "checkpoint.json").is_file():
-        return [sys.executable, "-m", "train", "--resume", str(run), "--no-progress"]
-    if run.exists():  # crashed before its first checkpoint: keep it aside, start again
-        run.rename(run.with_name(f"{run.name}.failed-{time.strftime('%Y%m%d-%H%M%S', time.gmtime())}"))
-    from agents.hyperparams import load_hyperparams
-
-    hp = hyperparams_file(algo, base)
-    steps = round(float(load_hyperparams(algo, hp)["n_timesteps"]) * budget)
-    return [sys.executable, "-m", "train", "--algo", algo, "--base", base, "--seed", str(seed),
-            "--hyperparams", str(hp), "--timesteps", str(steps), "--eval-freq", str(EVAL_FREQ[algo]),
-            "--out", str(out), "--name", run.name, "--no-progress"]  # fmt: skip
+def experiment_sweep(out: Path, algos: list[str], bases: list[str], seeds: list[int], budget: float = 1.0) -> SweepSpec:
+    """The experiment as a grid sweep named after ``out``'s folder (``train.sweep``): its runs go
+    to ``out/<algo>-<base>-seed<seed>[-x<budget>]`` with either engine."""
+    return SweepSpec(out.name, {"algo": algos, "base": bases, "seed": seeds}, budget=budget,
+                     train={"eval_freq": {a: EVAL_FREQ[a] for a in algos}})  # fmt: skip
 
 
 def ship_name(algo: str, base: str, budget: float = 1.0) -> str:
@@ -190,7 +173,13 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--bases", nargs="+", default=["nsmpdc", "npftc"])
     p.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2])
     p.add_argument("--budget", type=float, default=1.0, help="multiple of the hyperparameter file's n_timesteps")
-    p.add_argument("--jobs", type=int, default=2)
+    p.add_argument("--jobs", type=int, default=2, help="runs at a time (--engine local)")
+    p.add_argument(
+        "--engine",
+        choices=["local", "ray"],
+        default="local",
+        help="local: python -m train processes; ray: a Ray Tune sweep (python -m train.sweep)",
+    )
     p.add_argument("--out", type=Path, default=Path("runs/experiment"))
     p.add_argument("--ship", action="store_true", help="only copy the best checkpoints to checkpoints/")
     p.add_argument("--reselect", action="store_true",
@@ -204,34 +193,16 @@ def main(argv: list[str] | None = None) -> None:
         for target in ship(a.out):
             print(f"shipped {target}")
         return
-    a.out.mkdir(parents=True, exist_ok=True)
     if not a.budget > 0:
         p.error(f"--budget must be > 0, got {a.budget}")
-    todo = [c for c in itertools.product(a.algos, a.bases, a.seeds)
-            if not (a.out / run_name(*c, a.budget) / "summary.json").is_file()]  # fmt: skip
-    running: list[tuple[tuple[str, str, int], subprocess.Popen, float]] = []
-    failed = []
-    t0 = time.perf_counter()
-    while todo or running:
-        while todo and len(running) < a.jobs:
-            algo, base, seed = todo.pop(0)
-            name = run_name(algo, base, seed, a.budget)
-            log = (a.out / f"{name}.log").open("a")
-            proc = subprocess.Popen(command(algo, base, seed, a.out, a.budget), stdout=log, stderr=subprocess.STDOUT)
-            running.append(((algo, base, seed), proc, time.perf_counter()))
-            print(f"started {name}", flush=True)
-        time.sleep(2.0)
-        for item in list(running):
-            combo, proc, start = item
-            if proc.poll() is not None:
-                running.remove(item)
-                status = "done" if proc.returncode == 0 else f"FAILED (exit {proc.returncode})"
-                if proc.returncode != 0:
-                    failed.append(combo)
-                print(f"{status}: {'-'.join(map(str, combo))} in {time.perf_counter() - start:.0f} s", flush=True)
-    print(f"experiment finished in {time.perf_counter() - t0:.0f} s; runs in {a.out}")
-    if failed:
-        sys.exit(f"failed runs (see their .log files): {failed}")
+    spec = experiment_sweep(a.out, a.algos, a.bases, a.seeds, a.budget)
+    try:
+        if a.engine == "ray":
+            run_sweep(spec, str(a.out.parent))
+        else:
+            run_local(spec, str(a.out.parent), a.jobs)
+    except (ValueError, ImportError, RuntimeError) as e:
+        sys.exit(f"error: {e}")
 
 
 if __name__ == "__main__":

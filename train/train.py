@@ -38,7 +38,9 @@ import math
 import shutil
 import signal
 import sys
+import threading
 import time
+from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -56,6 +58,8 @@ ENERGY_MARGIN = 0.10
 SCRATCH_BETA = (1.0, 1.0, 1.0, 1.0)
 #: What a from-scratch agent's validation score is measured against.
 SCRATCH_REFERENCE = "pid"
+#: ``on_validation(row, run)``: a validation's ``evaluations.csv`` row and the run folder.
+OnValidation = Callable[[dict[str, Any], Path], None]
 
 
 @dataclass
@@ -171,8 +175,11 @@ def _json_ready(obj: Any) -> Any:
     return obj
 
 
-def _callback(run: Path, cfg: TrainConfig, spec: Any, state: dict[str, Any], total: int) -> Any:
-    """Validation, checkpoints, best model, throughput and the progress bar, as one SB3 callback."""
+def _callback(
+    run: Path, cfg: TrainConfig, spec: Any, state: dict[str, Any], total: int, on_validation: OnValidation | None
+) -> Any:
+    """Validation, checkpoints, best model, throughput and the progress bar, as one SB3 callback;
+    ``on_validation(row, run)`` after each validation, once ``checkpoints/latest`` holds it."""
     from stable_baselines3.common.callbacks import BaseCallback
 
     from agents.residual import live_policy, save_checkpoint
@@ -285,6 +292,8 @@ def _callback(run: Path, cfg: TrainConfig, spec: Any, state: dict[str, Any], tot
             self.last_eval = state["last_eval"] = int(self.num_timesteps)
             # latest follows every validation, so best/, the CSV and latest never disagree on resume
             self.save_latest()
+            if on_validation is not None:
+                on_validation(row, run)
             self.bar.set_postfix(score=f"{score:.3f}", best=f"{state.get('best_score', math.nan):.3f}")
 
     return TrainCallback()
@@ -321,7 +330,12 @@ def _reconcile(run: Path, state: dict[str, Any], step: int) -> dict[str, Any]:
     return state
 
 
-def _make_run_folder(cfg: TrainConfig) -> Path:
+def _make_run_folder(cfg: TrainConfig, run_dir: Path | None = None) -> Path:
+    if run_dir is not None:  # a folder made for the run (a Ray Tune trial's): fine unless it holds a run
+        if (run_dir / "config.json").exists():
+            raise FileExistsError(f"{run_dir} holds a run already; continue it with --resume {run_dir}")
+        run_dir.mkdir(parents=True, exist_ok=True)
+        return run_dir
     stamp = time.strftime("%Y%m%d-%H%M%S", time.gmtime())
     run = Path(cfg.out) / (cfg.name or f"{cfg.algo}-{cfg.base}-seed{cfg.seed}-{stamp}")
     if run.exists():
@@ -330,8 +344,16 @@ def _make_run_folder(cfg: TrainConfig) -> Path:
     return run
 
 
-def train(cfg: TrainConfig, resume: Path | None = None) -> Path:
-    """Train (or continue) a run; returns its folder."""
+def train(
+    cfg: TrainConfig,
+    resume: Path | None = None,
+    on_validation: OnValidation | None = None,
+    run_dir: Path | None = None,
+) -> Path:
+    """Train (or continue) a run; returns its folder. ``on_validation(row, run)`` is called after
+    every validation with its ``evaluations.csv`` row, once ``checkpoints/latest`` holds that step
+    (``train.sweep`` reports it to Ray Tune). ``run_dir``: a new run's folder, which may exist
+    if empty (default ``<out>/<name>``)."""
     import torch
 
     import quad_ftc_gym
@@ -350,7 +372,7 @@ def train(cfg: TrainConfig, resume: Path | None = None) -> Path:
     else:
         cfg.validate()
         hp = load_hyperparams(cfg.algo, cfg.hyperparams)
-        run = _make_run_folder(cfg)
+        run = _make_run_folder(cfg, run_dir)
     torch.set_num_threads(cfg.threads)
     n_envs = int(cfg.n_envs or hp.get("n_envs", 8))
     total = int(cfg.timesteps or hp.get("n_timesteps", 100_000))
@@ -383,9 +405,10 @@ def train(cfg: TrainConfig, resume: Path | None = None) -> Path:
             model.load_replay_buffer(latest / "replay_buffer.pkl")
         state = _reconcile(run, dict(meta.get("train_state", {"wall_time": 0.0})), int(model.num_timesteps))
         print(f"resuming {run} at step {model.num_timesteps} of {total}")
-    callback = _callback(run, cfg, spec, state, total)
+    callback = _callback(run, cfg, spec, state, total, on_validation)
     remaining = max(0, total - int(model.num_timesteps))
-    previous = signal.signal(signal.SIGTERM, _interrupt)  # a kill saves like Ctrl-C
+    main_thread = threading.current_thread() is threading.main_thread()  # not so in a Ray Tune trial
+    previous = signal.signal(signal.SIGTERM, _interrupt) if main_thread else None  # a kill saves like Ctrl-C
     try:
         model.learn(remaining, callback=callback, reset_num_timesteps=resume is None, tb_log_name="run")
     except KeyboardInterrupt:
@@ -393,7 +416,8 @@ def train(cfg: TrainConfig, resume: Path | None = None) -> Path:
         print(f"\ninterrupted at step {model.num_timesteps}; saved. Continue with: python -m train --resume {run}")
         raise
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        if main_thread:
+            signal.signal(signal.SIGTERM, previous)
     callback.save_latest()
     fps = callback.throughput()
     state["wall_time"] += callback.elapsed()

@@ -1,0 +1,129 @@
+"""``python -m train.sweep`` on a local Ray (2 CPUs): a 2-trial sweep, and one interrupted and resumed.
+
+Tiny budgets (a few hundred SAC steps on PID, one validation episode): these check the mechanics
+(run folders, ``best``, the sweep summary, Tune's restore), never what an agent learns.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import yaml
+
+from train.sweep import SweepSpec, load_sweep, main
+
+TRAIN = {"algo": "sac", "base": "pid", "n_envs": 2, "eval_freq": 200, "eval_episodes": 1, "checkpoint_freq": 10**6}
+HP = {"sac": {"learning_starts": 100, "buffer_size": 4000, "batch_size": 32}}
+
+
+def sweep_file(tmp: Path, name: str, timesteps: int) -> Path:
+    path = tmp / f"{name}.yml"
+    path.write_text(yaml.safe_dump({"name": name, "search": {"seed": [0, 1]},
+                                    "train": {**TRAIN, "timesteps": timesteps}, "hyperparams": HP}))  # fmt: skip
+    return path
+
+
+def steps(run: Path) -> list[int]:
+    with (run / "evaluations.csv").open(newline="") as f:
+        return [int(r["step"]) for r in csv.DictReader(f)]
+
+
+def scores(run: Path) -> list[tuple[str, ...]]:
+    with (run / "evaluations.csv").open(newline="") as f:
+        return [(r["step"], r["score"], r["itae_phi"], r["failures"]) for r in csv.DictReader(f)]
+
+
+@pytest.fixture(scope="module")
+def ray_session():
+    ray = pytest.importorskip("ray")
+    pytest.importorskip("stable_baselines3")
+    yield
+    ray.shutdown()
+
+
+@pytest.mark.long
+def test_a_two_trial_sweep_leaves_two_run_folders_and_a_summary(tmp_path, ray_session):
+    cfg = sweep_file(tmp_path, "two", 400)
+    folder = Path(main([str(cfg), "--storage", str(tmp_path / "store"), "--num-cpus", "2"]))
+    assert folder == tmp_path / "store" / "two"
+    for seed in (0, 1):
+        run = folder / f"sac-pid-seed{seed}"
+        assert json.loads((run / "best" / "checkpoint.json").read_text())["validation"]["failures"] == 0
+        assert json.loads((run / "config.json").read_text())["config"]["seed"] == seed
+        assert json.loads((run / "summary.json").read_text())["timesteps"] >= 400
+        assert steps(run) == [0, 200, 400]
+        assert (run / "final" / "model.zip").is_file() and any((run / "tb").rglob("events.out.tfevents*"))
+    summary = json.loads((folder / "sweep.json").read_text())
+    assert sorted(t["trial"] for t in summary["trials"]) == ["sac-pid-seed0", "sac-pid-seed1"]
+    assert {t["status"] for t in summary["trials"]} == {"finished"}
+    assert all(t["best_score"] <= 1.0 + 1e-9 for t in summary["trials"])  # best is never worse than the base
+    assert "| sac-pid-seed1 | finished |" in (folder / "sweep.md").read_text()
+    # The same command on a finished sweep trains nothing.
+    before = (folder / "sac-pid-seed0" / "evaluations.csv").read_text()
+    main([str(cfg), "--storage", str(tmp_path / "store")])
+    assert (folder / "sac-pid-seed0" / "evaluations.csv").read_text() == before
+    # The local engine (python -m train processes, no Ray) trains the same runs to the same numbers.
+    local = Path(main([str(cfg), "--storage", str(tmp_path / "local"), "--engine", "local"]))
+    for seed in (0, 1):
+        assert scores(local / f"sac-pid-seed{seed}") == scores(folder / f"sac-pid-seed{seed}")
+
+
+@pytest.mark.long
+def test_an_interrupted_sweep_resumes_its_unfinished_trials(tmp_path, ray_session):
+    cfg = sweep_file(tmp_path, "cut", 1600)
+    store = tmp_path / "store"
+    log = (tmp_path / "first.log").open("w")
+    cmd = [sys.executable, "-m", "train.sweep", str(cfg), "--storage", str(store), "--num-cpus", "2"]
+    proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+    run = store / "cut" / "sac-pid-seed0"
+    deadline = time.monotonic() + 600
+    try:
+        # Interrupt once the trial has reported its validation at step 400 (and synced its run folder).
+        while not ((run / "evaluations.csv").is_file() and 400 in steps(run)):
+            assert proc.poll() is None, (tmp_path / "first.log").read_text()[-3000:]
+            assert time.monotonic() < deadline, "the sweep never reached step 400"
+            time.sleep(0.5)
+        os.kill(proc.pid, signal.SIGINT)  # the driver only, like Ctrl-C in its terminal
+        proc.wait(timeout=300)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert not (run / "summary.json").is_file(), "the trial finished before the interrupt; raise its budget"
+    started = json.loads((run / "config.json").read_text())["started"]
+
+    main([str(cfg), "--storage", str(store), "--num-cpus", "2"])
+    for seed in (0, 1):
+        r = store / "cut" / f"sac-pid-seed{seed}"
+        assert json.loads((r / "summary.json").read_text())["timesteps"] >= 1600
+        assert steps(r) == list(range(0, 1601, 200)), f"seed {seed} validated some steps twice or never"
+    assert json.loads((run / "config.json").read_text())["started"] == started  # resumed, not started again
+    summary = json.loads((store / "cut" / "sweep.json").read_text())
+    assert {t["status"] for t in summary["trials"]} == {"finished"}
+
+
+def test_sweep_files_are_checked_before_anything_runs(tmp_path):
+    bad = tmp_path / "bad.yml"
+    bad.write_text(yaml.safe_dump({"search": {"algo": ["ppo", "dqn"], "base": ["npftc"], "seed": [0]}}))
+    with pytest.raises(ValueError, match=r"bad\.yml.*unknown algorithm 'dqn'"):
+        load_sweep(bad)
+    with pytest.raises(ValueError, match="cannot search 'gamma'"):
+        SweepSpec("x", {"gamma": [0.9], "algo": ["sac"], "base": ["pid"], "seed": [0]})
+    with pytest.raises(ValueError, match=r"must be a list .* or one of"):
+        SweepSpec("x", {"algo": ["sac"], "base": ["pid"], "seed": {"normal": [0, 1]}})
+    with pytest.raises(ValueError, match=r"scheduler\.type"):
+        SweepSpec("x", {"algo": ["sac"], "base": ["pid"], "seed": [0]}, scheduler={"type": "pbt"})
+    with pytest.raises(FileNotFoundError, match="shipped in agents/sweeps/"):
+        load_sweep(tmp_path / "missing.yml")
+
+
+def test_the_shipped_sweep_files_are_valid():
+    for path in sorted((Path(__file__).parents[1] / "agents" / "sweeps").glob("*.yml")):
+        load_sweep(path)
