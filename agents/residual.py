@@ -230,9 +230,41 @@ def save_checkpoint(
     return final
 
 
+class RowwiseLinear(torch.nn.Module):
+    """``nn.Linear`` with the same weights, computed so that a row's result never depends on the
+    other rows of the batch: an elementwise product and a sum over the inputs, the same arithmetic
+    for every batch size. torch's CPU matrix product is not like that (measured on this package's
+    agents: up to 8e-10 between a row computed in a batch of 5 and in a batch of 100; batches
+    that are multiples of 8 agree), so an evaluated episode's actions depended on how many
+    episodes shared the call, and a run sharded over Ray tasks differed from the same run in one
+    process in the tenth digit. About 1 ms more per 100 rows than the matrix product."""
+
+    def __init__(self, linear: torch.nn.Linear) -> None:
+        super().__init__()
+        self.weight = linear.weight
+        self.bias = linear.bias
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        y = (x.unsqueeze(-2) * self.weight).sum(-1)
+        return y if self.bias is None else y + self.bias
+
+
+def rowwise_linear_layers(module: torch.nn.Module) -> torch.nn.Module:
+    """Replace every ``nn.Linear`` inside ``module`` by a ``RowwiseLinear`` (in place; for
+    inference: evaluated checkpoints, not models being trained)."""
+    for name, child in module.named_children():
+        if isinstance(child, torch.nn.Linear):
+            setattr(module, name, RowwiseLinear(child))
+        else:
+            rowwise_linear_layers(child)
+    return module
+
+
 @dataclass
 class Checkpoint:
-    """A loaded checkpoint: ``model`` (SB3, on CPU), its ``spec`` and observation normalisation."""
+    """A loaded checkpoint: ``model`` (SB3, on CPU, its linear layers ``RowwiseLinear``: an
+    episode's actions do not depend on the episodes evaluated beside it), its ``spec`` and
+    observation normalisation."""
 
     path: Path
     spec: ResidualSpec
@@ -302,10 +334,15 @@ def residual_policy(
 def live_policy(
     model: BaseAlgorithm, vecnorm: VecNormalize, spec: ResidualSpec, scenario: Scenario | str
 ) -> ResidualPolicy:
-    """The agent being trained (current weights and normalisation statistics) as a policy."""
+    """The agent being trained (a copy of its current weights, with ``RowwiseLinear`` layers like
+    a loaded checkpoint's, and its normalisation statistics) as a policy."""
+    policy = type(model.policy)(**model.policy._get_constructor_parameters())  # a copy (deepcopy refuses)
+    policy.load_state_dict(model.policy.state_dict())
+    policy.set_training_mode(False)
+    rowwise_linear_layers(policy)
 
     def residual(agent_obs: np.ndarray) -> np.ndarray:
-        action, _ = model.predict(vecnorm.normalize_obs(agent_obs), deterministic=True)
+        action, _ = policy.predict(vecnorm.normalize_obs(agent_obs), deterministic=True)
         return np.asarray(action, dtype=np.float64)
 
     return residual_policy(residual, spec, scenario, spec.label)
@@ -351,4 +388,5 @@ def load_checkpoint(path: str | Path) -> Checkpoint:
         model = ALGOS[spec.algo].load(folder / "model.zip", device="cpu")
     except Exception as e:
         raise ValueError(f"corrupt checkpoint {folder}: stable-baselines3 cannot load model.zip ({e})") from e
+    rowwise_linear_layers(model.policy)
     return Checkpoint(folder, spec, model, meta)

@@ -7,6 +7,7 @@
     python -m eval --policies runs/train/<run>/best --scenarios heldout-faults --heldout 100
     python -m eval --tasks all                   # the benchmark tasks: scores.json and scores.md
     python -m eval --policies my_pkg.my_module:make_policy model.zip --tasks heldout-faults-digital
+    python -m eval --tasks all --engine ray --address auto    # episodes in shards on a Ray cluster
 
 A policy is a fixed controller's name, a checkpoint folder written by ``python -m train``, a
 factory's import path (``module:function``, returning an object with ``act(obs)`` or
@@ -53,6 +54,7 @@ from eval.external import is_external
 from eval.paper import PAPER_TABLE_I
 from eval.runs import (
     METRICS,
+    SHARD,
     Run,
     load_external_policy,
     load_policy_checkpoint,
@@ -64,6 +66,7 @@ from eval.runs import (
 )
 from eval.scores import scores_record, scores_table
 from eval.tables import monte_carlo, residual_vs_base, table_i, table_i_extended
+from quad_ftc_gym._ray import require_ray
 from quad_ftc_gym.benchmark import make_task, task_names
 from quad_ftc_gym.controllers import CONTROLLERS
 from quad_ftc_gym.scenarios import scenario_names
@@ -116,6 +119,12 @@ class EvalConfig:
     """Worker processes (0: one per core for runs of PARALLEL_FROM jobs or more, else 1)."""
     tasks: list[str] = field(default_factory=list)
     """Benchmark task names or ids (``all``: every task); given, they replace scenarios and settings."""
+    engine: str = "local"
+    """``local``: worker processes here; ``ray``: shards of episodes as Ray tasks (the ``ray`` extra)."""
+    shard: int = SHARD
+    """Episodes per Ray task (``--engine ray``)."""
+    address: str | None = None
+    """A Ray cluster to run on (``auto``: the one on this machine; default: start Ray here)."""
 
 
 def parse_args(argv: list[str] | None = None) -> EvalConfig:
@@ -134,10 +143,14 @@ def parse_args(argv: list[str] | None = None) -> EvalConfig:
     p.add_argument("--jobs", type=int, default=d.jobs, help="worker processes (default: one per core for large runs)")
     p.add_argument("--tasks", nargs="+", default=[], metavar="TASK",
                    help=f"benchmark tasks instead of scenarios ('all', or of {task_names()})")  # fmt: skip
+    p.add_argument("--engine", choices=["local", "ray"], default=d.engine,
+                   help="local: worker processes here; ray: episodes in shards as Ray tasks (pip install -e '.[ray]')")  # fmt: skip
+    p.add_argument("--shard", type=int, default=d.shard, help="episodes per Ray task (--engine ray)")
+    p.add_argument("--address", default=None, help="--engine ray: a Ray cluster's address ('auto': this machine's)")
     a = p.parse_args(argv)
     tasks = task_names() if a.tasks == ["all"] else a.tasks
     cfg = EvalConfig(a.policies, a.scenarios, a.settings, a.seeds, a.heldout, a.out, a.tag, not a.no_figures, a.jobs,
-                     tasks)  # fmt: skip
+                     tasks, a.engine, a.shard, a.address)  # fmt: skip
     validate(cfg, p)
     return cfg
 
@@ -180,6 +193,15 @@ def validate(cfg: EvalConfig, parser: argparse.ArgumentParser | None = None) -> 
             fail(str(e))
     if cfg.jobs < 0:
         fail(f"--jobs must be >= 0 (0: automatic), got {cfg.jobs}")
+    if cfg.shard < 1:
+        fail(f"--shard must be >= 1 episode, got {cfg.shard}")
+    if cfg.engine == "ray":
+        try:
+            require_ray()
+        except ImportError as e:
+            fail(str(e))
+    elif cfg.address is not None:
+        fail("--address needs --engine ray")
     if not 0 <= cfg.heldout <= 900:
         fail(f"--heldout must be in [0, 900] (schedules 900-999 are the training validation set), got {cfg.heldout}")
 
@@ -222,7 +244,7 @@ def main(argv: list[str] | None = None) -> Path:
             jobs = [(p, s, st) for s in cfg.scenarios for st in cfg.settings for p in cfg.policies]
         runs: list[Run] = []
         skipped: list[str] = []
-        for job, run in zip(jobs, run_all(jobs, cfg.seeds, cfg.heldout, cfg.jobs)):
+        for job, run in zip(jobs, run_all(jobs, cfg.seeds, cfg.heldout, cfg.jobs, cfg.engine, cfg.shard, cfg.address)):
             p, s, st = job[:3]
             if run is None:
                 skipped.append(f"{policy_label(p)} on {s} ({st}): {skip_reason(p, s, st)}")

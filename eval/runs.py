@@ -14,7 +14,7 @@ import json
 import os
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -41,6 +41,9 @@ __all__ = [
     "policy_label",
     "run_all",
     "run_one",
+    "merge_runs",
+    "job_episodes",
+    "SHARD",
     "skip_reason",
 ]
 
@@ -146,6 +149,15 @@ def _yardstick(scenario: str, setting: str) -> bool:
     return scenario == "paper-regulation" and make_setting(setting).continuous_time
 
 
+def job_episodes(
+    scenario: str, seeds: Sequence[int], heldout: int = 0, task: str = ""
+) -> list[tuple[int, dict[str, Any]]]:
+    """The (seed, reset options) a job runs: the benchmark ``task``'s episodes, else ``episodes``."""
+    if task:
+        return [(s, dict(o)) for s, o in make_task(task).episodes]
+    return episodes(scenario, seeds, heldout)
+
+
 def run_one(
     policy: str,
     scenario: str,
@@ -153,17 +165,18 @@ def run_one(
     seeds: Sequence[int],
     heldout: int = 0,
     task: str = "",
+    part: tuple[int, int] | None = None,
 ) -> Run | None:
     """Evaluate one policy on the ``episodes`` of one scenario and setting, or on the episodes of
     a benchmark ``task`` (its id; ``scenario`` and ``setting`` are then the task's); None where
-    ``skip_reason`` gives one."""
+    ``skip_reason`` gives one. ``part=(start, stop)``: only those episodes (a shard; ``merge_runs``
+    joins shards into the run of all of them)."""
     if skip_reason(policy, scenario, setting) is not None:
         return None
     scen = make_scenario(scenario, setting)
-    if task:
-        eps = [(s, dict(o)) for s, o in make_task(task).episodes]
-    else:
-        eps = episodes(scenario, seeds, heldout)
+    eps = job_episodes(scenario, seeds, heldout, task)
+    if part is not None:
+        eps = eps[part[0] : part[1]]
     t0 = time.perf_counter()
     agent: Any = None
     if is_external(policy):
@@ -205,6 +218,21 @@ def run_one(
                [s.windows for s in sched], eps, time.perf_counter() - t0, task)  # fmt: skip
 
 
+def merge_runs(parts: Sequence[Run]) -> Run:
+    """The run of all the episodes of its shards (``run_one(..., part=...)``), in the shards' order."""
+    first = parts[0]
+    if any(not np.array_equal(p.t, first.t) for p in parts):
+        raise ValueError(f"shards of {first.policy} on {first.scenario} ({first.setting}) have different time grids")
+
+    def cat(name: str) -> np.ndarray:
+        return np.concatenate([getattr(p, name) for p in parts])
+
+    return replace(first, error=cat("error"), state=cat("state"), reference=cat("reference"), u=cat("u"),
+                   saturated=cat("saturated"), end_time=cat("end_time"), reason=[r for p in parts for r in p.reason],
+                   windows=[w for p in parts for w in p.windows], episodes=[e for p in parts for e in p.episodes],
+                   wall=sum(p.wall for p in parts))  # fmt: skip
+
+
 def metric_rows(run: Run) -> list[dict[str, Any]]:
     """One row per episode and channel: ``EPISODE_METRICS`` on the episode's grid up to its end."""
     rows = []
@@ -241,12 +269,31 @@ def _args(job: Sequence[str], seeds: Sequence[int], heldout: int) -> tuple[str, 
     return job[0], job[1], job[2], list(seeds), heldout, job[3] if len(job) > 3 else ""
 
 
+#: Episodes per Ray task of ``run_all(engine="ray")``.
+SHARD = 25
+
+
 def run_all(
-    jobs: Sequence[tuple[str, ...]], seeds: Sequence[int], heldout: int = 0, processes: int = 0
+    jobs: Sequence[tuple[str, ...]],
+    seeds: Sequence[int],
+    heldout: int = 0,
+    processes: int = 0,
+    engine: str = "local",
+    shard: int = SHARD,
+    address: str | None = None,
 ) -> list[Run | None]:
-    """``run_one`` for every (policy, scenario, setting[, task]) job, in job order, on ``processes``
-    worker processes (0: one per core for PARALLEL_FROM jobs or more, else 1; a progress bar
-    counts finished jobs). Workers are spawned, not forked: the parent may hold torch threads."""
+    """``run_one`` for every (policy, scenario, setting[, task]) job, in job order.
+
+    ``engine="local"``: on ``processes`` worker processes (0: one per core for PARALLEL_FROM jobs
+    or more, else 1; a progress bar counts finished jobs). Workers are spawned, not forked: the
+    parent may hold torch threads. ``engine="ray"``: every job's episodes in shards of ``shard``,
+    one Ray task each (one CPU), on the cluster at ``address`` or a Ray started here
+    (``quad_ftc_gym._ray.init_ray``), joined by ``merge_runs``: the same numbers as a local run,
+    since every episode is simulated from its own seed and options alone."""
+    if engine == "ray":
+        return _run_on_ray(jobs, seeds, heldout, shard, address)
+    if engine != "local":
+        raise ValueError(f"unknown engine {engine!r}; valid: local, ray")
     n = processes or ((os.cpu_count() or 1) if len(jobs) >= PARALLEL_FROM else 1)
     if n <= 1:
         return [run_one(*_args(job, seeds, heldout)) for job in tqdm(jobs, desc="evaluating", unit="run")]
@@ -260,4 +307,40 @@ def run_all(
         futures = {pool.submit(run_one, *_args(jobs[i], seeds, heldout)): i for i in order}
         for fut in tqdm(as_completed(futures), total=len(jobs), desc=f"evaluating ({n} processes)", unit="run"):
             results[futures[fut]] = fut.result()
+    return results
+
+
+def _run_shard(args: tuple[str, str, str, list[int], int, str], part: tuple[int, int]) -> Run | None:
+    _init_worker()
+    return run_one(*args, part=part)
+
+
+def _run_on_ray(
+    jobs: Sequence[tuple[str, ...]], seeds: Sequence[int], heldout: int, shard: int, address: str | None
+) -> list[Run | None]:
+    from quad_ftc_gym._ray import init_ray, require_ray
+
+    if shard < 1:
+        raise ValueError(f"shard must be >= 1 episode, got {shard}")
+    ray = require_ray()
+    init_ray(address)
+    remote = ray.remote(num_cpus=1)(_run_shard)
+    pending: dict[Any, tuple[int, int]] = {}  # ray reference -> (job, shard index)
+    for j, job in enumerate(jobs):
+        args = _args(job, seeds, heldout)
+        n = len(job_episodes(args[1], args[3], args[4], args[5]))
+        for k, start in enumerate(range(0, n, shard)):
+            pending[remote.remote(args, (start, min(n, start + shard)))] = (j, k)
+    parts: dict[int, dict[int, Run | None]] = {j: {} for j in range(len(jobs))}
+    with tqdm(total=len(pending), desc="evaluating (Ray tasks)", unit="shard") as bar:
+        waiting = list(pending)
+        while waiting:
+            done, waiting = ray.wait(waiting, num_returns=1)
+            j, k = pending[done[0]]
+            parts[j][k] = ray.get(done[0])
+            bar.update()
+    results: list[Run | None] = []
+    for j in range(len(jobs)):
+        runs = [parts[j][k] for k in sorted(parts[j])]
+        results.append(None if any(r is None for r in runs) else merge_runs([r for r in runs if r is not None]))
     return results

@@ -74,6 +74,21 @@ def test_train_save_load_gives_identical_actions(algo, tmp_path):
     assert np.abs(ckpt.residual(obs)).max() > 0
 
 
+@pytest.mark.parametrize("algo", ["ppo", "sac"])
+def test_a_checkpoints_action_for_a_row_does_not_depend_on_the_rest_of_the_batch(algo, tmp_path):
+    # torch's matrix product gives a row a result that depends on the batch size (batches of 5 and
+    # 100 differed by 8e-10): an episode's actions depended on the episodes evaluated beside it.
+    spec, model, env = trained(algo)
+    ckpt = load_checkpoint(save_checkpoint(tmp_path / "ckpt", model, env, spec))
+    obs = np.random.default_rng(0).normal(size=(101, 34))
+    whole = ckpt.residual(obs)
+    for size in (1, 2, 3, 5, 8, 17, 33, 64):
+        parts = np.concatenate([ckpt.residual(obs[i : i + size]) for i in range(0, len(obs), size)])
+        assert np.array_equal(parts, whole), size
+    sb3, _ = model.predict(ckpt.normalize(obs), deterministic=True)  # the same network, up to rounding
+    np.testing.assert_allclose(whole, sb3, rtol=0, atol=1e-6)
+
+
 def test_a_checkpoint_refuses_another_control_rate(tmp_path):
     spec, model, env = trained("ppo", steps=64)
     ckpt = load_checkpoint(save_checkpoint(tmp_path / "c", model, env, spec))

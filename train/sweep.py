@@ -47,7 +47,6 @@ import argparse
 import itertools
 import json
 import math
-import os
 import shutil
 import subprocess
 import sys
@@ -58,6 +57,8 @@ from pathlib import Path
 from typing import Any
 
 import yaml
+
+from quad_ftc_gym._ray import RAY_EXTRA, init_ray, require_ray
 
 __all__ = ["EVAL_FREQ", "SweepSpec", "hyperparams_file", "load_sweep", "main", "run_name", "run_sweep"]
 
@@ -70,7 +71,6 @@ SAMPLERS = ("choice", "uniform", "loguniform", "randint")
 SCHEDULERS = ("none", "asha", "median")
 #: Values reported to Tune at every validation (``metric`` must be one of them).
 METRICS = {"score": "min", "best_score": "min", "failures": "min", "survival_s": "max"}
-RAY_EXTRA = 'Ray Tune is an optional dependency: pip install -e ".[ray]"'
 
 
 def hyperparams_file(algo: str, base: str) -> Path:
@@ -358,31 +358,13 @@ def _storage(storage: str) -> str:
     return storage if "://" in storage else str(Path(storage).resolve())
 
 
-def init_ray(address: str | None = None, num_cpus: int | None = None, log_to_driver: bool = True) -> None:
-    """Attach to the Ray cluster at ``address`` (``auto``: the one started on this machine by
-    ``ray start``), or start Ray here with ``num_cpus`` (default: every core). Ray starts its
-    workers at niceness 15, so on a machine doing anything else they crawl (a validation took 30x
-    longer beside two other trainings); a Ray started here runs them at 0, like any process the
-    user starts, unless ``RAY_worker_niceness`` says otherwise."""
-    import ray
-
-    if ray.is_initialized():
-        return
-    if address is None:
-        os.environ.setdefault("RAY_worker_niceness", "0")
-    ray.init(address=address, num_cpus=None if address else (num_cpus or os.cpu_count()),
-             include_dashboard=False, log_to_driver=log_to_driver)  # fmt: skip
-
-
 def run_sweep(spec: SweepSpec, storage: str = "runs/sweeps", address: str | None = None,
               num_cpus: int | None = None, max_concurrent: int = 0, verbose: int = 1) -> Path | str:  # fmt: skip
     """Run (or resume) a sweep on Ray Tune; returns the sweep's folder (or URI). ``address``:
     a running cluster's (``auto``: the one on this machine), else Ray starts here with
     ``num_cpus`` (default: this machine's cores)."""
-    try:
-        from ray import tune
-    except ImportError as e:
-        raise ImportError(f"{RAY_EXTRA} ({e})") from None
+    require_ray()
+    from ray import tune
 
     storage = _storage(storage)
     path = f"{storage}/{spec.name}"
