@@ -33,6 +33,7 @@ from pathlib import Path
 import numpy as np
 
 from train.sweep import EVAL_FREQ, SweepSpec, hyperparams_file, run_local, run_name, run_sweep
+from train.train import scratch_rank
 
 __all__ = ["EVAL_FREQ", "experiment_sweep", "hyperparams_file", "reselect", "run_name", "ship", "ship_name"]
 
@@ -75,7 +76,7 @@ def reselect(run: Path, eval_episodes: int = 8) -> Path | None:
         ck = load_checkpoint(folder)
         m = validation_metrics(ck.policy(scen), scen, idx)
         score = float(np.mean(m["itae"] / ref["itae"]))
-        ranked.append(((m["failures"], -m["survival"], score), folder, m, score))
+        ranked.append((scratch_rank(m["failures"], m["survival"], score), folder, m, score))
         print(f"{folder}: {m['failures']} failed, {m['survival']:.2f} s flown, score {score:.3f}", flush=True)
     (failures, _, score), folder, m, _ = min(ranked, key=lambda r: r[0])
     best = run / "best"
@@ -127,7 +128,7 @@ def ship(out: Path, dest: Path = SHIP_DIR) -> list[Path]:
         val = json.loads(best.read_text()).get("validation", {})
         rank: tuple[float, ...] = (score,)
         if cfg["base"] == "none":
-            rank = (val.get("failures", 0), -val.get("survival", 0.0), score)
+            rank = scratch_rank(val.get("failures", 0), val.get("survival", 0.0), score)
         groups.setdefault((cfg["algo"], cfg["base"], _budget(run, cfg)), []).append((rank, run))
     if not groups:
         raise SystemExit(f"no finished runs (summary.json) in {out}")

@@ -58,6 +58,15 @@ ENERGY_MARGIN = 0.10
 SCRATCH_BETA = (1.0, 1.0, 1.0, 1.0)
 #: What a from-scratch agent's validation score is measured against.
 SCRATCH_REFERENCE = "pid"
+
+
+def scratch_rank(failures: float, survival: float, score: float) -> tuple[float, float, float]:
+    """Model selection without a base (``--base none``), lower is better: the fewest failed
+    validation episodes, then the longest mean flight, then the lowest score (an early crash has a
+    small ITAE: among failing candidates the score alone would pick the one that crashes first)."""
+    return (failures, -survival, score)
+
+
 #: ``on_validation(row, run)``: a validation's ``evaluations.csv`` row and the run folder.
 OnValidation = Callable[[dict[str, Any], Path], None]
 
@@ -250,9 +259,9 @@ def _callback(
             score = float(ratio.mean())
             if scratch:  # nothing to stay close to: the fewest failures, the longest flight, the lowest score
                 ok = True
-                rank = (m["failures"], -m["survival"], score)
-                best = rank < (state.get("best_failures", math.inf), -state.get("best_survival", -math.inf),
-                              state.get("best_score", math.inf))  # fmt: skip
+                rank = scratch_rank(m["failures"], m["survival"], score)
+                best = rank < scratch_rank(state.get("best_failures", math.inf), state.get("best_survival", -math.inf),
+                                           state.get("best_score", math.inf))  # fmt: skip
             else:
                 ok = m["failures"] <= state["base_failures"] and bool(np.all(energy_ratio <= 1.0 + cfg.energy_margin))
                 best = ok and score < state.get("best_score", math.inf)
