@@ -166,14 +166,17 @@ def run_one(
     heldout: int = 0,
     task: str = "",
     part: tuple[int, int] | None = None,
+    label: str | None = None,
 ) -> Run | None:
     """Evaluate one policy on the ``episodes`` of one scenario and setting, or on the episodes of
     a benchmark ``task`` (its id; ``scenario`` and ``setting`` are then the task's); None where
     ``skip_reason`` gives one. ``part=(start, stop)``: only those episodes (a shard; ``merge_runs``
-    joins shards into the run of all of them)."""
+    joins shards into the run of all of them). ``label``: the policy's name in the rows (default
+    ``policy_label(policy)``)."""
     if skip_reason(policy, scenario, setting) is not None:
         return None
     scen = make_scenario(scenario, setting)
+    label = label or policy_label(policy)
     eps = job_episodes(scenario, seeds, heldout, task)
     if part is not None:
         eps = eps[part[0] : part[1]]
@@ -182,7 +185,7 @@ def run_one(
     if is_external(policy):
         agent = load_external_policy(policy)
     elif policy not in CONTROLLERS:
-        agent = load_policy_checkpoint(policy).policy(scen, name=policy_label(policy))
+        agent = load_policy_checkpoint(policy).policy(scen, name=label)
     if agent is None and _yardstick(scenario, setting):
         ctrl_cls = CONTROLLERS[policy]
         trajs = [simulate_continuous(ctrl_cls.for_scenario(scen), scen, seed=s, options=o) for s, o in eps]
@@ -214,7 +217,7 @@ def run_one(
         reason = tr.reason
         end_time = tr.end_step * scen.control_dt
         sched = tr.schedules
-    return Run(policy_label(policy), scenario, setting, t, err, x, ref, u, sat, reason, end_time,
+    return Run(label, scenario, setting, t, err, x, ref, u, sat, reason, end_time,
                [s.windows for s in sched], eps, time.perf_counter() - t0, task)  # fmt: skip
 
 
@@ -289,7 +292,8 @@ def run_all(
     parent may hold torch threads. ``engine="ray"``: every job's episodes in shards of ``shard``,
     one Ray task each (one CPU), on the cluster at ``address`` or a Ray started here
     (``quad_ftc_gym._ray.init_ray``), joined by ``merge_runs``: the same numbers as a local run,
-    since every episode is simulated from its own seed and options alone."""
+    since every episode is simulated from its own seed and options alone. Policies given by path
+    travel to the workers as bytes (``_pack``); import-path policies must be importable there."""
     if engine == "ray":
         return _run_on_ray(jobs, seeds, heldout, shard, address)
     if engine != "local":
@@ -310,9 +314,46 @@ def run_all(
     return results
 
 
-def _run_shard(args: tuple[str, str, str, list[int], int, str], part: tuple[int, int]) -> Run | None:
+def _pack(policy: str) -> dict[str, Any] | None:
+    """The files of a policy given by path (a checkpoint folder, a model file with its
+    ``VecNormalize`` pickle), to send to Ray workers through Ray's object store: the nodes need not
+    share a file system. None for a controller's name or an import path."""
+    path = Path(policy)
+    if policy in CONTROLLERS or not path.exists():
+        return None
+    path = path.parent if path.name == "checkpoint.json" else path
+    if path.is_dir():
+        root, files = path.parent, [f for f in sorted(path.rglob("*")) if f.is_file()]
+    else:
+        root = path.parent
+        files = [
+            path,
+            *(root / n for n in ("vecnormalize.pkl", f"{path.stem}_vecnormalize.pkl") if (root / n).is_file()),
+        ]
+    return {"path": path.name, "files": {str(f.relative_to(root)): f.read_bytes() for f in files}}
+
+
+def _unpack(pack: dict[str, Any]) -> str:
+    """Write a ``_pack``ed policy into this node's temporary folder (once per content); its path."""
+    import hashlib
+    import tempfile
+
+    digest = hashlib.sha256(b"".join(k.encode() + v for k, v in sorted(pack["files"].items()))).hexdigest()[:16]
+    root = Path(tempfile.gettempdir()) / "quad-ftc-gym-policies" / digest
+    if not (root / ".complete").is_file():
+        for rel, data in pack["files"].items():
+            (root / rel).parent.mkdir(parents=True, exist_ok=True)
+            (root / rel).write_bytes(data)
+        (root / ".complete").touch()
+    return str(root / pack["path"])
+
+
+def _run_shard(
+    args: tuple[str, str, str, list[int], int, str], part: tuple[int, int], pack: dict[str, Any] | None, label: str
+) -> Run | None:
     _init_worker()
-    return run_one(*args, part=part)
+    policy = _unpack(pack) if pack is not None else args[0]
+    return run_one(policy, *args[1:], part=part, label=label)
 
 
 def _run_on_ray(
@@ -325,12 +366,14 @@ def _run_on_ray(
     ray = require_ray()
     init_ray(address)
     remote = ray.remote(num_cpus=1)(_run_shard)
+    packs = {p: ray.put(_pack(p)) for p in dict.fromkeys(job[0] for job in jobs)}
     pending: dict[Any, tuple[int, int]] = {}  # ray reference -> (job, shard index)
     for j, job in enumerate(jobs):
         args = _args(job, seeds, heldout)
         n = len(job_episodes(args[1], args[3], args[4], args[5]))
         for k, start in enumerate(range(0, n, shard)):
-            pending[remote.remote(args, (start, min(n, start + shard)))] = (j, k)
+            part = (start, min(n, start + shard))
+            pending[remote.remote(args, part, packs[job[0]], policy_label(job[0]))] = (j, k)
     parts: dict[int, dict[int, Run | None]] = {j: {} for j in range(len(jobs))}
     with tqdm(total=len(pending), desc="evaluating (Ray tasks)", unit="shard") as bar:
         waiting = list(pending)
