@@ -19,7 +19,8 @@ A sweep file (YAML; the keys of ``train`` are ``python -m train``'s options, tho
     budget: 1                       # times the hyperparameter file's n_timesteps
     train: {eval_freq: {ppo: 50000, sac: 10000}}   # a dict keyed by algorithm: one value per algorithm
     hyperparams: {sac: {batch_size: 512}}          # replaced in that algorithm's file
-    scheduler: {type: asha, grace_period: 5, reduction_factor: 2}   # or median, or none (the default)
+    scheduler: {type: asha, grace_period: 5, reduction_factor: 2}   # or median, or none (the default);
+                                    # time is counted in validations; no max_t: the budget ends a trial
     metric: score                   # validation value the scheduler compares (score, best_score,
     mode: min                       #   failures, survival_s) and whether lower or higher is better
     resources: {cpu: 1}             # per trial; torch uses as many threads
@@ -213,9 +214,9 @@ def load_sweep(path: str | Path) -> SweepSpec:
 # One trial: a training run in a given folder.
 
 
-def _hyperparams_for(run: Path, algo: str, base: str, overrides: dict[str, Any], given: str | None) -> str:
+def _hyperparams_for(out: Path, algo: str, base: str, overrides: dict[str, Any], given: str | None) -> str:
     """The hyperparameter file a trial trains with: the shipped one, or a copy with ``overrides``
-    replaced (written into the run folder's parent as ``<run>.hyperparams.yml``)."""
+    replaced, written to ``out`` (the run folder copies it as ``hyperparams.yml``)."""
     from agents.hyperparams import ENV_ID
 
     src = Path(given) if given else hyperparams_file(algo, base)
@@ -223,18 +224,21 @@ def _hyperparams_for(run: Path, algo: str, base: str, overrides: dict[str, Any],
         return str(src.resolve())
     data = yaml.safe_load(src.read_text())
     data[ENV_ID].update(overrides)
-    out = run.parent / f"{run.name}.hyperparams.yml"
+    out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(f"# {src.name} with a sweep's overrides: {json.dumps(overrides)}\n" + yaml.safe_dump(data))
     return str(out)
 
 
-def _train_config(spec: SweepSpec, config: dict[str, Any], run: Path) -> Any:
+def _train_config(spec: SweepSpec, config: dict[str, Any], run: Path, inside: bool) -> Any:
+    """A trial's ``TrainConfig`` for run folder ``run``; a hyperparameter file with overrides goes
+    into the run folder if ``inside`` (a Tune trial's folder exists before the run), else beside it."""
     from agents.hyperparams import load_hyperparams
     from train.train import TrainConfig
 
     kw, hp = spec.trial_settings(config)
     kw["seed"] = int(kw["seed"])
-    kw["hyperparams"] = _hyperparams_for(run, kw["algo"], kw["base"], hp, kw.get("hyperparams"))
+    where = run / "sweep-hyperparams.yml" if inside else run.parent / f"{run.name}.hyperparams.yml"
+    kw["hyperparams"] = _hyperparams_for(where, kw["algo"], kw["base"], hp, kw.get("hyperparams"))
     if "timesteps" not in kw:
         nominal = float(load_hyperparams(kw["algo"], kw["hyperparams"])["n_timesteps"])
         kw["timesteps"] = round(nominal * spec.budget)
@@ -299,23 +303,18 @@ def _trainable(config: dict[str, Any], sweep: dict[str, Any]) -> None:
         with checkpoint.as_directory() as folder:
             _restore(Path(folder), run)
     resume = run if (run / "checkpoints" / "latest" / "checkpoint.json").is_file() else None
-    cfg = _train_config(spec, config, run)
-    last: dict[str, Any] = {}
+    cfg = _train_config(spec, config, run, inside=True)
 
     def report(row: dict[str, Any], run: Path) -> None:
         metrics = {"timesteps": row["step"], "score": row["score"], "failures": row["failures"],
-                   "survival_s": row["survival_s"], "best_score": _best_score(run), "done": False}  # fmt: skip
-        last.update(metrics)
+                   "survival_s": row["survival_s"], "best_score": _best_score(run)}  # fmt: skip
         with tempfile.TemporaryDirectory() as tmp:
             _snapshot(run, Path(tmp))
             tune.report(metrics, checkpoint=tune.Checkpoint.from_directory(tmp))
 
+    # One report per validation (a scheduler's time unit); Tune syncs the finished run folder
+    # (summary.json, final/) to the storage when the function returns.
     train(cfg, resume, on_validation=report, run_dir=run)
-    summary = json.loads((run / "summary.json").read_text())
-    with tempfile.TemporaryDirectory() as tmp:  # a last report: its checkpoint syncs the finished run folder
-        _snapshot(run, Path(tmp))
-        tune.report({**last, "timesteps": summary["timesteps"], "best_score": _best_score(run), "done": True},
-                    checkpoint=tune.Checkpoint.from_directory(tmp))  # fmt: skip
 
 
 # ------------------------------------------------------------------------------------------------
@@ -345,7 +344,8 @@ def _scheduler(spec: SweepSpec) -> Any:
     opts = {k: v for k, v in spec.scheduler.items() if k != "type"}
     kind = spec.scheduler.get("type", "none")
     try:
-        if kind == "asha":
+        if kind == "asha":  # max_t: a trial's budget ends it; a scheduler's cut at its last validation
+            opts.setdefault("max_t", 10**6)  # would stop it before its summary and final checkpoint
             return ASHAScheduler(time_attr="training_iteration", **opts)
         if kind == "median":
             return MedianStoppingRule(time_attr="training_iteration", **opts)
@@ -417,11 +417,15 @@ def run_sweep(spec: SweepSpec, storage: str = "runs/sweeps", address: str | None
 
 
 def _trial_row(result: Any, spec: SweepSpec) -> dict[str, Any]:
+    """A trial's line in the sweep summary; finished means its run wrote ``summary.json``."""
     metrics = result.metrics or {}
     folder = str(result.path).rstrip("/").rsplit("/", 1)[-1]
+    summary = _read_text(f"{result.path}/summary.json")
+    if summary is not None:
+        metrics = {**metrics, "timesteps": json.loads(summary)["timesteps"]}
     if result.error is not None:
         status = "error"
-    elif metrics.get("done"):
+    elif summary is not None:
         status = "finished"
     elif spec.scheduler.get("type", "none") != "none" and metrics:
         status = "stopped early"
@@ -461,9 +465,9 @@ def _write_text(path: str, text: str) -> None:
         f.write(text.encode())
 
 
-def _fmt(value: Any) -> str:
+def _fmt(value: Any, score: bool = False) -> str:
     if isinstance(value, float):
-        return "-" if math.isnan(value) else f"{value:.3f}"
+        return "-" if math.isnan(value) else f"{value:.3f}" if score else f"{value:.4g}"
     return "-" if value is None else str(value)
 
 
@@ -476,7 +480,10 @@ def _write_summary(path: str, spec: SweepSpec, rows: list[dict[str, Any]], wall:
              f"{len(rows)} trials; this call's wall time {wall:.0f} s. Scores: validation ITAE / the base's "
              "(from scratch: / PID's), lower is better; `best_score` is the run's `best` checkpoint's.", "",
              "| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]  # fmt: skip
-    lines += ["| " + " | ".join(_fmt(r.get(c)) for c in cols) + " |" for r in sorted(rows, key=lambda r: r["trial"])]
+    lines += [
+        "| " + " | ".join(_fmt(r.get(c), c.endswith("score")) for c in cols) + " |"
+        for r in sorted(rows, key=lambda r: r["trial"])
+    ]
     _write_text(f"{path}/sweep.md", "\n".join(lines) + "\n")
     print("\n".join(lines[4:]), flush=True)
 
@@ -487,7 +494,7 @@ def local_command(spec: SweepSpec, config: dict[str, Any], run: Path) -> list[st
         return [sys.executable, "-m", "train", "--resume", str(run), "--no-progress"]
     if run.exists():  # crashed before its first checkpoint: keep it aside, start again
         run.rename(run.with_name(f"{run.name}.failed-{time.strftime('%Y%m%d-%H%M%S', time.gmtime())}"))
-    cfg = _train_config(spec, config, run)
+    cfg = _train_config(spec, config, run, inside=False)
     args = [sys.executable, "-m", "train", "--out", cfg.out, "--name", cfg.name, "--no-progress"]
     defaults = type(cfg)()
     for key, value in asdict(cfg).items():
