@@ -336,7 +336,8 @@ def live_policy(
 ) -> ResidualPolicy:
     """The agent being trained (a copy of its current weights, with ``RowwiseLinear`` layers like
     a loaded checkpoint's, and its normalisation statistics) as a policy."""
-    policy = type(model.policy)(**model.policy._get_constructor_parameters())  # a copy (deepcopy refuses)
+    with torch.random.fork_rng(devices=[]):  # building initialises weights: leave training's random stream alone
+        policy = type(model.policy)(**model.policy._get_constructor_parameters())  # a copy (deepcopy refuses)
     policy.load_state_dict(model.policy.state_dict())
     policy.set_training_mode(False)
     rowwise_linear_layers(policy)

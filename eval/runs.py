@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
@@ -339,12 +340,18 @@ def _unpack(pack: dict[str, Any]) -> str:
     import tempfile
 
     digest = hashlib.sha256(b"".join(k.encode() + v for k, v in sorted(pack["files"].items()))).hexdigest()[:16]
-    root = Path(tempfile.gettempdir()) / "quad-ftc-gym-policies" / digest
-    if not (root / ".complete").is_file():
+    parent = Path(tempfile.gettempdir()) / f"quad-ftc-gym-policies-{os.getuid()}"
+    parent.mkdir(mode=0o700, exist_ok=True)
+    root = parent / digest
+    if not root.is_dir():  # written beside, then renamed: shards starting together never see half a policy
+        tmp = Path(tempfile.mkdtemp(dir=parent))
         for rel, data in pack["files"].items():
-            (root / rel).parent.mkdir(parents=True, exist_ok=True)
-            (root / rel).write_bytes(data)
-        (root / ".complete").touch()
+            (tmp / rel).parent.mkdir(parents=True, exist_ok=True)
+            (tmp / rel).write_bytes(data)
+        try:
+            tmp.rename(root)
+        except OSError:  # another shard won the race: its copy is the same bytes
+            shutil.rmtree(tmp, ignore_errors=True)
     return str(root / pack["path"])
 
 

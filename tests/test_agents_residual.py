@@ -75,6 +75,17 @@ def test_train_save_load_gives_identical_actions(algo, tmp_path):
 
 
 @pytest.mark.parametrize("algo", ["ppo", "sac"])
+def test_validating_a_live_agent_leaves_trainings_random_stream_alone(algo):
+    # The validation copy is built by the policy's constructor, which draws initial weights.
+    import torch
+
+    spec, model, env = trained(algo)
+    before = torch.random.get_rng_state()
+    live_policy(model, env, spec, make_scenario("heldout-faults").replace(horizon=0.05))
+    assert torch.equal(torch.random.get_rng_state(), before)
+
+
+@pytest.mark.parametrize("algo", ["ppo", "sac"])
 def test_a_checkpoints_action_for_a_row_does_not_depend_on_the_rest_of_the_batch(algo, tmp_path):
     # torch's matrix product gives a row a result that depends on the batch size (batches of 5 and
     # 100 differed by 8e-10): an episode's actions depended on the episodes evaluated beside it.

@@ -108,6 +108,9 @@ class SweepSpec:
         if not self.name or "/" in self.name:
             fail("needs a name without '/' (the sweep's folder)")
         fields = set(TrainConfig.__dataclass_fields__) - {"out", "name", "progress", "hyperparams"}
+        for section in ("search", "train", "hyperparams", "scheduler", "resources"):
+            if not isinstance(getattr(self, section), dict):
+                fail(f"{section} must be a mapping, got {getattr(self, section)!r}")
         for key, value in self.search.items():
             if key.startswith("hyperparams."):
                 pass
@@ -128,9 +131,12 @@ class SweepSpec:
         for base in self._values("base"):
             if base not in BASES:
                 fail(f"unknown base controller {base!r}; valid: {sorted(BASES)}")
-        for key in self.train:
+        for key, value in self.train.items():
             if key not in fields:
                 fail(f"unknown train option {key!r}; valid: {sorted(fields)}")
+            per_algo = isinstance(value, dict) and value and set(value) <= set(ALGOS)
+            if per_algo and (missing := [a for a in self._values("algo") if a not in value]):
+                fail(f"train.{key} gives values per algorithm but none for {missing}")
         for algo in self.hyperparams:
             if algo not in ALGOS or not isinstance(self.hyperparams[algo], dict):
                 fail(f"hyperparams must map an algorithm ({list(ALGOS)}) to entries, got {algo!r}")
@@ -197,7 +203,10 @@ def load_sweep(path: str | Path) -> SweepSpec:
     if not file.is_file():
         shipped = sorted(p.name for p in (REPO / "agents" / "sweeps").glob("*.yml"))
         raise FileNotFoundError(f"no sweep file {file} (shipped in agents/sweeps/: {shipped})")
-    data = yaml.safe_load(file.read_text())
+    try:
+        data = yaml.safe_load(file.read_text())
+    except yaml.YAMLError as e:
+        raise ValueError(f"{file} is not valid YAML: {e}") from None
     if not isinstance(data, dict):
         raise ValueError(f"{file}: a sweep file is a YAML mapping, got {type(data).__name__}")
     known = set(SweepSpec.__dataclass_fields__)
@@ -283,10 +292,12 @@ def _restore(snapshot: Path, run: Path) -> None:
 
 
 def _best_score(run: Path) -> float:
+    """The score of the run's ``best`` checkpoint; inf before one qualifies (not NaN, which
+    schedulers' comparisons never rank below anything)."""
     meta = run / "best" / "checkpoint.json"
     if not meta.is_file():
-        return math.nan
-    return float(json.loads(meta.read_text()).get("validation", {}).get("score", math.nan))
+        return math.inf
+    return float(json.loads(meta.read_text()).get("validation", {}).get("score", math.inf))
 
 
 def _trainable(config: dict[str, Any], sweep: dict[str, Any]) -> None:
@@ -296,8 +307,15 @@ def _trainable(config: dict[str, Any], sweep: dict[str, Any]) -> None:
     from train.train import train
 
     spec = SweepSpec(**sweep)
-    run = Path(tune.get_context().get_trial_dir())
-    run.mkdir(parents=True, exist_ok=True)
+    # The trial's working directory, Tune's cwd for the function: what Tune's artifact syncing
+    # uploads to the storage (get_trial_dir() is the driver's staging folder, which it does not).
+    run = Path.cwd()
+    expected = spec.folder_name(config, tune.get_context().get_trial_id())
+    if run.name != expected:
+        raise RuntimeError(
+            f"the trial runs in {run}, not in its Tune working directory {expected!r}; "
+            "leave RAY_CHDIR_TO_TRIAL_DIR unset (or 1) so that its run folder reaches the storage"
+        )
     checkpoint = tune.get_checkpoint()
     if checkpoint is not None:  # a restored trial, maybe on another node: put the resume files back
         with checkpoint.as_directory() as folder:
@@ -347,7 +365,8 @@ def _scheduler(spec: SweepSpec) -> Any:
         if kind == "asha":  # max_t: a trial's budget ends it; a scheduler's cut at its last validation
             opts.setdefault("max_t", 10**6)  # would stop it before its summary and final checkpoint
             return ASHAScheduler(time_attr="training_iteration", **opts)
-        if kind == "median":
+        if kind == "median":  # Ray's default grace period (60 iterations) outlasts every budget here
+            opts.setdefault("grace_period", 5)
             return MedianStoppingRule(time_attr="training_iteration", **opts)
     except TypeError as e:
         raise ValueError(f"sweep {spec.name!r}: bad scheduler options {opts}: {e}") from None
@@ -374,6 +393,11 @@ def run_sweep(spec: SweepSpec, storage: str = "runs/sweeps", address: str | None
     )
     saved = _read_text(f"{path}/sweep.yml")
     t0 = time.perf_counter()
+    if "://" not in path and not tune.Tuner.can_restore(path) and any(Path(path).glob("*/config.json")):
+        raise ValueError(
+            f"{path} holds training runs that are not a Ray Tune sweep (--engine local or python -m train.experiment "
+            "wrote them); continue them with --engine local, or give the Ray sweep another name or --storage"
+        )
     if tune.Tuner.can_restore(path):
         if saved is not None and yaml.safe_load(saved) != spec.to_dict():
             raise ValueError(
@@ -404,30 +428,36 @@ def run_sweep(spec: SweepSpec, storage: str = "runs/sweeps", address: str | None
                 storage_path=storage,
                 verbose=verbose,
                 sync_config=tune.SyncConfig(sync_artifacts=True),
-                checkpoint_config=tune.CheckpointConfig(num_to_keep=1),
+                checkpoint_config=tune.CheckpointConfig(num_to_keep=2),
             ),
         )
     results = tuner.fit()
     wall = time.perf_counter() - t0
-    rows = [_trial_row(results[i], spec) for i in range(len(results))]
+    trials = getattr(getattr(results, "_experiment_analysis", None), "trials", None) or [None] * len(results)
+    rows = [_trial_row(results[i], getattr(trials[i], "status", None), spec) for i in range(len(results))]
     _write_summary(path, spec, rows, wall)
     if any(r["status"] != "finished" and r["status"] != "stopped early" for r in rows):
         print(f"some trials did not finish; run the same command again to resume them ({path})", flush=True)
     return Path(path) if "://" not in path else path
 
 
-def _trial_row(result: Any, spec: SweepSpec) -> dict[str, Any]:
-    """A trial's line in the sweep summary; finished means its run wrote ``summary.json``."""
+def _trial_row(result: Any, tune_status: str | None, spec: SweepSpec) -> dict[str, Any]:
+    """A trial's line in the sweep summary: finished (its run wrote ``summary.json``), stopped
+    early (Tune ended it before that: a scheduler), error, or unfinished (interrupted, paused)."""
     metrics = result.metrics or {}
     folder = str(result.path).rstrip("/").rsplit("/", 1)[-1]
-    summary = _read_text(f"{result.path}/summary.json")
+    try:  # through the result's own file system: the storage may be a bucket
+        with result.filesystem.open_input_stream(f"{result.path}/summary.json") as f:
+            summary: str | None = f.read().decode()
+    except (FileNotFoundError, OSError):
+        summary = None
     if summary is not None:
         metrics = {**metrics, "timesteps": json.loads(summary)["timesteps"]}
     if result.error is not None:
         status = "error"
     elif summary is not None:
         status = "finished"
-    elif spec.scheduler.get("type", "none") != "none" and metrics:
+    elif tune_status == "TERMINATED" and metrics:
         status = "stopped early"
     else:
         status = "unfinished"
