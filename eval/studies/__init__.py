@@ -15,7 +15,9 @@
 - ``python -m eval.studies.realistic``: each realistic effect's cost and the gains that fly the
   realistic setting (docs/realistic.md);
 - ``python -m eval.studies.from_scratch``: what PPO and SAC learn without a base controller
-  (docs/from-scratch.md).
+  (docs/from-scratch.md);
+- ``python -m eval.studies.sweep_rerun``: the first residual experiment rerun as a Ray Tune
+  sweep, and one trial at a time against two (docs/scale-out.md).
 """
 
 from __future__ import annotations
