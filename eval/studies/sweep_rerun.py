@@ -6,8 +6,9 @@
     python -m eval.studies.sweep_rerun --sweep runs/sweeps/first-round --bench runs/benchmarks/sweep.json --write-docs
 
 The loop's runs are those of ``python -m train.experiment`` on 2026-12-13, as docs/results.md
-records them (its "Training throughput" table, generated from the runs by ``eval.results_doc``;
-the runs themselves are not in the repository). Per algorithm x base: the best validation score of
+recorded them then (its "Training throughput" table, generated from the runs by
+``eval.results_doc``), kept in docs/sources/first-round-loop.md: the runs themselves are not in
+the repository. Per algorithm x base: the best validation score of
 each seed's run (mean ITAE over channels / the base's, schedules 900-907; lower is better), and
 whether the sweep's mean lies within two seed standard deviations of the loop's.
 """
@@ -30,7 +31,7 @@ ROW = re.compile(r"^\| (ppo|sac)-([\w-]+?)-seed(\d+) \| (\d+) \| (\d+) \| (\d+) 
 
 
 def loop_runs(results_md: Path) -> list[dict[str, Any]]:
-    """The loop's runs from docs/results.md's training throughput table."""
+    """The loop's runs from a training throughput table (``eval.results_doc``'s layout)."""
     rows = []
     for line in results_md.read_text().splitlines():
         if m := ROW.match(line):
@@ -104,7 +105,7 @@ def tables(loop: list[dict[str, Any]], sweep: list[dict[str, Any]], sweep_wall: 
 def main(argv: list[str] | None = None) -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--sweep", type=Path, default=Path("runs/sweeps/first-round"))
-    p.add_argument("--loop", type=Path, default=DOCS / "results.md", help="the page with the loop's training table")
+    p.add_argument("--loop", type=Path, default=DOCS / "sources" / "first-round-loop.md", help="the loop's runs table")
     p.add_argument("--bench", type=Path, default=None, help="benchmarks/bench_sweep.py's --out file")
     p.add_argument("--write-docs", action="store_true")
     a = p.parse_args(argv)
