@@ -93,11 +93,12 @@ def tables(loop: list[dict[str, Any]], sweep: list[dict[str, Any]], sweep_wall: 
     blocks = {"rerun": "\n".join(out), "wall": "\n".join(wall)}
     if bench is not None:
         one = bench["rows"][0]["wall_s"]
-        lines = [f"Two residual SAC trials on NPFTC, {bench['steps']:,} agent steps each, on {bench['cores']} cores:", "",
-                 "| engine | wall time [s] | speedup over one at a time | agent steps/s per trial |", "|---|--:|--:|---|"]  # fmt: skip
+        lines = ["| engine | trials x agent steps | cores | wall time [s] | speedup over one at a time | agent steps/s per trial |",
+                 "|---|---|--:|--:|--:|---|"]  # fmt: skip
         for r in bench["rows"]:
             rates = ", ".join(f"{x:,.0f}" for x in r["agent_steps_per_s"])
-            lines.append(f"| {r['engine']} | {r['wall_s']:.0f} | {one / r['wall_s']:.2f}x | {rates} |")
+            lines.append(f"| {r['engine']} | 2 x {bench['steps']:,} | {bench['cores']} | {r['wall_s']:.0f} | "
+                         f"{one / r['wall_s']:.2f}x | {rates} |")  # fmt: skip
         blocks["speedup"] = "\n".join(lines)
     return blocks
 
