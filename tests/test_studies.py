@@ -131,3 +131,20 @@ def test_the_realistic_study_runs_on_one_schedule(monkeypatch):
     retuned = realistic.measure_retuned(n_heldout=1)
     assert list(retuned) == ["digital", "realistic"]
     assert [m["failed"] for m in retuned["realistic"].values()] == [0, 0]
+
+
+def test_the_sweep_rerun_study_compares_seeds_within_their_spread(tmp_path: Path):
+    from eval.studies.sweep_rerun import loop_runs, tables
+
+    loop = loop_runs(DOCS / "sources" / "first-round-loop.md")
+    assert len(loop) == 12 and {r["algo"] for r in loop} == {"ppo", "sac"}
+    near = [{**r, "best_score": r["best_score"] + 0.001} for r in loop]
+    far = [{**r, "best_score": r["best_score"] + (0.5 if r["base"] == "nsmpdc" else 0.0)} for r in loop]
+    bench = {"steps": 100, "cores": 2, "rows": [{"engine": "one", "wall_s": 10.0, "agent_steps_per_s": [5.0]},
+                                                 {"engine": "two", "wall_s": 5.0, "agent_steps_per_s": [4.0, 4.0]}]}  # fmt: skip
+    blocks = tables(loop, near, 1800.0, bench)
+    assert set(blocks) == {"rerun", "wall", "speedup"} and "**no**" not in blocks["rerun"]
+    assert "| two | 2 x 100 | 2 | 5 | 2.00x | 4, 4 |" in blocks["speedup"]
+    assert "| 30 min |" in blocks["wall"]
+    rerun = tables(loop, far, 1800.0, None)["rerun"]
+    assert rerun.count("**no**") == 2  # ppo-nsmpdc and sac-nsmpdc moved by 0.5, far beyond their spread
