@@ -98,6 +98,8 @@ def test_an_interrupted_sweep_resumes_its_unfinished_trials(tmp_path, ray_sessio
             os.killpg(proc.pid, signal.SIGKILL)
     assert not (run / "summary.json").is_file(), "the trial finished before the interrupt; raise its budget"
     started = json.loads((run / "config.json").read_text())["started"]
+    cut = json.loads((store / "cut" / "sweep.json").read_text())
+    assert {t["status"] for t in cut["trials"]} <= {"unfinished", "finished"} and len(cut["calls"]) == 1
 
     main([str(cfg), "--storage", str(store), "--num-cpus", "2"])
     for seed in (0, 1):
@@ -107,6 +109,7 @@ def test_an_interrupted_sweep_resumes_its_unfinished_trials(tmp_path, ray_sessio
     assert json.loads((run / "config.json").read_text())["started"] == started  # resumed, not started again
     summary = json.loads((store / "cut" / "sweep.json").read_text())
     assert {t["status"] for t in summary["trials"]} == {"finished"}
+    assert len(summary["calls"]) == 2 and summary["wall_time_s"] == sum(c["wall_time_s"] for c in summary["calls"])
 
 
 def test_sweep_files_are_checked_before_anything_runs(tmp_path):

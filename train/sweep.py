@@ -457,7 +457,7 @@ def _trial_row(result: Any, tune_status: str | None, spec: SweepSpec) -> dict[st
         status = "error"
     elif summary is not None:
         status = "finished"
-    elif tune_status == "TERMINATED" and metrics:
+    elif metrics.get("done") and tune_status != "ERROR":  # Tune ended it (a scheduler), not an interrupt
         status = "stopped early"
     else:
         status = "unfinished"
@@ -502,12 +502,18 @@ def _fmt(value: Any, score: bool = False) -> str:
 
 
 def _write_summary(path: str, spec: SweepSpec, rows: list[dict[str, Any]], wall: float) -> None:
-    record = {"sweep": spec.name, "wall_time_s": round(wall, 1), "metric": spec.metric, "mode": spec.mode,
-              "trials": rows}  # fmt: skip
+    """``sweep.json`` and ``sweep.md``; ``calls`` lists the wall time of every call that ran the
+    sweep (an interrupted and resumed sweep has several), ``wall_time_s`` is their sum."""
+    previous = json.loads(_read_text(f"{path}/sweep.json") or "{}")
+    calls = previous.get("calls") or ([{"wall_time_s": previous["wall_time_s"]}] if "wall_time_s" in previous else [])
+    calls.append({"wall_time_s": round(wall, 1), "ended": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())})
+    wall = sum(c["wall_time_s"] for c in calls)
+    record = {"sweep": spec.name, "wall_time_s": round(wall, 1), "calls": calls, "metric": spec.metric,
+              "mode": spec.mode, "trials": rows}  # fmt: skip
     _write_text(f"{path}/sweep.json", json.dumps(record, indent=1, default=str))
     cols = ["trial", "status", *[k for k in spec.search], "timesteps", "validations", "best_score", "last_score"]
     lines = [f"# Sweep {spec.name}", "",
-             f"{len(rows)} trials; this call's wall time {wall:.0f} s. Scores: validation ITAE / the base's "
+             f"{len(rows)} trials; wall time {wall:.0f} s over {len(calls)} call(s). Scores: validation ITAE / the base's "
              "(from scratch: / PID's), lower is better; `best_score` is the run's `best` checkpoint's.", "",
              "| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]  # fmt: skip
     lines += [
