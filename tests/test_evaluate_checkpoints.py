@@ -3,6 +3,7 @@
 import csv
 import json
 import shutil
+from pathlib import Path
 
 import pytest
 
@@ -90,11 +91,14 @@ def test_the_shipped_checkpoints_load_and_fly():
     from quad_ftc_gym.rollout import simulate
 
     shipped = shipped_checkpoints()
-    assert len(shipped) == 4, f"expected 4 shipped agents in {SHIPPED_CHECKPOINTS}"
+    # Every residual agent the provenance table lists is shipped, and nothing else is.
+    listed = [line.split("`")[1] for line in (SHIPPED_CHECKPOINTS / "README.md").read_text().splitlines()
+              if line.startswith("| `") and "-scratch" not in line]  # fmt: skip
+    assert sorted(Path(p).name for p in shipped) == sorted(listed) and len(listed) >= 4
     scen = make_scenario("paper-tracking").replace(horizon=0.5)
     for path in shipped:
         ckpt = load_checkpoint(path)  # hashes match
-        assert ckpt.spec.setting == "digital" and ckpt.spec.base in ("npftc", "nsmpdc")
+        assert ckpt.spec.setting == "digital" and ckpt.spec.base in CONTROLLERS
         policy = ckpt.policy(scen)
         traj = simulate(policy, scen, seeds=[0], policy=policy.act)
         assert traj.reason == [""] and np.isfinite(traj.obs).all()
