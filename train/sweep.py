@@ -433,15 +433,14 @@ def run_sweep(spec: SweepSpec, storage: str = "runs/sweeps", address: str | None
         )
     results = tuner.fit()
     wall = time.perf_counter() - t0
-    trials = getattr(getattr(results, "_experiment_analysis", None), "trials", None) or [None] * len(results)
-    rows = [_trial_row(results[i], getattr(trials[i], "status", None), spec) for i in range(len(results))]
+    rows = [_trial_row(results[i]) for i in range(len(results))]
     _write_summary(path, spec, rows, wall)
     if any(r["status"] != "finished" and r["status"] != "stopped early" for r in rows):
         print(f"some trials did not finish; run the same command again to resume them ({path})", flush=True)
     return Path(path) if "://" not in path else path
 
 
-def _trial_row(result: Any, tune_status: str | None, spec: SweepSpec) -> dict[str, Any]:
+def _trial_row(result: Any) -> dict[str, Any]:
     """A trial's line in the sweep summary: finished (its run wrote ``summary.json``), stopped
     early (Tune ended it before that: a scheduler), error, or unfinished (interrupted, paused)."""
     metrics = result.metrics or {}
@@ -457,7 +456,7 @@ def _trial_row(result: Any, tune_status: str | None, spec: SweepSpec) -> dict[st
         status = "error"
     elif summary is not None:
         status = "finished"
-    elif metrics.get("done") and tune_status != "ERROR":  # Tune ended it (a scheduler), not an interrupt
+    elif metrics.get("done"):  # Tune ended it (a scheduler), not an interrupt
         status = "stopped early"
     else:
         status = "unfinished"
