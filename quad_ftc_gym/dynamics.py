@@ -931,7 +931,9 @@ def _step_batch(
     ended = 0
     for i in prange(x.shape[0]):
         if active[i]:
-            _step_one(i, steps, x, ebuf, abuf, rotor, sens, rng, actions, plant, cfg, events, dist_off, dist_sin, ref_off, ref_sin,
+            # int64: the parallel loop's index is unsigned, and a second signature of _step_one
+            # (everything inlined) was a second compile of it, 20-30 s on a fresh cache.
+            _step_one(np.int64(i), steps, x, ebuf, abuf, rotor, sens, rng, actions, plant, cfg, events, dist_off, dist_sin, ref_off, ref_sin,
                       ref_step, dt, nsub, obs, rew, info, reason)  # fmt: skip
             # How an episode ends, decided here once: a reason, or the horizon.
             terminated[i] = reason[i] != R_NONE
