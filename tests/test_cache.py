@@ -246,10 +246,25 @@ def test_a_damaged_cache_is_recompiled_not_loaded_even_under_a_warning_filter_of
     assert run(snippet, tmp_path).stdout == first
 
 
+#: A lazily imported module's small kernel (the PID law alone) and a dynamics kernel: a few
+#: seconds to compile, where an entry point that simulates compiles the whole step (about a minute).
+PID_LAW = (
+    "from quad_ftc_gym import dynamics\n"
+    "from quad_ftc_gym.controllers import PID\n"
+    "from quad_ftc_gym.scenarios import make_scenario\n"
+    "s = make_scenario('paper-tracking', 'digital')\n"
+    "obs = np.zeros(30)\n"
+    "obs[20:24] = [0.1, -0.2, 0.3, 0.05]  # tracking errors\n"
+    "digest(PID(s.nominal, s.control_dt).act(obs), dynamics.rotor_speeds(np.full(4, 1e5))[0])\n"
+)
+
+
 def test_caching_can_be_turned_off(tmp_path: Path) -> None:
-    out = run(simulate_snippet("PID", 1), tmp_path, env={"QUAD_FTC_GYM_CACHE": "0"})
+    out = run(PID_LAW, tmp_path, env={"QUAD_FTC_GYM_CACHE": "0"})
     assert out.stdout.strip()
     assert not (tmp_path / "quad_ftc_gym").exists()
+    assert run(PID_LAW, tmp_path).stdout == out.stdout  # and on, it caches the same numbers
+    assert list((tmp_path / "quad_ftc_gym").glob("numba/*/pid.pid_law-*.nbi"))
 
 
 def test_there_is_one_parallel_kernel() -> None:
@@ -346,22 +361,23 @@ def test_entry_points_in_any_order_and_two_at_a_time_give_the_numbers_of_an_unca
 
 
 def test_a_module_edited_after_the_import_is_compiled_not_cached(tmp_path: Path) -> None:
-    """The folder key is computed at import; ``rollout`` is imported later, on first use. A copy
-    of it edited in between must not be cached under the old sources' key, where the unedited
-    code would later load it."""
+    """The folder key is computed at import; the controllers (like ``rollout``) are imported
+    later, on first use. A copy of one edited in between must not be cached under the old
+    sources' key, where the unedited code would later load it."""
     package = tmp_path / "src" / "quad_ftc_gym"
     shutil.copytree(Path(_cache.__file__).parent, package, ignore=shutil.ignore_patterns("__pycache__"))
     snippet = (
         "import sys\n"
         f"sys.path.insert(0, {str(package.parent)!r})\n"
         "import quad_ftc_gym\n"
-        f"rollout = {str(package / 'rollout.py')!r}\n"
-        "open(rollout, 'a').write('\\n# edited\\n')\n" + simulate_snippet("PID", 1)
+        "assert 'quad_ftc_gym.controllers.pid' not in sys.modules\n"
+        f"law = {str(package / 'controllers' / 'pid.py')!r}\n"
+        "open(law, 'a').write('\\n# edited\\n')\n" + PID_LAW
     )
     out = run(snippet, tmp_path)
-    assert "rollout.py changed after the package was imported" in out.stderr
+    assert "pid.py changed after the package was imported" in out.stderr
     (folder,) = (tmp_path / "quad_ftc_gym" / "numba").iterdir()
-    assert not list(folder.glob("rollout.*")), "the edited module's kernels were cached"
+    assert not list(folder.glob("pid.pid_law-*")), "the edited module's kernels were cached"
     assert list(folder.glob("dynamics.*"))  # the others were
 
 
