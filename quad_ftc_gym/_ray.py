@@ -24,9 +24,13 @@ def require_ray() -> Any:
 
 
 def init_ray(address: str | None = None, num_cpus: int | None = None, log_to_driver: bool = True) -> None:
-    """Attach to the Ray cluster at ``address`` (``auto``: the one ``ray start`` started on this
-    machine), or start Ray here with ``num_cpus`` (default: every core); nothing if Ray is running
-    in this process already.
+    """Attach to the Ray cluster at ``address`` (``auto``: ``RAY_ADDRESS``, else the one ``ray
+    start`` started on this machine), or start Ray here with ``num_cpus`` (default: every core);
+    nothing if Ray is running in this process already.
+
+    Without an address a new local Ray is started even if a cluster runs on this machine
+    (``address="local"``): plain ``ray.init()`` would attach to that cluster, and a command
+    would run on resources the user did not ask for, or fail on ``num_cpus``.
 
     Ray starts its workers at niceness 15, so on a machine doing anything else they crawl (a
     training validation took 30x longer beside two other trainings). A Ray started here runs them
@@ -37,5 +41,5 @@ def init_ray(address: str | None = None, num_cpus: int | None = None, log_to_dri
         return
     if address is None:
         os.environ.setdefault("RAY_worker_niceness", "0")
-    ray.init(address=address, num_cpus=None if address else (num_cpus or os.cpu_count()),
+    ray.init(address=address or "local", num_cpus=None if address else (num_cpus or os.cpu_count()),
              include_dashboard=False, log_to_driver=log_to_driver)  # fmt: skip
