@@ -15,6 +15,7 @@ PAGES = {
     "gain_study": ("gain_study.md", {"gains"}),
     "controllers": ("controllers.md", {"implicit-targets", "implicit-values", "implicit-start", "implicit-consistency", "compare"}),
     "realistic": ("realistic.md", {"effects", "search", "retuned"}),
+    "sweep_rerun": ("scale-out.md", {"speedup", "rerun", "wall"}),
 }  # fmt: skip
 
 
