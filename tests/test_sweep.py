@@ -109,7 +109,8 @@ def test_an_interrupted_sweep_resumes_its_unfinished_trials(tmp_path, ray_sessio
     assert json.loads((run / "config.json").read_text())["started"] == started  # resumed, not started again
     summary = json.loads((store / "cut" / "sweep.json").read_text())
     assert {t["status"] for t in summary["trials"]} == {"finished"}
-    assert len(summary["calls"]) == 2 and summary["wall_time_s"] == round(sum(c["wall_time_s"] for c in summary["calls"]), 1)
+    assert len(summary["calls"]) == 2
+    assert summary["wall_time_s"] == round(sum(c["wall_time_s"] for c in summary["calls"]), 1)  # as it rounds
 
 
 def test_sweep_files_are_checked_before_anything_runs(tmp_path):
