@@ -201,6 +201,9 @@ def test_the_cache_left_by_a_run_is_sound(tmp_path: Path, fixed: bool) -> None:
     (folder,) = (tmp_path / "quad_ftc_gym" / "numba").iterdir()
     cached = {p.name.split("-")[0] for p in folder.glob("*.nbi")}
     assert {"dynamics._step_batch_parallel", "rollout._closed_loop_nsmpdc"} <= cached
+    # The serial and the parallel loop share one compile of the env step (one signature, int64).
+    (index,) = folder.glob("dynamics._step_one-*.nbi")
+    assert len(_cache._CacheFile(str(folder), index.name[: -len(".nbi")], _cache.source_key())._load_index()) == 1
     problems = _cache.audit(folder)
     if fixed:
         assert problems == []
