@@ -75,6 +75,7 @@ def ray_cluster(tmp_path: Path):
     finally:
         os.killpg(head.pid, signal.SIGTERM)
         head.wait(timeout=120)
+        log.close()
         shutil.rmtree(temp, ignore_errors=True)
 
 

@@ -109,16 +109,10 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--loop", type=Path, default=DOCS / "sources" / "first-round-loop.md", help="the loop's runs table")
     p.add_argument("--bench", type=Path, default=None, help="benchmarks/bench_sweep.py's --out file")
     p.add_argument("--write-docs", action="store_true")
-    p.add_argument("--only-speedup", action="store_true", help="only the benchmark's block (the sweep still running)")
     a = p.parse_args(argv)
-    if a.only_speedup:
-        if a.bench is None:
-            p.error("--only-speedup needs --bench")
-        blocks = {"speedup": tables([], [], 0.0, json.loads(a.bench.read_text()))["speedup"]}
-    else:
-        wall = json.loads((a.sweep / "sweep.json").read_text())["wall_time_s"]
-        bench = json.loads(a.bench.read_text()) if a.bench else None
-        blocks = tables(loop_runs(a.loop), sweep_runs(a.sweep), wall, bench)
+    wall = json.loads((a.sweep / "sweep.json").read_text())["wall_time_s"]
+    bench = json.loads(a.bench.read_text()) if a.bench else None
+    blocks = tables(loop_runs(a.loop), sweep_runs(a.sweep), wall, bench)
     for text in blocks.values():
         print(text + "\n")
     if a.write_docs:
