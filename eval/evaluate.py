@@ -66,6 +66,7 @@ from eval.runs import (
 )
 from eval.scores import scores_record, scores_table
 from eval.tables import monte_carlo, residual_vs_base, table_i, table_i_extended
+from quad_ftc_gym._interrupt import sigterm_as_interrupt
 from quad_ftc_gym._ray import require_ray
 from quad_ftc_gym.benchmark import make_task, task_names
 from quad_ftc_gym.controllers import CONTROLLERS
@@ -235,58 +236,63 @@ def main(argv: list[str] | None = None) -> Path:
         except ImportError:
             sys.exit("figures need matplotlib: pip install -e '.[plot]' (or pass --no-figures)")
     tmp, final = new_run_folder(cfg.out, cfg.tag)
-    try:
-        jobs: list[tuple[str, ...]]
-        if cfg.tasks:
-            chosen = [make_task(t) for t in cfg.tasks]
-            jobs = [(p, t.scenario, t.setting, t.id) for t in chosen for p in cfg.policies]
-        else:
-            jobs = [(p, s, st) for s in cfg.scenarios for st in cfg.settings for p in cfg.policies]
-        runs: list[Run] = []
-        skipped: list[str] = []
-        for job, run in zip(jobs, run_all(jobs, cfg.seeds, cfg.heldout, cfg.jobs, cfg.engine, cfg.shard, cfg.address)):
-            p, s, st = job[:3]
-            if run is None:
-                skipped.append(f"{policy_label(p)} on {s} ({st}): {skip_reason(p, s, st)}")
+    with sigterm_as_interrupt():  # a kill cleans up like Ctrl-C
+        try:
+            jobs: list[tuple[str, ...]]
+            if cfg.tasks:
+                chosen = [make_task(t) for t in cfg.tasks]
+                jobs = [(p, t.scenario, t.setting, t.id) for t in chosen for p in cfg.policies]
             else:
-                runs.append(run)
-        bases = {
-            policy_label(p): load_policy_checkpoint(p).spec.base
-            for p in cfg.policies
-            if p not in CONTROLLERS and not is_external(p) and load_policy_checkpoint(p).spec.base in CONTROLLERS
-        }
-        rows = [r for run in runs for r in metric_rows(run)]
-        command = shlex.join(["python", "-m", "eval", *(sys.argv[1:] if argv is None else argv)])
-        (tmp / "config.json").write_text(json.dumps({**asdict(cfg), "out": str(cfg.out), "command": command}, indent=1))
-        write_csv(tmp / "results.csv", rows)
-        (tmp / "results.json").write_text(json.dumps(rows, indent=1))
-        table = table_i(rows)
-        extended = table_i_extended(rows)
-        if extended:
-            table += "\n## Table I, extended: what the inputs cost\n\n" + extended
-        (tmp / "table.md").write_text(table)
-        mc = monte_carlo(rows)
-        if mc:
-            (tmp / "montecarlo.md").write_text(mc)
-        pairs = residual_vs_base(rows, bases)
-        if pairs:
-            (tmp / "residual_vs_base.md").write_text(pairs)
-        scored = ""
-        if cfg.tasks:
-            kinds = {policy_label(p): policy_kind(p) for p in cfg.policies}
-            record = scores_record(rows, command, run=final.name, kinds=kinds)
-            (tmp / "scores.json").write_text(json.dumps(record, indent=1))
-            scored = "## Benchmark scores (0 and 1: each task's reference policies; docs/benchmark.md)\n\n"
-            scored += scores_table(record)
-            (tmp / "scores.md").write_text(scored)
-        if cfg.figures:
-            from eval.figures import write_figures
+                jobs = [(p, s, st) for s in cfg.scenarios for st in cfg.settings for p in cfg.policies]
+            runs: list[Run] = []
+            skipped: dict[tuple[str, str, str | None], list[str]] = {}  # (scenario, setting, reason) -> policies
+            for job, run in zip(
+                jobs, run_all(jobs, cfg.seeds, cfg.heldout, cfg.jobs, cfg.engine, cfg.shard, cfg.address)
+            ):
+                p, s, st = job[:3]
+                if run is None:
+                    skipped.setdefault((s, st, skip_reason(p, s, st)), []).append(policy_label(p))
+                else:
+                    runs.append(run)
+            bases = {
+                policy_label(p): load_policy_checkpoint(p).spec.base
+                for p in cfg.policies
+                if p not in CONTROLLERS and not is_external(p) and load_policy_checkpoint(p).spec.base in CONTROLLERS
+            }
+            rows = [r for run in runs for r in metric_rows(run)]
+            command = shlex.join(["python", "-m", "eval", *(sys.argv[1:] if argv is None else argv)])
+            (tmp / "config.json").write_text(
+                json.dumps({**asdict(cfg), "out": str(cfg.out), "command": command}, indent=1)
+            )
+            write_csv(tmp / "results.csv", rows)
+            (tmp / "results.json").write_text(json.dumps(rows, indent=1))
+            table = table_i(rows)
+            extended = table_i_extended(rows)
+            if extended:
+                table += "\n## Table I, extended: what the inputs cost\n\n" + extended
+            (tmp / "table.md").write_text(table)
+            mc = monte_carlo(rows)
+            if mc:
+                (tmp / "montecarlo.md").write_text(mc)
+            pairs = residual_vs_base(rows, bases)
+            if pairs:
+                (tmp / "residual_vs_base.md").write_text(pairs)
+            scored = ""
+            if cfg.tasks:
+                kinds = {policy_label(p): policy_kind(p) for p in cfg.policies}
+                record = scores_record(rows, command, run=final.name, kinds=kinds)
+                (tmp / "scores.json").write_text(json.dumps(record, indent=1))
+                scored = "## Benchmark scores (0 and 1: each task's reference policies; docs/benchmark.md)\n\n"
+                scored += scores_table(record)
+                (tmp / "scores.md").write_text(scored)
+            if cfg.figures:
+                from eval.figures import write_figures
 
-            write_figures(runs, tmp)
-        tmp.rename(final)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
+                write_figures(runs, tmp)
+            tmp.rename(final)
+        except BaseException:
+            shutil.rmtree(tmp, ignore_errors=True)
+            raise
     print(table)
     if mc:
         print(mc)
@@ -294,8 +300,8 @@ def main(argv: list[str] | None = None) -> Path:
         print(pairs)
     if scored:
         print(scored)
-    for note in skipped:
-        print(f"skipped: {note}")
+    for (s, st, reason), labels in skipped.items():
+        print(f"skipped on {s} ({st}): {', '.join(labels)}: {reason}")
     failures: dict[tuple[str, str, str], list[dict[str, Any]]] = {}
     for r in rows:
         if r["failed"] and r["channel"] == "z":

@@ -308,11 +308,29 @@ def run_all(
     # The slow jobs (short control periods, the continuous-time yardstick) go first.
     order = sorted(range(len(jobs)), key=lambda i: make_setting(jobs[i][2]).control_dt)
     results: list[Run | None] = [None] * len(jobs)
-    with ProcessPoolExecutor(n, mp_context=mp.get_context("spawn"), initializer=_init_worker) as pool:
+    pool = ProcessPoolExecutor(n, mp_context=mp.get_context("spawn"), initializer=_init_worker)
+    try:
         futures = {pool.submit(run_one, *_args(jobs[i], seeds, heldout)): i for i in order}
         for fut in tqdm(as_completed(futures), total=len(jobs), desc=f"evaluating ({n} processes)", unit="run"):
             results[futures[fut]] = fut.result()
+    except BaseException:
+        _stop_now(pool)
+        raise
+    pool.shutdown()
     return results
+
+
+def _stop_now(pool: Any) -> None:
+    """End a process pool's workers at once and cancel what has not started: a Ctrl-C, a kill or a
+    failed job must not wait for the running jobs, which can take minutes (``shutdown`` alone
+    would, and a scheduler's kill grace period is seconds)."""
+    terminate = getattr(pool, "terminate_workers", None)  # Python 3.14
+    if terminate is not None:
+        terminate()
+        return
+    for proc in list((getattr(pool, "_processes", None) or {}).values()):
+        proc.terminate()
+    pool.shutdown(wait=True, cancel_futures=True)
 
 
 def _pack(policy: str) -> dict[str, Any] | None:

@@ -3,7 +3,12 @@
 import csv
 import json
 import re
+import signal
+import subprocess
+import sys
+import time
 import warnings
+from pathlib import Path
 
 import pytest
 
@@ -11,6 +16,8 @@ from eval.evaluate import PAPER_TABLE_I, main, parse_args
 from quad_ftc_gym.channels import CHANNELS
 from quad_ftc_gym.controllers import CONTROLLERS
 from quad_ftc_gym.metrics import EPISODE_METRICS
+
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def test_a_small_evaluation_writes_a_complete_run_folder(tmp_path):
@@ -57,6 +64,45 @@ def test_an_interrupted_run_leaves_no_folder_and_keeps_earlier_runs(tmp_path, mo
         main(["--policies", "npftc", "--scenarios", "nominal", "--out", str(tmp_path), "--no-figures"])
     assert [p.name for p in tmp_path.iterdir()] == ["20200101-000000"]
     assert (earlier / "table.md").read_text() == "done"
+
+
+@pytest.mark.skipif(not Path("/proc").is_dir(), reason="finds the worker processes through /proc")
+def test_a_killed_run_stops_its_workers_at_once_and_leaves_no_folder(tmp_path):
+    # A cluster scheduler's time limit sends SIGTERM, then SIGKILL seconds later: the run must
+    # clean up within them, not wait for its running jobs (minutes each) or leave .incomplete-*.
+    out = tmp_path / "runs"
+    cmd = [sys.executable, "-m", "eval", "--policies", "pid", "nsmpdc", "--scenarios", "heldout-faults",
+           "--settings", "digital", "--heldout", "400", "--jobs", "2", "--no-figures", "--out", str(out)]  # fmt: skip
+    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    try:
+        workers: set[str] = set()
+        deadline = time.monotonic() + 240
+        while len(workers) < 2 and proc.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.5)  # the pool spawns its workers once the run folder exists
+            workers = {c for t in Path(f"/proc/{proc.pid}/task").glob("*")
+                       for c in (t / "children").read_text().split()}  # fmt: skip
+            workers -= {c for c in workers if "multiprocessing" in _cmdline(c) and "resource_tracker" in _cmdline(c)}
+        assert proc.poll() is None and len(workers) >= 2, (
+            f"no workers seen: {proc.stderr.read() if proc.stderr else ''}"
+        )
+        time.sleep(2.0)  # the workers are inside their first jobs
+        proc.send_signal(signal.SIGTERM)
+        started = time.monotonic()
+        proc.wait(timeout=30)
+        assert time.monotonic() - started < 15
+    finally:
+        proc.kill()
+    assert proc.returncode != 0
+    assert not out.exists() or not list(out.iterdir())  # neither a run folder nor a .incomplete-* one
+    time.sleep(1.0)
+    assert not [w for w in workers if Path(f"/proc/{w}").exists() and _cmdline(w)], "a worker outlived the run"
+
+
+def _cmdline(pid: str) -> str:
+    try:
+        return Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode()
+    except OSError:
+        return ""
 
 
 @pytest.mark.parametrize(

@@ -36,9 +36,7 @@ import csv
 import json
 import math
 import shutil
-import signal
 import sys
-import threading
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
@@ -48,6 +46,7 @@ from typing import Any
 import numpy as np
 from tqdm.auto import tqdm
 
+from quad_ftc_gym._interrupt import sigterm_as_interrupt
 from quad_ftc_gym.residual import DEFAULT_AGENT_PERIOD, DEFAULT_BETA, VALIDATION_START, validation_metrics
 from quad_ftc_gym.settings import setting_names
 
@@ -308,10 +307,6 @@ def _callback(
     return TrainCallback()
 
 
-def _interrupt(signum: int, frame: Any) -> None:
-    raise KeyboardInterrupt(f"signal {signum}")
-
-
 def _reconcile(run: Path, state: dict[str, Any], step: int) -> dict[str, Any]:
     """Make a resumed run's record agree with ``checkpoints/latest`` (at ``step``): drop
     evaluations.csv rows written after it, and keep the best score of ``best/`` if that checkpoint
@@ -416,17 +411,13 @@ def train(
         print(f"resuming {run} at step {model.num_timesteps} of {total}")
     callback = _callback(run, cfg, spec, state, total, on_validation)
     remaining = max(0, total - int(model.num_timesteps))
-    main_thread = threading.current_thread() is threading.main_thread()  # not so in a Ray Tune trial
-    previous = signal.signal(signal.SIGTERM, _interrupt) if main_thread else None  # a kill saves like Ctrl-C
     try:
-        model.learn(remaining, callback=callback, reset_num_timesteps=resume is None, tb_log_name="run")
+        with sigterm_as_interrupt():  # a kill saves like Ctrl-C
+            model.learn(remaining, callback=callback, reset_num_timesteps=resume is None, tb_log_name="run")
     except KeyboardInterrupt:
         callback.save_latest()
         print(f"\ninterrupted at step {model.num_timesteps}; saved. Continue with: python -m train --resume {run}")
         raise
-    finally:
-        if main_thread:
-            signal.signal(signal.SIGTERM, previous)
     callback.save_latest()
     fps = callback.throughput()
     state["wall_time"] += callback.elapsed()

@@ -1,0 +1,31 @@
+"""A kill (SIGTERM: a cluster scheduler's time limit, ``kill``, a sweep stopping a trial) handled
+like Ctrl-C by the commands, so that they clean up: ``python -m train`` saves its checkpoint,
+``python -m eval`` removes its unfinished run folder and stops its workers."""
+
+from __future__ import annotations
+
+import signal
+import threading
+from collections.abc import Iterator
+from contextlib import contextmanager
+from typing import Any
+
+__all__ = ["sigterm_as_interrupt"]
+
+
+def _interrupt(signum: int, frame: Any) -> None:
+    raise KeyboardInterrupt(f"signal {signum}")
+
+
+@contextmanager
+def sigterm_as_interrupt() -> Iterator[None]:
+    """Within the block, SIGTERM raises KeyboardInterrupt in the main thread. Nothing changes
+    outside the main thread (a Ray Tune trial), where Python cannot install signal handlers."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGTERM, _interrupt)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
