@@ -131,6 +131,18 @@ class Run:
     wall: float
     task: str = ""
     """The benchmark task (``quad_ftc_gym.benchmark``) these episodes are, with its version; "" if none."""
+    rows: list[dict[str, Any]] | None = None
+    """``metric_rows`` computed where the episodes ran, for a run without traces (``TRACED_SCENARIOS``:
+    its ``error``, ``state``, ``reference``, ``u`` and ``saturated`` then have no samples)."""
+
+
+#: Scenarios whose runs keep their sampled traces (the figures draw them: few episodes). The others'
+#: episodes run ``CHUNK`` at a time and keep only their metric rows: 100 held-out schedules at 1 kHz
+#: are about 500 MB of traces, 900 would be 4.5 GB per worker and as much again in the parent.
+TRACED_SCENARIOS = frozenset({"paper-regulation", "paper-tracking"})
+
+#: Episodes simulated at once in a run without traces: bounds a worker's memory whatever the run's size.
+CHUNK = 25
 
 
 def skip_reason(policy: str, scenario: str, setting: str) -> str | None:
@@ -176,11 +188,35 @@ def run_one(
     ``policy_label(policy)``)."""
     if skip_reason(policy, scenario, setting) is not None:
         return None
-    scen = make_scenario(scenario, setting)
     label = label or policy_label(policy)
     eps = job_episodes(scenario, seeds, heldout, task)
+    first = 0 if part is None else part[0]
     if part is not None:
         eps = eps[part[0] : part[1]]
+    if scenario in TRACED_SCENARIOS:
+        return _simulate_run(policy, scenario, setting, label, eps, task)
+    rows: list[dict[str, Any]] = []
+    runs = []
+    for a in range(0, len(eps), CHUNK):  # a fresh policy per chunk, as in a shard of its own
+        run = _simulate_run(policy, scenario, setting, label, eps[a : a + CHUNK], task)
+        rows += metric_rows(run, first_episode=first + a)
+        runs.append(_without_traces(run))
+    return replace(merge_runs(runs), rows=rows)
+
+
+def _without_traces(run: Run) -> Run:
+    def empty(a: np.ndarray) -> np.ndarray:
+        return np.empty((a.shape[0], 0, *a.shape[2:]), a.dtype)
+
+    return replace(run, t=run.t[:0], error=empty(run.error), state=empty(run.state), reference=empty(run.reference),
+                   u=empty(run.u), saturated=empty(run.saturated))  # fmt: skip
+
+
+def _simulate_run(
+    policy: str, scenario: str, setting: str, label: str, eps: list[tuple[int, dict[str, Any]]], task: str
+) -> Run:
+    """The ``eps`` episodes of one policy x scenario x setting, with their traces."""
+    scen = make_scenario(scenario, setting)
     t0 = time.perf_counter()
     agent: Any = None
     if is_external(policy):
@@ -231,14 +267,22 @@ def merge_runs(parts: Sequence[Run]) -> Run:
     def cat(name: str) -> np.ndarray:
         return np.concatenate([getattr(p, name) for p in parts])
 
+    if len({p.rows is None for p in parts}) > 1:
+        raise ValueError(
+            f"shards of {first.policy} on {first.scenario} ({first.setting}) mix traced and trace-less runs"
+        )
+    rows = None if first.rows is None else [r for p in parts for r in (p.rows or [])]
     return replace(first, error=cat("error"), state=cat("state"), reference=cat("reference"), u=cat("u"),
                    saturated=cat("saturated"), end_time=cat("end_time"), reason=[r for p in parts for r in p.reason],
                    windows=[w for p in parts for w in p.windows], episodes=[e for p in parts for e in p.episodes],
-                   wall=sum(p.wall for p in parts))  # fmt: skip
+                   wall=sum(p.wall for p in parts), rows=rows)  # fmt: skip
 
 
-def metric_rows(run: Run) -> list[dict[str, Any]]:
-    """One row per episode and channel: ``EPISODE_METRICS`` on the episode's grid up to its end."""
+def metric_rows(run: Run, first_episode: int = 0) -> list[dict[str, Any]]:
+    """One row per episode and channel: ``EPISODE_METRICS`` on the episode's grid up to its end
+    (episodes numbered from ``first_episode``); a run without traces has its rows already."""
+    if run.rows is not None:
+        return run.rows
     rows = []
     for k, (seed, opts) in enumerate(run.episodes):
         end = run.end_time[k]
@@ -247,7 +291,7 @@ def metric_rows(run: Run) -> list[dict[str, Any]]:
         for ch, name in enumerate(CHANNELS):
             rows.append({
                 "policy": run.policy, "task": run.task, "scenario": run.scenario, "setting": run.setting, "seed": seed,
-                "episode": k, "options": json.dumps(opts), "channel": name,
+                "episode": first_episode + k, "options": json.dumps(opts), "channel": name,
                 **{m: float(vals[m][ch]) for m in METRICS},
                 "failed": bool(run.reason[k]),
                 "reason": run.reason[k], "end_time": float(end),

@@ -66,6 +66,24 @@ def test_an_interrupted_run_leaves_no_folder_and_keeps_earlier_runs(tmp_path, mo
     assert (earlier / "table.md").read_text() == "done"
 
 
+def test_many_episodes_keep_their_rows_not_their_traces_and_chunks_change_nothing(monkeypatch):
+    # 900 held-out schedules of traces are 4.5 GB per worker: runs of scenarios the figures do not
+    # draw keep only their metric rows, simulated CHUNK episodes at a time, with the same numbers.
+    from eval import runs
+
+    traced = runs._simulate_run(
+        "nsmpdc", "heldout-faults", "digital", "nsmpdc", runs.episodes("heldout-faults", [0], 5), ""
+    )
+    monkeypatch.setattr(runs, "CHUNK", 2)
+    light = runs.run_one("nsmpdc", "heldout-faults", "digital", [0], heldout=5)
+    assert light is not None and light.rows is not None and light.error.shape == (5, 0, 4)
+    assert runs.metric_rows(light) == runs.metric_rows(traced)
+    shards = [runs.run_one("nsmpdc", "heldout-faults", "digital", [0], heldout=5, part=p) for p in ((0, 3), (3, 5))]
+    assert runs.metric_rows(runs.merge_runs([r for r in shards if r is not None])) == runs.metric_rows(traced)
+    figure = runs.run_one("nsmpdc", "paper-tracking", "digital", [0])
+    assert figure is not None and figure.rows is None and figure.error.shape[1] > 1000  # the figures' traces
+
+
 @pytest.mark.skipif(not Path("/proc").is_dir(), reason="finds the worker processes through /proc")
 def test_a_killed_run_stops_its_workers_at_once_and_leaves_no_folder(tmp_path):
     # A cluster scheduler's time limit sends SIGTERM, then SIGKILL seconds later: the run must
