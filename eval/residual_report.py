@@ -1,4 +1,4 @@
-"""The residual-agent section of docs/results.md, from an evaluation run and the training runs.
+"""The residual-agent section of docs/results.md, from evaluation runs and the training runs' folders.
 
 - :func:`seed_table`: per algorithm x base controller, the change of held-out ITAE and control
   energy against the base on the same episodes, mean +- std over training seeds, and whether the
@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import csv
 import json
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -63,15 +64,19 @@ def changes(
     }
 
 
-def seed_table(eval_run: Path, scenario: str = "heldout-faults") -> str:
-    """Mean +- std over seeds of every algorithm x base: ITAE and energy changes per channel."""
-    specs = checkpoint_specs(eval_run)
-    rows = _rows(eval_run)
+def seed_table(eval_runs: Sequence[Path], scenario: str = "heldout-faults") -> str:
+    """Mean +- std over seeds of every algorithm x base: ITAE and energy changes per channel. Each
+    agent is paired with its base within its own evaluation run."""
+    found: list[tuple[tuple[str, str, str], dict[str, Any]]] = []
+    for eval_run in eval_runs:
+        rows = _rows(eval_run)
+        for label, spec in checkpoint_specs(eval_run).items():
+            if any(r["policy"] == label and r["scenario"] == scenario for r in rows):
+                key = (spec["algo"], spec["base"], str(spec["seed"]))
+                found.append((key, changes(rows, label, spec["base"], scenario)))
     groups: dict[tuple[str, str], list[dict[str, Any]]] = {}
-    for label, spec in sorted(specs.items(), key=lambda kv: (kv[1]["algo"], kv[1]["base"], str(kv[1]["seed"]))):
-        if not any(r["policy"] == label and r["scenario"] == scenario for r in rows):
-            continue
-        groups.setdefault((spec["algo"], spec["base"]), []).append(changes(rows, label, spec["base"], scenario))
+    for (algo, base, _), res in sorted(found, key=lambda kv: kv[0]):
+        groups.setdefault((algo, base), []).append(res)
     if not groups:
         return ""
     head = ("| agent | seeds | episodes | " + " | ".join(f"ITAE {c} [%]" for c in CHANNELS) + " | "
@@ -93,12 +98,13 @@ def seed_table(eval_run: Path, scenario: str = "heldout-faults") -> str:
     )
 
 
-def _runs(training: Path) -> list[Path]:
-    return sorted(p.parent for p in training.glob("*/evaluations.csv"))
+def _runs(training: Sequence[Path]) -> list[Path]:
+    return sorted((p.parent for folder in training for p in folder.glob("*/evaluations.csv")), key=lambda r: r.name)
 
 
-def training_curves(training: Path, path: Path) -> Path:
-    """Validation score (mean ITAE ratio to the base) against agent steps, one panel per agent."""
+def training_curves(training: Sequence[Path], path: Path) -> Path:
+    """Validation score (mean ITAE ratio to the base) against agent steps: one panel per agent, a row
+    per algorithm and a column per base controller."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -106,10 +112,12 @@ def training_curves(training: Path, path: Path) -> Path:
 
     runs = _runs(training)
     cfgs = {r: json.loads((r / "config.json").read_text())["config"] for r in runs}
-    panels = sorted({(c["algo"], c["base"]) for c in cfgs.values()})
-    fig, axes = plt.subplots(1, len(panels), figsize=(4.2 * len(panels), 3.4), squeeze=False, sharey=True)
+    algos = sorted({c["algo"] for c in cfgs.values()})
+    bases = sorted({c["base"] for c in cfgs.values()})
+    fig, axes = plt.subplots(len(algos), len(bases), figsize=(3.6 * len(bases), 3.0 * len(algos) + 0.6),
+                             squeeze=False, sharey=True)  # fmt: skip
     lowest = 1.0
-    for ax, (algo, base) in zip(axes[0], panels):
+    for ax, (algo, base) in zip(axes.flat, [(a, b) for a in algos for b in bases]):
         for run in runs:
             c = cfgs[run]
             if (c["algo"], c["base"]) != (algo, base):
@@ -125,13 +133,17 @@ def training_curves(training: Path, path: Path) -> Path:
                 ax.plot(*best[-1], marker="*", ms=11, color=ax.lines[-1].get_color())
         ax.axhline(1.0, color="k", lw=0.8, ls="--")
         ax.axhline(0.8, color="tab:green", lw=0.8, ls=":")
-        ax.set_title(f"residual {algo.upper()} on {base.upper()}")
+        ax.set_title(f"residual {algo.upper()} on {base.upper()}", fontsize=10)
+        if not ax.lines:  # this algorithm was not trained on this base
+            ax.text(0.5, 0.5, "not trained", transform=ax.transAxes, ha="center", va="center", color="0.5")
         ax.set_xlabel("agent steps")
         ax.ticklabel_format(axis="x", style="sci", scilimits=(0, 0))
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=8)
+        if ax.lines:
+            ax.legend(fontsize=8)
     axes[0][0].set_ylim(min(0.5, lowest - 0.05), 1.5)  # shared; higher scores are cut at 1.5
-    axes[0][0].set_ylabel("validation ITAE / base ITAE (mean of channels)")
+    for row in axes:
+        row[0].set_ylabel("validation ITAE / base ITAE\n(mean of channels)")
     fig.suptitle(
         "Training curves: dashed = base controller, dotted = goal (-20 %), star = best checkpoint", fontsize=10
     )
@@ -141,7 +153,7 @@ def training_curves(training: Path, path: Path) -> Path:
     return path
 
 
-def throughput_table(training: Path) -> str:
+def throughput_table(training: Sequence[Path]) -> str:
     lines = ["| run | agent steps | wall time [s] | agent steps/s | control steps/s | best at step | best score |",
              "|---|--:|--:|--:|--:|--:|--:|"]  # fmt: skip
     per_algo: dict[str, list[float]] = {}
@@ -165,7 +177,7 @@ def variants_table(variants: Path, reference: Path) -> str:
              "|---|---|--:|--:|--:|"]  # fmt: skip
     with (reference / "evaluations.csv").open() as f:
         ref = [(int(r["step"]), float(r["score"]), r["qualifies"] == "True") for r in csv.DictReader(f)]
-    for run in _runs(variants):
+    for run in _runs([variants]):
         cfg = json.loads((run / "config.json").read_text())["config"]
         with (run / "evaluations.csv").open() as f:
             ev = [(int(r["step"]), float(r["score"]), r["qualifies"] == "True") for r in csv.DictReader(f)]

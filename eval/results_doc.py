@@ -4,11 +4,13 @@
     python -m eval --scenarios heldout-faults --settings digital --heldout 100 --no-figures --tag mc100
                                                      # the Monte Carlo      -> runs/eval/<B>
     python -m eval.results_doc runs/eval/<A> runs/eval/<B>
-    # with the residual agents (docs/residual.md): the experiment and its evaluation
-    python -m train.experiment                                               # -> runs/experiment
-    python -m eval --policies runs/experiment/*/best --scenarios paper-tracking heldout-faults \
-        --settings digital --heldout 100 --no-figures --tag residual        # -> runs/eval/<C>
-    python -m eval.results_doc runs/eval/<A> runs/eval/<B> --residual runs/eval/<C> --training runs/experiment \
+    # with the residual agents (docs/residual.md): the experiments and their evaluations, one per folder
+    python -m train.sweep agents/sweeps/first-round.yml --storage runs/sweeps   # -> runs/sweeps/first-round
+    python -m train.sweep agents/sweeps/every-base.yml --storage runs           # -> runs/every-base
+    python -m eval --policies runs/sweeps/first-round/*/best --scenarios paper-tracking heldout-faults \
+        --settings digital --heldout 100 --no-figures --tag residual        # -> runs/eval/<C> (and <C2>)
+    python -m eval.results_doc runs/eval/<A> runs/eval/<B> --residual runs/eval/<C> runs/eval/<C2> \
+        --training runs/sweeps/first-round runs/every-base \
         --variants runs/ppo-variants      # optional: PPO variants (agents/hyperparams/variants/)
     # the realistic setting (section "The realistic setting"): its paper runs and Monte Carlo
     python -m eval --settings realistic --tag realistic-paper                                # -> <D>
@@ -43,9 +45,8 @@ Chatter columns (input total variation per second, share of input power above 50
 a rotor at its limit) are in Table I's extended version and the Monte Carlo table. Ideal setting: no actuator
 limits, 10 us steps (paper-tracking) or the continuous-time yardstick (paper-regulation);
 digital setting: 1 kHz control, reversible rotors limited to 1400 rad/s (docs/actuators.md).
-Residual agents (`ppo-npftc`, `ppo-nsmpdc`, `sac-npftc`, `sac-nsmpdc`): the checkpoints shipped in
-`checkpoints/` (checkpoints/README.md), in the digital setting they were trained in only; their
-experiment is the last section.
+Residual agents ({agents}): the checkpoints shipped in `checkpoints/` (checkpoints/README.md), in
+the digital setting they were trained in only; their experiments are the section "Residual agents".
 """
 
 TABLE = """## Table I: paper-tracking
@@ -93,16 +94,16 @@ What to compare:
 """
 
 
-RESIDUAL = """## Residual agents: PPO and SAC on NSMPDC and NPFTC
+RESIDUAL = """## Residual agents: PPO and SAC on the fixed controllers
 
 This section: `python -m eval.results_doc ... --residual {residual} --training {training}{variants_flag}`.
-Trained by `python -m train.experiment` (runs in `{training}`): {n_runs} runs, each on `random-faults`
-in the digital setting with one RK4 substep, the defaults of docs/residual.md (beta =
-(0.05, 0.2, 0.2, 0.05), 100 Hz decisions) and the hyperparameters of `agents/hyperparams/`.
-Each run's `best` checkpoint was chosen on validation schedules 900-907; evaluated by
-`python -m eval --policies {training}/*/best --scenarios paper-tracking heldout-faults --settings digital
---heldout 100` (run `{residual}`): held-out schedules 0-99, 10 RK4 substeps, every agent paired with
-its bare base controller on the same episodes.
+Trained by `python -m train.experiment` or its sweep files (`agents/sweeps/`; runs in {training_list}):
+{n_runs} runs, each on `random-faults` in the digital setting with one RK4 substep, the defaults of
+docs/residual.md (beta = (0.05, 0.2, 0.2, 0.05), 100 Hz decisions) and the hyperparameters of
+`agents/hyperparams/`. Each run's `best` checkpoint was chosen on validation schedules 900-907;
+evaluated by `python -m eval --policies <runs>/*/best --scenarios paper-tracking heldout-faults
+--settings digital --heldout 100` (runs {residual_list}): held-out schedules 0-99, 10 RK4 substeps,
+every agent paired with its bare base controller on the same episodes.
 
 ### Held-out schedules (100, digital): change against the base controller
 
@@ -119,8 +120,8 @@ its bare base controller on the same episodes.
 ### Training throughput
 
 {throughput}
-Per-checkpoint pairs (every agent against its base, per channel and scenario) are in
-`{residual}/residual_vs_base.md`.
+Per-checkpoint pairs (every agent against its base, per channel and scenario) are in each
+evaluation run's `residual_vs_base.md`.
 """
 
 #: What the experiment showed, read off the tables above (docs/residual.md has the setup).
@@ -167,21 +168,31 @@ of each file:
 {table}"""
 
 
-def residual_section(residual: Path, training: Path, figures: Path, variants: Path | None = None) -> str:
+def residual_section(residual: list[Path], training: list[Path], figures: Path, variants: Path | None = None) -> str:
     from eval.residual_report import seed_table, throughput_table, training_curves, variants_table
 
     training_curves(training, figures / "training_curves.png")
     return RESIDUAL.format(
-        training=training,
-        residual=residual,
-        n_runs=len(list(training.glob("*/summary.json"))),
+        training=" ".join(map(str, training)),
+        training_list=", ".join(f"`{t}`" for t in training),
+        residual=" ".join(map(str, residual)),
+        residual_list=", ".join(f"`{r.name}`" for r in residual),
+        n_runs=sum(len(list(t.glob("*/summary.json"))) for t in training),
         heldout=seed_table(residual, "heldout-faults"),
         tracking=seed_table(residual, "paper-tracking"),
         throughput=throughput_table(training),
         discussion=DISCUSSION,
-        variants=VARIANTS.format(table=variants_table(variants, training / "ppo-nsmpdc-seed0")) if variants else "",
+        variants=VARIANTS.format(table=variants_table(variants, training[0] / "ppo-nsmpdc-seed0")) if variants else "",
         variants_flag=f" --variants {variants}" if variants else "",
     )
+
+
+def shipped_agents(cfg: dict) -> str:
+    """The checkpoint policies of an evaluation run's configuration, as a list for the prose."""
+    from eval.runs import policy_label
+
+    names = [policy_label(p) for p in cfg["policies"] if (Path(p) / "checkpoint.json").is_file()]
+    return ", ".join(f"`{n}`" for n in names) or "none in this run"
 
 
 RESIDUAL_HEADING = "## Residual agents"
@@ -349,16 +360,21 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("paper_run", type=Path, help="run folder of `python -m eval`")
     p.add_argument("mc_run", type=Path, help="run folder of the held-out Monte Carlo")
     p.add_argument("--docs", type=Path, default=Path("docs"))
-    p.add_argument("--residual", type=Path, default=None, help="evaluation run of the residual agents")
-    p.add_argument("--training", type=Path, default=None, help="folder of the training runs (train.experiment)")
+    p.add_argument("--residual", type=Path, nargs="+", default=None, help="evaluation runs of the residual agents")
+    p.add_argument("--training", type=Path, nargs="+", default=None,
+                   help="folders of the training runs (train.experiment, train.sweep)")  # fmt: skip
     p.add_argument("--variants", type=Path, default=None, help="folder of PPO variant runs (optional)")
     p.add_argument("--realistic", type=Path, nargs=2, default=None, metavar=("PAPER_RUN", "MC_RUN"),
                    help="the realistic setting's runs: `python -m eval --settings realistic` and its Monte Carlo")  # fmt: skip
     a = p.parse_args(argv)
     if (a.residual is None) != (a.training is None):
         p.error("--residual and --training go together")
-    if a.residual is not None and not (a.residual / "results.json").is_file():
-        p.error(f"{a.residual} has no results.json: is it a complete evaluation run folder?")
+    for run in a.residual or []:
+        if not (run / "results.json").is_file():
+            p.error(f"{run} has no results.json: is it a complete evaluation run folder?")
+    for folder in a.training or []:
+        if not any(folder.glob("*/summary.json")):
+            p.error(f"{folder} holds no finished training run (*/summary.json)")
     runs = [(a.paper_run, "table.md"), (a.mc_run, "montecarlo.md")]
     if a.realistic is not None:
         runs += [(a.realistic[0], "results.json"), (a.realistic[1], "montecarlo.md")]
@@ -369,10 +385,12 @@ def main(argv: list[str] | None = None) -> None:
     mc_cfg = json.loads((a.mc_run / "config.json").read_text())
     figures = a.docs / "figures"
     figures.mkdir(parents=True, exist_ok=True)
-    extra = f" --residual {a.residual} --training {a.training}" if a.residual is not None else ""
+    extra = ""
+    if a.residual is not None:
+        extra = f" --residual {' '.join(map(str, a.residual))} --training {' '.join(map(str, a.training))}"
     extra += f" --variants {a.variants}" if a.variants is not None else ""
     extra += f" --realistic {a.realistic[0]} {a.realistic[1]}" if a.realistic is not None else ""
-    parts = [INTRO.format(paper=a.paper_run, mc=a.mc_run, extra=extra)]
+    parts = [INTRO.format(paper=a.paper_run, mc=a.mc_run, extra=extra, agents=shipped_agents(cfg))]
     described = {k: cfg[k] for k in ("policies", "scenarios", "settings", "seeds")}
     parts.append(TABLE.format(paper=a.paper_run.name, cfg=described, table=(a.paper_run / "table.md").read_text()))
     parts.append(MC.format(n=mc_cfg["heldout"], mc=a.mc_run.name, table=(a.mc_run / "montecarlo.md").read_text()))

@@ -55,7 +55,7 @@ def test_missing_and_corrupt_checkpoints_are_refused_before_anything_runs(tmp_pa
     assert not (tmp_path / "runs").exists()  # nothing was started
 
 
-def test_results_doc_reports_the_residual_experiment(tmp_path):
+def test_results_doc_reports_the_residual_experiments_of_several_folders(tmp_path):
     from eval.results_doc import main as results_doc
     from train.train import main as train
 
@@ -64,23 +64,27 @@ def test_results_doc_reports_the_residual_experiment(tmp_path):
         "QuadAttitudeFaultResidual-v0:\n  policy: 'MlpPolicy'\n  normalize: true\n  n_steps: 64\n  batch_size: 64\n"
         '  n_epochs: 1\n  policy_kwargs: "dict(log_std_init=-2.0, net_arch=[16, 16])"\n'
     )
-    training = tmp_path / "experiment"
-    for seed in (0, 1):
+    # Two experiments (folders), each with its own evaluation run: the section pools their seeds.
+    common = ["--out", str(tmp_path / "runs"), "--no-figures"]
+    folders, evals = [tmp_path / "first", tmp_path / "second"], []
+    for seed, training in enumerate(folders):
         train(["--algo", "ppo", "--base", "pid", "--seed", str(seed), "--timesteps", "128", "--n-envs", "2",
                "--eval-freq", "64", "--eval-episodes", "1", "--hyperparams", str(tiny), "--out", str(training),
                "--name", f"ppo-pid-seed{seed}", "--no-progress"])  # fmt: skip
-    common = ["--out", str(tmp_path / "runs"), "--no-figures"]
-    residual = main(["--policies", *(str(training / f"ppo-pid-seed{s}" / "best") for s in (0, 1)),
-                     "--scenarios", "heldout-faults", "--settings", "digital", "--heldout", "2", *common])  # fmt: skip
+        evals.append(main(["--policies", str(training / f"ppo-pid-seed{seed}" / "best"), "--scenarios",
+                           "heldout-faults", "--settings", "digital", "--heldout", "2", *common]))  # fmt: skip
     paper = main(["--policies", "pid", "--scenarios", "paper-tracking", "--settings", "digital", *common])
     docs = tmp_path / "docs"
-    results_doc([str(paper), str(residual), "--residual", str(residual), "--training", str(training),
+    results_doc([str(paper), str(evals[0]), "--residual", *map(str, evals), "--training", *map(str, folders),
                  "--docs", str(docs)])  # fmt: skip
     text = (docs / "results.md").read_text()
     row = next(line for line in text.splitlines() if line.startswith("| ppo+pid | 2 | 2 |"))
-    assert row.endswith("seeds |")
-    assert "| ppo-pid-seed0 | 128 |" in text
+    assert row.endswith("of 2 seeds |")
+    assert "| ppo-pid-seed0 | 128 |" in text and "| ppo-pid-seed1 | 128 |" in text
+    assert f"--residual {evals[0]} {evals[1]} --training {folders[0]} {folders[1]}" in text
     assert (docs / "figures" / "training_curves.png").stat().st_size > 10_000
+    with pytest.raises(SystemExit):  # a folder without finished runs is named, not silently empty
+        results_doc([str(paper), str(evals[0]), "--residual", str(evals[0]), "--training", str(tmp_path / "runs")])
 
 
 def test_the_shipped_checkpoints_load_and_fly():
