@@ -99,7 +99,8 @@ def seed_table(eval_runs: Sequence[Path], scenario: str = "heldout-faults") -> s
 
 
 def _runs(training: Sequence[Path]) -> list[Path]:
-    return sorted((p.parent for folder in training for p in folder.glob("*/evaluations.csv")), key=lambda r: r.name)
+    """The finished runs (``summary.json``) of the folders: a run still training is left out."""
+    return sorted((p.parent for folder in training for p in folder.glob("*/summary.json")), key=lambda r: r.name)
 
 
 def training_curves(training: Sequence[Path], path: Path) -> Path:
@@ -118,10 +119,12 @@ def training_curves(training: Sequence[Path], path: Path) -> Path:
                              squeeze=False, sharey=True)  # fmt: skip
     lowest = 1.0
     for ax, (algo, base) in zip(axes.flat, [(a, b) for a in algos for b in bases]):
+        plotted = False
         for run in runs:
             c = cfgs[run]
             if (c["algo"], c["base"]) != (algo, base):
                 continue
+            plotted = True
             with (run / "evaluations.csv").open() as f:
                 ev = list(csv.DictReader(f))
             steps = [int(e["step"]) for e in ev]
@@ -134,12 +137,12 @@ def training_curves(training: Sequence[Path], path: Path) -> Path:
         ax.axhline(1.0, color="k", lw=0.8, ls="--")
         ax.axhline(0.8, color="tab:green", lw=0.8, ls=":")
         ax.set_title(f"residual {algo.upper()} on {base.upper()}", fontsize=10)
-        if not ax.lines:  # this algorithm was not trained on this base
+        if not plotted:  # this algorithm was not trained on this base
             ax.text(0.5, 0.5, "not trained", transform=ax.transAxes, ha="center", va="center", color="0.5")
         ax.set_xlabel("agent steps")
         ax.ticklabel_format(axis="x", style="sci", scilimits=(0, 0))
         ax.grid(alpha=0.3)
-        if ax.lines:
+        if plotted:
             ax.legend(fontsize=8)
     axes[0][0].set_ylim(min(0.5, lowest - 0.05), 1.5)  # shared; higher scores are cut at 1.5
     for row in axes:

@@ -127,35 +127,47 @@ evaluation run's `residual_vs_base.md`.
 #: What the experiment showed, read off the tables above (docs/residual.md has the setup).
 DISCUSSION = """### What the numbers say
 
-- **SAC on NSMPDC meets the goal on the held-out schedules, for every seed.** ITAE falls by at
-  least a third on every channel, while no channel's control energy moves by more than a few per
-  cent. No episode fails. The hand-made PD residual of docs/residual.md already showed that
-  NSMPDC's fixed robust gain leaves this room. The learned residual uses more of it.
-- **On paper-tracking, SAC on NSMPDC improves the attitude channels as much, but z can get
-  worse.** On this single episode, z ITAE rises for two of the three seeds. Those two leave the
-  0.01 band in z after one of the paper's fault onsets and take seconds to return (the
-  `recovery_time` column of the run's `results.csv`). ITAE's time weighting punishes this,
-  because the paper's z fault comes late (25-28 s). A single episode of a fixed schedule is a
-  much weaker test than the 100 held-out schedules, but it shows that the agents are not
-  uniformly better.
-- **SAC's learning curves on NSMPDC rise again after about 150k steps**
-  ([training curves](#training-curves)). Validation keeps the best checkpoint, so longer SAC
-  training needs a decaying learning rate or earlier stopping rather than more steps.
-- **PPO on NSMPDC** lowers z ITAE by about a third. The other channels vary widely from seed to
-  seed, and no seed meets the goal: after 2M agent steps PPO's learning curves are still well
-  above SAC's after 150k.
-  - Of the three variants below, only more initial exploration helped, and only a little.
-  - A 3x learning rate was worse.
-  - With gSDE no checkpoint ever beat the base.
-- **On NPFTC neither algorithm changes ITAE by more than a few per cent**, and validation often
-  picks an early checkpoint (the `best at step` column below).
+- **SAC meets the goal on two bases, for every seed: NSMPDC and PID.** On the 100 held-out
+  schedules it lowers every channel's ITAE by a third to two thirds, and no channel's energy rises
+  by more than half a per cent (on PID the attitude energy falls by 7-8 %). No episode fails.
+  Both bases leave room that a bounded 100 Hz correction can take: NSMPDC's fixed robust gain,
+  PID's lack of any fault model.
+- **Halving PID's error does not make it a fault-tolerant controller.** The shipped `sac-pid`'s
+  held-out ITAE (z, phi, theta, psi: 0.82, 1.12, 0.87, 1.11 in the Monte Carlo table above) is still
+  four to six times INDI's and twenty or more times the implicit NPFTC's. The learned residual
+  closes part of the gap between a baseline and the model-based laws, not the gap itself.
+- **On paper-tracking, SAC on NSMPDC now meets the goal too** (z -28 %). The agents of the first
+  experiment, trained under the earlier reward, raised z ITAE on this episode for two of three
+  seeds: they left the 0.01 band in z after the paper's late z fault (25-28 s) and took seconds to
+  return. The retrained agents (the reward's termination term, docs/residual.md) do not. This
+  section does not separate whether the reward or the retraining made the difference.
+- **On INDI, SAC lowers the attitude error by a fifth to a quarter and leaves altitude as it is**
+  (z +1.0 +- 3.3 %), so the goal, which asks for every channel, is not met. The shipped seed's z
+  is 5.6 % worse than INDI's.
+- **On the implicit NPFTC**, SAC lowers roll by 17 % and yaw by 8 % and leaves z and pitch as they
+  are. Small as that is, it makes `sac-npftc-implicit` the best policy on the digital tasks
+  (docs/leaderboard.md).
+- **On the paper's NPFTC neither algorithm changes ITAE by more than 3 %**, and validation picks
+  early checkpoints (10,000-50,000 steps for SAC; the `best at step` column below).
   - This is what `python -m eval.studies.residual_authority` predicts: a fixed PD residual of the same
     authority gains little on NPFTC either.
   - NPFTC's digital-setting error is dominated by its chatter at the rotor limits, which a
-    bounded 100 Hz residual does not remove.
-  - The goal is not met on NPFTC.
-- **Energy is never the limit.** No agent raises any channel's mean energy by more than 10 %,
-  the bound model selection enforces.
+    bounded 100 Hz residual does not remove. The implicit NPFTC removes the chatter and leaves
+    the residual something to do.
+- **PPO on NSMPDC** lowers z ITAE by a third; the other channels vary widely from seed to seed
+  (psi -6.7 +- 28.8 %), and no seed meets the goal: after 2M agent steps PPO's validation scores
+  (0.80-0.91) are still well above SAC's after 150k (0.43-0.59). The hyperparameter variants the
+  first experiment tried for PPO (`agents/hyperparams/variants/`) were trained under the earlier
+  reward and are not rerun here.
+- **SAC's validation scores rise again after 100,000-150,000 steps on every base**
+  ([training curves](#training-curves)); validation keeps the best checkpoint, so longer SAC
+  training needs a decaying learning rate or earlier stopping rather than more steps. PPO's scores
+  on NSMPDC are still falling at 2M steps.
+- **Energy is never the limit.** On the held-out schedules no checkpoint raises any channel's
+  mean energy by more than 6.5 % (SAC on NPFTC, yaw); model selection refuses one above 10 %.
+- **Wall times.** The runs of `runs/sweeps/first-round` shared the 2 cores with evaluations and
+  with each other (docs/scale-out.md); their wall times and steps/s below are not a clean measure
+  of training speed.
 """
 
 
