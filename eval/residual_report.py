@@ -75,8 +75,8 @@ def seed_table(eval_runs: Sequence[Path], scenario: str = "heldout-faults") -> s
                 key = (spec["algo"], spec["base"], str(spec["seed"]))
                 found.append((key, changes(rows, label, spec["base"], scenario)))
     groups: dict[tuple[str, str], list[dict[str, Any]]] = {}
-    for (algo, base, _), res in sorted(found, key=lambda kv: kv[0]):
-        groups.setdefault((algo, base), []).append(res)
+    for (algo, base, _), change in sorted(found, key=lambda kv: kv[0]):
+        groups.setdefault((algo, base), []).append(change)
     if not groups:
         return ""
     head = ("| agent | seeds | episodes | " + " | ".join(f"ITAE {c} [%]" for c in CHANNELS) + " | "
