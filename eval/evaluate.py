@@ -235,8 +235,8 @@ def main(argv: list[str] | None = None) -> Path:
             import matplotlib  # noqa: F401
         except ImportError:
             sys.exit("figures need matplotlib: pip install -e '.[plot]' (or pass --no-figures)")
-    tmp, final = new_run_folder(cfg.out, cfg.tag)
     with sigterm_as_interrupt():  # a kill cleans up like Ctrl-C
+        tmp, final = new_run_folder(cfg.out, cfg.tag)
         try:
             jobs: list[tuple[str, ...]]
             if cfg.tasks:

@@ -146,6 +146,11 @@ def _load_model_file(name: str) -> ExternalPolicy:
         model = _algorithm_of(path).load(path, device="cpu")
     except Exception as e:
         raise ValueError(f"policy {name!r}: stable-baselines3 cannot load it ({e})") from e
+    from agents.residual import rowwise_linear_layers
+
+    # Row by row, like a checkpoint: an episode's actions must not depend on how many episodes
+    # share the call (the evaluation runs 25 at a time, a Ray shard --shard at a time).
+    rowwise_linear_layers(model.policy)
     shape = getattr(model.observation_space, "shape", None)
     if shape != (OBS_DIM,):
         raise ValueError(

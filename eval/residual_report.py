@@ -68,11 +68,16 @@ def seed_table(eval_runs: Sequence[Path], scenario: str = "heldout-faults") -> s
     """Mean +- std over seeds of every algorithm x base: ITAE and energy changes per channel. Each
     agent is paired with its base within its own evaluation run."""
     found: list[tuple[tuple[str, str, str], dict[str, Any]]] = []
+    where: dict[tuple[str, str, str], str] = {}
     for eval_run in eval_runs:
         rows = _rows(eval_run)
         for label, spec in checkpoint_specs(eval_run).items():
             if any(r["policy"] == label and r["scenario"] == scenario for r in rows):
                 key = (spec["algo"], spec["base"], str(spec["seed"]))
+                if key in where:  # one seed counted twice would shrink the spread
+                    raise ValueError(f"{spec['algo']} on {spec['base']}, seed {spec['seed']}, is evaluated twice on "
+                                     f"{scenario}: {where[key]} and {eval_run} ({label}); pass each agent once")  # fmt: skip
+                where[key] = f"{eval_run} ({label})"
                 found.append((key, changes(rows, label, spec["base"], scenario)))
     groups: dict[tuple[str, str], list[dict[str, Any]]] = {}
     for (algo, base, _), change in sorted(found, key=lambda kv: kv[0]):
@@ -83,6 +88,9 @@ def seed_table(eval_runs: Sequence[Path], scenario: str = "heldout-faults") -> s
             + " | ".join(f"energy {c} [%]" for c in CHANNELS) + " | failed (agent / base) | goal met |")  # fmt: skip
     lines = [head, "|---|--:|--:|" + "--:|" * 8 + "--:|---|"]
     for (algo, base), res in groups.items():
+        if len({r["episodes"] for r in res}) > 1:
+            raise ValueError(f"{algo} on {base}: its seeds were evaluated on different numbers of {scenario} "
+                             f"episodes ({sorted({r['episodes'] for r in res})}); pool runs of the same episodes")  # fmt: skip
         it = np.array([r["itae"] for r in res])
         en = np.array([r["energy"] for r in res])
         cells = [f"{m:+.1f} +- {s:.1f}" for m, s in zip(it.mean(0), it.std(0))]
@@ -100,7 +108,13 @@ def seed_table(eval_runs: Sequence[Path], scenario: str = "heldout-faults") -> s
 
 def _runs(training: Sequence[Path]) -> list[Path]:
     """The finished runs (``summary.json``) of the folders: a run still training is left out."""
-    return sorted((p.parent for folder in training for p in folder.glob("*/summary.json")), key=lambda r: r.name)
+    runs = sorted((p.parent for folder in training for p in folder.glob("*/summary.json")), key=lambda r: r.name)
+    names = [r.name for r in runs]
+    twice = sorted({n for n in names if names.count(n) > 1})
+    if twice:
+        raise ValueError(f"runs named {twice} are in more than one training folder ({[str(t) for t in training]}); "
+                         "pass each experiment once")  # fmt: skip
+    return runs
 
 
 def training_curves(training: Sequence[Path], path: Path) -> Path:

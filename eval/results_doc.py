@@ -194,9 +194,17 @@ def residual_section(residual: list[Path], training: list[Path], figures: Path, 
         tracking=seed_table(residual, "paper-tracking"),
         throughput=throughput_table(training),
         discussion=DISCUSSION,
-        variants=VARIANTS.format(table=variants_table(variants, training[0] / "ppo-nsmpdc-seed0")) if variants else "",
+        variants=VARIANTS.format(table=variants_table(variants, _reference_run(training))) if variants else "",
         variants_flag=f" --variants {variants}" if variants else "",
     )
+
+
+def _reference_run(training: list[Path], name: str = "ppo-nsmpdc-seed0") -> Path:
+    """The default run the PPO variants are compared with, from whichever training folder has it."""
+    for folder in training:
+        if (folder / name / "evaluations.csv").is_file():
+            return folder / name
+    raise SystemExit(f"--variants compares with the run {name}, which none of {[str(t) for t in training]} holds")
 
 
 def shipped_agents(cfg: dict) -> str:
@@ -407,7 +415,10 @@ def main(argv: list[str] | None = None) -> None:
     parts.append(TABLE.format(paper=a.paper_run.name, cfg=described, table=(a.paper_run / "table.md").read_text()))
     parts.append(MC.format(n=mc_cfg["heldout"], mc=a.mc_run.name, table=(a.mc_run / "montecarlo.md").read_text()))
     if a.residual is not None:
-        parts.append(residual_section(a.residual, a.training, figures, a.variants))
+        try:
+            parts.append(residual_section(a.residual, a.training, figures, a.variants))
+        except ValueError as e:  # the same agent or run passed twice, runs of different episodes
+            p.error(str(e))
     elif (a.docs / "results.md").is_file():
         kept = kept_residual_section((a.docs / "results.md").read_text())
         if kept is not None:

@@ -372,8 +372,16 @@ def _stop_now(pool: Any) -> None:
     if terminate is not None:
         terminate()
         return
-    for proc in list((getattr(pool, "_processes", None) or {}).values()):
+    procs = list((getattr(pool, "_processes", None) or {}).values())
+    for proc in procs:
         proc.terminate()
+    for proc in procs:
+        proc.join(5.0)
+    # A worker killed while sending a large result leaves the pool's reader waiting for the rest
+    # of the message; closing this process's copy of the pipe's write end gives it end-of-file.
+    writer = getattr(getattr(pool, "_result_queue", None), "_writer", None)
+    if writer is not None:
+        writer.close()
     pool.shutdown(wait=True, cancel_futures=True)
 
 

@@ -20,7 +20,9 @@ def _interrupt(signum: int, frame: Any) -> None:
 @contextmanager
 def sigterm_as_interrupt() -> Iterator[None]:
     """Within the block, SIGTERM raises KeyboardInterrupt in the main thread. Nothing changes
-    outside the main thread (a Ray Tune trial), where Python cannot install signal handlers."""
+    outside the main thread (a Ray Tune trial), where Python cannot install signal handlers.
+    ``ray.init`` inside the block installs Ray's own handler (``sys.exit``: SystemExit), so
+    cleanup code catches BaseException, not only KeyboardInterrupt."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
@@ -28,4 +30,5 @@ def sigterm_as_interrupt() -> Iterator[None]:
     try:
         yield
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        if previous is not None:  # None: a handler installed from C, which Python cannot put back
+            signal.signal(signal.SIGTERM, previous)

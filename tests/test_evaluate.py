@@ -2,8 +2,10 @@
 
 import csv
 import json
+import os
 import re
 import signal
+import struct
 import subprocess
 import sys
 import time
@@ -114,6 +116,41 @@ def test_a_killed_run_stops_its_workers_at_once_and_leaves_no_folder(tmp_path):
     assert not out.exists() or not list(out.iterdir())  # neither a run folder nor a .incomplete-* one
     time.sleep(1.0)
     assert not [w for w in workers if Path(f"/proc/{w}").exists() and _cmdline(w)], "a worker outlived the run"
+
+
+def _half_sent_result(started: str) -> None:
+    """A pool task that begins its result and never ends it, like a worker killed while sending."""
+    frame = sys._getframe()
+    while frame is not None and "result_queue" not in frame.f_locals:  # concurrent.futures' worker loop
+        frame = frame.f_back
+    assert frame is not None
+    writer = frame.f_locals["result_queue"]._writer
+    os.write(writer.fileno(), struct.pack("!i", 1 << 20))  # the length of a message that never comes
+    Path(started).touch()
+    time.sleep(600)
+
+
+def test_a_pool_stops_even_when_a_worker_dies_halfway_through_its_result(tmp_path):
+    import multiprocessing as mp
+    import threading
+    from concurrent.futures import ProcessPoolExecutor
+
+    from eval.runs import _stop_now
+
+    pool = ProcessPoolExecutor(1, mp_context=mp.get_context("spawn"))
+    started = tmp_path / "started"
+    pool.submit(_half_sent_result, str(started))
+    deadline = time.monotonic() + 120
+    while not started.exists() and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert started.exists()
+    stopper = threading.Thread(target=_stop_now, args=(pool,), daemon=True)
+    stopper.start()
+    stopper.join(20)
+    hung = stopper.is_alive()
+    if hung:  # unblock the pool's reader so that this process can still exit
+        pool._result_queue._writer.close()
+    assert not hung, "stopping the pool waited for the rest of a dead worker's result"
 
 
 def _cmdline(pid: str) -> str:

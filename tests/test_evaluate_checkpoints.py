@@ -55,7 +55,7 @@ def test_missing_and_corrupt_checkpoints_are_refused_before_anything_runs(tmp_pa
     assert not (tmp_path / "runs").exists()  # nothing was started
 
 
-def test_results_doc_reports_the_residual_experiments_of_several_folders(tmp_path):
+def test_results_doc_reports_the_residual_experiments_of_several_folders(tmp_path, capsys):
     from eval.results_doc import main as results_doc
     from train.train import main as train
 
@@ -85,6 +85,10 @@ def test_results_doc_reports_the_residual_experiments_of_several_folders(tmp_pat
     assert (docs / "figures" / "training_curves.png").stat().st_size > 10_000
     with pytest.raises(SystemExit):  # a folder without finished runs is named, not silently empty
         results_doc([str(paper), str(evals[0]), "--residual", str(evals[0]), "--training", str(tmp_path / "runs")])
+    with pytest.raises(SystemExit):  # one seed passed twice would shrink the spread
+        results_doc([str(paper), str(evals[0]), "--residual", str(evals[0]), str(evals[0]),
+                     "--training", *map(str, folders), "--docs", str(tmp_path / "docs2")])  # fmt: skip
+    assert "evaluated twice" in capsys.readouterr().err
 
 
 def test_the_shipped_checkpoints_load_and_fly():

@@ -84,7 +84,8 @@ def test_an_sb3_model_file_is_evaluated_through_the_command_line(sb3_model, tmp_
     vecnorm = VecNormalize.load(str(sb3_model.with_name("vecnormalize.pkl")), venv)
     vecnorm.training = False
     expected, _ = PPO.load(sb3_model, device="cpu").predict(vecnorm.normalize_obs(obs), deterministic=True)
-    np.testing.assert_allclose(policy.act(obs), expected, rtol=1e-6)
+    # (to float32 rounding: the loaded layers sum row by row, eval.external, SB3's multiply batches)
+    np.testing.assert_allclose(policy.act(obs), expected, rtol=1e-6, atol=1e-7)
 
 
 def test_a_policy_of_one_observation_is_called_per_episode():
