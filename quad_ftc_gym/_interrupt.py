@@ -10,16 +10,21 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from typing import Any
 
-__all__ = ["sigterm_as_interrupt"]
+__all__ = ["Terminated", "sigterm_as_interrupt"]
+
+
+class Terminated(KeyboardInterrupt):
+    """The KeyboardInterrupt of a SIGTERM (a Ctrl-C is a plain KeyboardInterrupt): a command that
+    runs others passes a kill on to them, where a Ctrl-C has reached them already."""
 
 
 def _interrupt(signum: int, frame: Any) -> None:
-    raise KeyboardInterrupt(f"signal {signum}")
+    raise Terminated(f"signal {signum}")
 
 
 @contextmanager
 def sigterm_as_interrupt() -> Iterator[None]:
-    """Within the block, SIGTERM raises KeyboardInterrupt in the main thread. Nothing changes
+    """Within the block, SIGTERM raises ``Terminated`` (a KeyboardInterrupt) in the main thread. Nothing changes
     outside the main thread (a Ray Tune trial), where Python cannot install signal handlers.
     ``ray.init`` inside the block installs Ray's own handler (``sys.exit``: SystemExit), so
     cleanup code catches BaseException, not only KeyboardInterrupt."""

@@ -131,3 +131,44 @@ def test_sweep_files_are_checked_before_anything_runs(tmp_path):
 def test_the_shipped_sweep_files_are_valid():
     for path in sorted((Path(__file__).parents[1] / "agents" / "sweeps").glob("*.yml")):
         load_sweep(path)
+
+
+# A stand-in for `python -m train`: it saves (writes `saved`) when it gets SIGTERM, as train does.
+FAKE_TRAIN = """
+import pathlib, signal, sys, time
+run = pathlib.Path(sys.argv[1]); run.mkdir(parents=True, exist_ok=True)
+def stop(*args):
+    (run / "saved").write_text("yes")
+    sys.exit(1)
+signal.signal(signal.SIGTERM, stop)
+(run / "started").write_text("yes")
+time.sleep(120)
+"""
+
+LOCAL_SWEEP = """
+import sys
+import train.sweep as sweep
+sweep.local_command = lambda spec, config, run: [sys.executable, "-c", sys.argv[2], str(run)]
+spec = sweep.SweepSpec("fake", {"algo": ["sac"], "base": ["pid"], "seed": [0, 1, 2]})
+sweep.run_local(spec, storage=sys.argv[1], jobs=2)
+"""
+
+
+def test_a_killed_local_sweep_passes_the_kill_on_so_that_its_runs_save(tmp_path):
+    # Killing the local engine used to leave its `python -m train` processes running as orphans.
+    root = Path(__file__).resolve().parents[1]
+    proc = subprocess.Popen([sys.executable, "-c", LOCAL_SWEEP, str(tmp_path), FAKE_TRAIN], cwd=root,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)  # fmt: skip
+    runs = [tmp_path / "fake" / f"sac-pid-seed{s}" for s in (0, 1)]
+    try:
+        deadline = time.monotonic() + 120
+        while not all((r / "started").is_file() for r in runs):
+            assert proc.poll() is None and time.monotonic() < deadline, proc.stdout.read() if proc.stdout else ""
+            time.sleep(0.2)
+        proc.send_signal(signal.SIGTERM)
+        out, _ = proc.communicate(timeout=60)
+    finally:
+        proc.kill()
+    assert proc.returncode != 0 and "Continue with the same command" in out
+    assert all((r / "saved").is_file() for r in runs), "a run was not told to save"
+    assert not (tmp_path / "fake" / "sac-pid-seed2").exists()  # nothing new started after the kill

@@ -49,6 +49,7 @@ import itertools
 import json
 import math
 import shutil
+import signal
 import subprocess
 import sys
 import tempfile
@@ -59,6 +60,7 @@ from typing import Any
 
 import yaml
 
+from quad_ftc_gym._interrupt import Terminated, sigterm_as_interrupt
 from quad_ftc_gym._ray import RAY_EXTRA, init_ray, require_ray
 
 __all__ = ["EVAL_FREQ", "SweepSpec", "hyperparams_file", "load_sweep", "main", "run_name", "run_sweep"]
@@ -554,27 +556,52 @@ def run_local(spec: SweepSpec, storage: str = "runs/sweeps", jobs: int = 2) -> P
     running: list[tuple[str, subprocess.Popen[bytes], float]] = []
     failed = []
     t0 = time.perf_counter()
-    while todo or running:
-        while todo and len(running) < jobs:
-            config = todo.pop(0)
-            name = spec.folder_name(config)
-            with (path / f"{name}.log").open("a") as log:
-                proc = subprocess.Popen(local_command(spec, config, path / name), stdout=log, stderr=subprocess.STDOUT)
-            running.append((name, proc, time.perf_counter()))
-            print(f"started {name}", flush=True)
-        time.sleep(2.0)
-        for item in list(running):
-            name, proc, start = item
-            if proc.poll() is not None:
-                running.remove(item)
-                if proc.returncode != 0:
-                    failed.append(name)
-                status = "done" if proc.returncode == 0 else f"FAILED (exit {proc.returncode})"
-                print(f"{status}: {name} in {time.perf_counter() - start:.0f} s", flush=True)
+    try:
+        with sigterm_as_interrupt():
+            while todo or running:
+                while todo and len(running) < jobs:
+                    config = todo.pop(0)
+                    name = spec.folder_name(config)
+                    with (path / f"{name}.log").open("a") as log:
+                        cmd = local_command(spec, config, path / name)
+                        proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT)
+                    running.append((name, proc, time.perf_counter()))
+                    print(f"started {name}", flush=True)
+                time.sleep(2.0)
+                for item in list(running):
+                    name, proc, start = item
+                    if proc.poll() is not None:
+                        running.remove(item)
+                        if proc.returncode != 0:
+                            failed.append(name)
+                        status = "done" if proc.returncode == 0 else f"FAILED (exit {proc.returncode})"
+                        print(f"{status}: {name} in {time.perf_counter() - start:.0f} s", flush=True)
+    except KeyboardInterrupt as e:
+        _stop_runs([proc for _, proc, _ in running], forward=isinstance(e, Terminated))
+        print(f"\ninterrupted; the running runs saved their checkpoints. Continue with the same command: "
+              f"finished runs are kept, the others resume (runs in {path})", flush=True)  # fmt: skip
+        raise
     print(f"sweep finished in {time.perf_counter() - t0:.0f} s; runs in {path}")
     if failed:
         raise RuntimeError(f"failed runs (see their .log files in {path}): {failed}")
     return path
+
+
+def _stop_runs(procs: list[subprocess.Popen[bytes]], forward: bool, save_time: float = 300.0) -> None:
+    """Stop the sweep's ``python -m train`` processes so that each saves its checkpoint: pass a
+    kill on at once (``forward``); after a Ctrl-C, which the whole process group received, give
+    them a few seconds to stop by themselves first (a second signal would cut their save short)."""
+    deadline = time.monotonic() + (0.0 if forward else 10.0)
+    while any(p.poll() is None for p in procs) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    for p in procs:
+        if p.poll() is None:
+            p.send_signal(signal.SIGTERM)  # python -m train saves on SIGTERM like on Ctrl-C
+    for p in procs:
+        try:
+            p.wait(save_time)
+        except subprocess.TimeoutExpired:
+            p.kill()
 
 
 def main(argv: list[str] | None = None) -> Path | str:
