@@ -11,6 +11,7 @@ import sys
 import time
 import warnings
 from pathlib import Path
+from types import FrameType
 
 import pytest
 
@@ -120,7 +121,7 @@ def test_a_killed_run_stops_its_workers_at_once_and_leaves_no_folder(tmp_path):
 
 def _half_sent_result(started: str) -> None:
     """A pool task that begins its result and never ends it, like a worker killed while sending."""
-    frame = sys._getframe()
+    frame: FrameType | None = sys._getframe()
     while frame is not None and "result_queue" not in frame.f_locals:  # concurrent.futures' worker loop
         frame = frame.f_back
     assert frame is not None
@@ -149,7 +150,7 @@ def test_a_pool_stops_even_when_a_worker_dies_halfway_through_its_result(tmp_pat
     stopper.join(20)
     hung = stopper.is_alive()
     if hung:  # unblock the pool's reader so that this process can still exit
-        pool._result_queue._writer.close()
+        getattr(pool, "_result_queue")._writer.close()  # noqa: B009 (private to concurrent.futures)
     assert not hung, "stopping the pool waited for the rest of a dead worker's result"
 
 
