@@ -128,8 +128,9 @@ evaluation run's `residual_vs_base.md`.
 DISCUSSION = """### What the numbers say
 
 - **SAC meets the goal on two bases, for every seed: NSMPDC and PID.** On the 100 held-out
-  schedules it lowers every channel's ITAE by a third to two thirds, and no channel's energy rises
-  by more than half a per cent (on PID the attitude energy falls by 7-8 %). No episode fails.
+  schedules it lowers every channel's ITAE by more than a quarter (by up to two thirds), and no
+  channel's energy rises by more than half a per cent (on PID the attitude energy falls by 4-12 %).
+  No episode fails.
   Both bases leave room that a bounded 100 Hz correction can take: NSMPDC's fixed robust gain,
   PID's lack of any fault model.
 - **Halving PID's error does not make it a fault-tolerant controller.** The shipped `sac-pid`'s
