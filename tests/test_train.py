@@ -123,6 +123,29 @@ def test_ship_copies_the_best_run_by_validation_score(tmp_path):
     )
 
 
+def test_ship_learns_below_leaves_out_and_removes_agents_that_do_not_learn(tmp_path, capsys):
+    from train.experiment import main as experiment_main
+    from train.experiment import ship
+
+    out, dest = tmp_path / "every-base", tmp_path / "checkpoints"
+    for algo, base, score in (("ppo", "indi", 0.97), ("ppo", "pid", 0.6), ("sac", "indi", 0.77)):
+        run = out / f"{algo}-{base}-seed0"
+        (run / "best").mkdir(parents=True)
+        (run / "config.json").write_text(json.dumps({"config": {"algo": algo, "base": base, "seed": 0}}))
+        (run / "summary.json").write_text(json.dumps({"best_score": score}))
+        (run / "best" / "checkpoint.json").write_text(json.dumps({"num_timesteps": 10}))
+    assert {p.name for p in ship(out, dest)} == {"ppo-indi", "ppo-pid", "sac-indi"}  # no rule: every agent
+    assert {p.name for p in ship(out, dest, learns_below=0.95)} == {"ppo-pid", "sac-indi"}
+    assert "not shipping ppo-indi: its best seed (ppo-indi-seed0) scores 0.970" in capsys.readouterr().out
+    assert not (dest / "ppo-indi").exists() and "`ppo-indi`" not in (dest / "README.md").read_text()
+    assert "| `ppo-pid` | `ppo-pid-seed0` | 10 | 0.600 | - | 1 |" in (dest / "README.md").read_text()
+    with pytest.raises(ValueError, match="learns_below must be in"):
+        ship(out, dest, learns_below=95)
+    with pytest.raises(SystemExit):
+        experiment_main(["--ship", "--out", str(out), "--learns-below", "nan"])
+    assert "learns_below must be in (0, 1]" in capsys.readouterr().err
+
+
 def test_ship_picks_from_scratch_runs_by_failures_then_flight_and_keeps_other_rows(tmp_path):
     from train.experiment import ship
 

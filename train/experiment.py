@@ -108,11 +108,17 @@ def _budget(run: Path, cfg: dict) -> float:
     return round(float(cfg["timesteps"]) / nominal, 3)
 
 
-def ship(out: Path, dest: Path = SHIP_DIR) -> list[Path]:
+def ship(out: Path, dest: Path = SHIP_DIR, learns_below: float | None = None) -> list[Path]:
     """Copy the best run's ``best`` checkpoint of every algorithm x base x budget to
     ``dest/<ship_name>`` and list their provenance in ``dest/README.md`` (rows of checkpoints
     shipped from other experiments are kept). Residual runs: the lowest validation score; from
-    scratch: the fewest validation failures, then the longest mean flight, then the score."""
+    scratch: the fewest validation failures, then the longest mean flight, then the score.
+
+    ``learns_below``: ship a residual agent only where it learns, i.e. its best seed's validation
+    score (ITAE / base ITAE) is below this; an agent that does not is left out, and a copy shipped
+    earlier under its name is removed with its row."""
+    if learns_below is not None and not 0 < learns_below <= 1:
+        raise ValueError(f"learns_below must be in (0, 1] (a validation score, ITAE / base ITAE), got {learns_below}")
     groups: dict[tuple[str, str, float], list[tuple[tuple[float, ...], Path]]] = {}
     for summary in sorted(out.glob("*/summary.json")):
         run = summary.parent
@@ -145,13 +151,22 @@ def ship(out: Path, dest: Path = SHIP_DIR) -> list[Path]:
     for (algo, base, budget), runs in sorted(groups.items()):
         _, run = min(runs)
         target = dest / ship_name(algo, base, budget)
+        score = min(runs)[0][-1]
+        if learns_below is not None and base != "none" and not score < learns_below:
+            print(f"not shipping {target.name}: its best seed ({run.name}) scores {score:.3f} on validation, "
+                  f"not below {learns_below:g}: it does not learn on {base}")  # fmt: skip
+            if target.is_dir():
+                shutil.rmtree(target)
+                print(f"removed {target}, shipped earlier")
+            rows.pop(target.name, None)
+            continue
         shutil.rmtree(target, ignore_errors=True)
         shutil.copytree(run / "best", target)  # best/ never holds a replay buffer
         meta = json.loads((run / "best" / "checkpoint.json").read_text())
         val = meta.get("validation", {})
         flown = f"{val['failures']} failed, {val['survival']:.1f} s" if base == "none" else "-"
         rows[target.name] = [f"`{target.name}`", f"`{run.name}`", str(meta["num_timesteps"]),
-                             f"{min(runs)[0][-1]:.3f}", flown, str(len(runs))]  # fmt: skip
+                             f"{score:.3f}", flown, str(len(runs))]  # fmt: skip
         shipped.append(target)
     header = "| checkpoint | from run | agent steps | validation score | validation flights | seeds |"
     body = ["| " + " | ".join(cells) + " |" for _, cells in sorted(rows.items())]
@@ -162,6 +177,8 @@ def ship(out: Path, dest: Path = SHIP_DIR) -> list[Path]:
         "(held-out schedules 900-907; never the test schedules 0-99). Residual agents: the lowest validation score "
         "(mean ITAE / base ITAE over channels). From scratch (`*-scratch*`, base `none`): the fewest failed "
         "validation episodes, then the longest mean flight, then the score (mean ITAE / PID ITAE). "
+        "With `--learns-below S`, a residual agent ships only where it learns: if its best seed's validation score is "
+        "below S (the every-base runs were shipped with S = 0.95; docs/residual.md lists the agents left out). "
         "`python -m eval` evaluates the residual agents beside their base controllers; docs/results.md says how "
         "long the experiments take.\n\n" + header + "\n|---|---|--:|--:|---|--:|\n" + "\n".join(body) + "\n"
     )
@@ -183,6 +200,8 @@ def main(argv: list[str] | None = None) -> None:
     )
     p.add_argument("--out", type=Path, default=Path("runs/experiment"))
     p.add_argument("--ship", action="store_true", help="only copy the best checkpoints to checkpoints/")
+    p.add_argument("--learns-below", type=float, metavar="SCORE",
+                   help="with --ship: ship a residual agent only if its best validation score is below SCORE")  # fmt: skip
     p.add_argument("--reselect", action="store_true",
                    help="only re-validate the saved checkpoints of the from-scratch runs in --out and reselect best")  # fmt: skip
     a = p.parse_args(argv)
@@ -191,7 +210,11 @@ def main(argv: list[str] | None = None) -> None:
             reselect(summary.parent)
         return
     if a.ship:
-        for target in ship(a.out):
+        try:
+            shipped = ship(a.out, learns_below=a.learns_below)
+        except ValueError as e:
+            p.error(str(e))
+        for target in shipped:
             print(f"shipped {target}")
         return
     if not a.budget > 0:
