@@ -19,14 +19,17 @@ import hashlib
 import json
 import os
 import shutil
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import torch
+from gymnasium import spaces
 from stable_baselines3 import PPO, SAC
 from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.vec_env import VecEnv, VecMonitor, VecNormalize
 
 from agents.hyperparams import ZOO_KEYS
@@ -260,6 +263,26 @@ def rowwise_linear_layers(module: torch.nn.Module) -> torch.nn.Module:
     return module
 
 
+def deterministic_actions(policy: BasePolicy) -> Callable[[np.ndarray], np.ndarray]:
+    """``policy.predict(obs, deterministic=True)[0]`` for a batch of observations (N, d), bit for
+    bit, without what ``predict`` repeats on every call: the switch to eval mode (a walk over
+    every submodule) and the input checks. Those were half of an agent's time per call in an
+    evaluation (1.0 of 2.6 s in 3,500 calls of one episode)."""
+    space = policy.action_space
+    if not isinstance(space, spaces.Box):
+        raise TypeError(f"deterministic_actions needs a Box action space, got {space}")
+
+    def act(obs: np.ndarray) -> np.ndarray:
+        if policy.training:  # someone switched it back; predict would switch it off again
+            policy.set_training_mode(False)
+        with torch.no_grad():
+            out = policy._predict(torch.as_tensor(obs, device=policy.device), deterministic=True)
+        a = out.cpu().numpy().reshape((-1, *space.shape))
+        return policy.unscale_action(a) if policy.squash_output else np.clip(a, space.low, space.high)
+
+    return act
+
+
 @dataclass
 class Checkpoint:
     """A loaded checkpoint: ``model`` (SB3, on CPU, its linear layers ``RowwiseLinear``: an
@@ -270,6 +293,7 @@ class Checkpoint:
     spec: ResidualSpec
     model: BaseAlgorithm
     meta: dict[str, Any] = field(repr=False)
+    _act: Callable[[np.ndarray], np.ndarray] | None = field(default=None, init=False, repr=False, compare=False)
 
     @property
     def num_timesteps(self) -> int:
@@ -286,8 +310,9 @@ class Checkpoint:
 
     def residual(self, agent_obs: np.ndarray) -> np.ndarray:
         """Deterministic residuals (N, 4) for agent observations (N, 34)."""
-        action, _ = self.model.predict(self.normalize(agent_obs), deterministic=True)
-        return np.asarray(action, dtype=np.float64)
+        if self._act is None:
+            self._act = deterministic_actions(self.model.policy)
+        return np.asarray(self._act(self.normalize(agent_obs)), dtype=np.float64)
 
     def policy(self, scenario: Scenario | str, name: str | None = None) -> ResidualPolicy:
         """The agent on its base controller, built for ``scenario`` (its nominal model and rate)."""
@@ -341,10 +366,10 @@ def live_policy(
     policy.load_state_dict(model.policy.state_dict())
     policy.set_training_mode(False)
     rowwise_linear_layers(policy)
+    act = deterministic_actions(policy)
 
     def residual(agent_obs: np.ndarray) -> np.ndarray:
-        action, _ = policy.predict(vecnorm.normalize_obs(agent_obs), deterministic=True)
-        return np.asarray(action, dtype=np.float64)
+        return np.asarray(act(vecnorm.normalize_obs(agent_obs)), dtype=np.float64)
 
     return residual_policy(residual, spec, scenario, spec.label)
 

@@ -98,6 +98,10 @@ def test_a_checkpoints_action_for_a_row_does_not_depend_on_the_rest_of_the_batch
         assert np.array_equal(parts, whole), size
     sb3, _ = model.predict(ckpt.normalize(obs), deterministic=True)  # the same network, up to rounding
     np.testing.assert_allclose(whole, sb3, rtol=0, atol=1e-6)
+    # the shortcut past predict's per-call checks gives predict's bits on the same (row-wise) layers
+    assert np.array_equal(whole, ckpt.model.predict(ckpt.normalize(obs), deterministic=True)[0])
+    ckpt.model.policy.set_training_mode(True)  # and it does not act in training mode
+    assert np.array_equal(ckpt.residual(obs), whole) and not ckpt.model.policy.training
 
 
 def test_a_checkpoint_refuses_another_control_rate(tmp_path):
