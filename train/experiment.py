@@ -154,7 +154,7 @@ def ship(out: Path, dest: Path = SHIP_DIR, learns_below: float | None = None) ->
         score = min(runs)[0][-1]
         if learns_below is not None and base != "none" and not score < learns_below:
             print(f"not shipping {target.name}: its best seed ({run.name}) scores {score:.3f} on validation, "
-                  f"not below {learns_below:g}: it does not learn on {base}")  # fmt: skip
+                  f"not below {learns_below:g}: too close to {base} alone")  # fmt: skip
             if target.is_dir():
                 shutil.rmtree(target)
                 print(f"removed {target}, shipped earlier")
