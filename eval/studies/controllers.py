@@ -1,5 +1,7 @@
-"""The fixed controllers on the evaluation's episodes: the implicit NPFTC against issue 11's
-targets, and where INDI and PID stand (docs/controllers.md).
+"""The fixed controllers on the evaluation's episodes: the implicit NPFTC against the targets of
+a non-chattering NPFTC (``TARGETS``: ITAE within 10 % of the paper's NPFTC; input variation and
+energy within 1.5x NSMPDC's; a rotor at its limit in at most 2 % of steps), and where INDI and
+PID stand (docs/controllers.md).
 
     python -m eval.studies.controllers                 # about 1.5 minutes (kernels compiled)
     python -m eval.studies.controllers --write-docs    # and write docs/controllers.md's tables
@@ -8,8 +10,8 @@ Digital setting, ``paper-tracking`` and the held-out schedules 0-99 (those of ``
 --scenarios heldout-faults --heldout 100``), every controller with its default gains on the same
 episodes. For the implicit NPFTC (the paper's NPFTC gains and the disturbance prediction) each
 target is a ratio of per-channel means over the episodes that did not fail, against the paper's
-NPFTC or NSMPDC; a row is met when every channel meets it. The targets are the issue's,
-unchanged.
+NPFTC or NSMPDC; a row is met when every channel meets it. They are the targets the implicit
+NPFTC was built to meet, unchanged.
 """
 
 from __future__ import annotations
