@@ -51,6 +51,7 @@ __all__ = [
     "ResidualSAC",
     "ResidualSpec",
     "build_agent",
+    "deterministic_actions",
     "live_policy",
     "load_checkpoint",
     "make_train_env",
@@ -271,8 +272,13 @@ def deterministic_actions(policy: BasePolicy) -> Callable[[np.ndarray], np.ndarr
     space = policy.action_space
     if not isinstance(space, spaces.Box):
         raise TypeError(f"deterministic_actions needs a Box action space, got {space}")
+    obs_shape = tuple(policy.observation_space.shape or ())
 
     def act(obs: np.ndarray) -> np.ndarray:
+        obs = np.array(obs)  # a copy, as predict makes: any strides, never read-only
+        if obs.ndim != 2 or obs.shape[1:] != obs_shape:
+            raise ValueError(f"expected a batch of observations of shape (N, {', '.join(map(str, obs_shape))}), "
+                             f"got shape {obs.shape}")  # fmt: skip
         if policy.training:  # someone switched it back; predict would switch it off again
             policy.set_training_mode(False)
         with torch.no_grad():
@@ -293,7 +299,6 @@ class Checkpoint:
     spec: ResidualSpec
     model: BaseAlgorithm
     meta: dict[str, Any] = field(repr=False)
-    _act: Callable[[np.ndarray], np.ndarray] | None = field(default=None, init=False, repr=False, compare=False)
 
     @property
     def num_timesteps(self) -> int:
@@ -310,9 +315,8 @@ class Checkpoint:
 
     def residual(self, agent_obs: np.ndarray) -> np.ndarray:
         """Deterministic residuals (N, 4) for agent observations (N, 34)."""
-        if self._act is None:
-            self._act = deterministic_actions(self.model.policy)
-        return np.asarray(self._act(self.normalize(agent_obs)), dtype=np.float64)
+        act = deterministic_actions(self.model.policy)  # nothing cached: a copy or a new model stays right
+        return np.asarray(act(self.normalize(agent_obs)), dtype=np.float64)
 
     def policy(self, scenario: Scenario | str, name: str | None = None) -> ResidualPolicy:
         """The agent on its base controller, built for ``scenario`` (its nominal model and rate)."""

@@ -105,15 +105,15 @@ class Config:
     max_retry_time: float = 90.0
     """Seconds the run may spend redoing repeats other processes disturbed (0: never redo)."""
     target_single: float = 50_000.0
-    """Issue target: single env steps/s with 10 RK4 substeps per step."""
+    """Speed target: single env steps/s with 10 RK4 substeps per step."""
     target_vector: float = 5_000_000.0
-    """Issue target: vector env env-steps/s at 4096 envs with one substep."""
+    """Speed target: vector env env-steps/s at 4096 envs with one substep."""
     target_vector_envs: int = 4096
     """Number of envs of the vector target."""
     target_realistic_single: float = 80_000.0
-    """Issue 12 target: realistic single env steps/s with 10 RK4 substeps per step."""
+    """Speed target: realistic single env steps/s with 10 RK4 substeps per step."""
     target_realistic_vector: float = 4_000_000.0
-    """Issue 12 target: realistic vector env env-steps/s at 4096 envs with one substep (whole episodes)."""
+    """Speed target: realistic vector env env-steps/s at 4096 envs with one substep (whole episodes)."""
     episode_cycles: int = 2
     """Zero-action episode cycles (episode + the resetting call) per repeat of the whole-episode case."""
     out: str | None = None

@@ -161,19 +161,22 @@ DISCUSSION = """### What the numbers say
     (psi -6.7 +- 28.8 %). After 2M agent steps PPO's validation scores (0.80-0.91) are still well
     above SAC's after 80,000-130,000 (0.43-0.59).
   - On PID every channel improves on average (z -13 %, phi and psi -26 %, theta -6 %, at 2-4 %
-    less attitude energy), a quarter to a half of what SAC takes off the same base; one seed
-    raises theta by 7.5 %.
+    less attitude energy): from an eighth (theta) to a half (phi, psi) of what SAC takes off the
+    same base. One seed raises theta by 7.5 %.
   - On INDI and on the implicit NPFTC PPO's mean change stays within 2.5 % on every channel but
     the implicit NPFTC's yaw (-12.1 +- 7.8 %). Two of the three INDI seeds never beat INDI on
     validation, so their `best` is the step-0 agent, whose residual is zero: their rows are
-    INDI's own. These two
-    agents are not shipped (checkpoints/README.md: `--learns-below 0.95`).
+    INDI's own. `ppo-indi` and `ppo-npftc-implicit` are not shipped (checkpoints/README.md,
+    `--learns-below 0.95`).
   - The hyperparameter variants the first experiment tried for PPO (`agents/hyperparams/variants/`)
     were trained under the earlier reward and are not rerun here.
 - **SAC's validation scores rise again after 100,000-150,000 steps on every base**
-  ([training curves](#training-curves)); validation keeps the best checkpoint, so longer SAC
+  ([training curves](#training-curves)), with one exception: PID's seed 1 rises from 80,000 to
+  170,000 steps and then falls to its best at the last validation (300,000). Validation keeps the
+  best checkpoint, so longer SAC
   training needs a decaying learning rate or earlier stopping rather than more steps. PPO's scores
-  on NSMPDC and PID are still falling at 2M steps.
+  on NSMPDC and PID are still falling near 2M steps (the best checkpoint at 1.85M-2M steps for
+  every seed).
 - **Energy is never the limit.** On the held-out schedules no checkpoint raises any channel's
   mean energy by more than 6.5 % (SAC on NPFTC, yaw); model selection refuses one above 10 %.
 - **Wall times.** The runs of `runs/sweeps/first-round` shared the 2 cores with evaluations and

@@ -11,6 +11,7 @@ from agents.hyperparams import load_hyperparams, parse_expression
 from agents.residual import (
     ResidualSpec,
     build_agent,
+    deterministic_actions,
     live_policy,
     load_checkpoint,
     make_train_env,
@@ -102,6 +103,11 @@ def test_a_checkpoints_action_for_a_row_does_not_depend_on_the_rest_of_the_batch
     assert np.array_equal(whole, ckpt.model.predict(ckpt.normalize(obs), deterministic=True)[0])
     ckpt.model.policy.set_training_mode(True)  # and it does not act in training mode
     assert np.array_equal(ckpt.residual(obs), whole) and not ckpt.model.policy.training
+    assert np.array_equal(ckpt.residual(obs[::-1])[::-1], whole)  # any strides
+    with pytest.raises(ValueError, match=r"shape \(N, 34\), got shape \(34,\)"):
+        ckpt.residual(obs[0])
+    with pytest.raises(ValueError, match=r"got shape \(101, 1\)"):
+        deterministic_actions(ckpt.model.policy)(obs[:, :1].astype(np.float32))
 
 
 def test_a_checkpoint_refuses_another_control_rate(tmp_path):

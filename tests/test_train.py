@@ -144,6 +144,9 @@ def test_ship_learns_below_leaves_out_and_removes_agents_that_do_not_learn(tmp_p
     with pytest.raises(SystemExit):
         experiment_main(["--ship", "--out", str(out), "--learns-below", "nan"])
     assert "learns_below must be in (0, 1]" in capsys.readouterr().err
+    with pytest.raises(SystemExit):  # not silently ignored without --ship
+        experiment_main(["--out", str(out), "--learns-below", "0.9"])
+    assert "pass it with --ship" in capsys.readouterr().err
 
 
 def test_ship_picks_from_scratch_runs_by_failures_then_flight_and_keeps_other_rows(tmp_path):

@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-PACKAGES = ("quad_ftc_gym", "eval", "train", "agents")
+PACKAGES = ("quad_ftc_gym", "eval", "train", "agents", "benchmarks")
 TRACKER = re.compile(r"\bissues? \d+", re.IGNORECASE)
 
 

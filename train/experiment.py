@@ -108,6 +108,12 @@ def _budget(run: Path, cfg: dict) -> float:
     return round(float(cfg["timesteps"]) / nominal, 3)
 
 
+def check_learns_below(learns_below: float | None) -> None:
+    """``ship``'s threshold must be a validation score: in (0, 1]."""
+    if learns_below is not None and not 0 < learns_below <= 1:
+        raise ValueError(f"learns_below must be in (0, 1] (a validation score, ITAE / base ITAE), got {learns_below}")
+
+
 def ship(out: Path, dest: Path = SHIP_DIR, learns_below: float | None = None) -> list[Path]:
     """Copy the best run's ``best`` checkpoint of every algorithm x base x budget to
     ``dest/<ship_name>`` and list their provenance in ``dest/README.md`` (rows of checkpoints
@@ -117,8 +123,7 @@ def ship(out: Path, dest: Path = SHIP_DIR, learns_below: float | None = None) ->
     ``learns_below``: ship a residual agent only where it learns, i.e. its best seed's validation
     score (ITAE / base ITAE) is below this; an agent that does not is left out, and a copy shipped
     earlier under its name is removed with its row."""
-    if learns_below is not None and not 0 < learns_below <= 1:
-        raise ValueError(f"learns_below must be in (0, 1] (a validation score, ITAE / base ITAE), got {learns_below}")
+    check_learns_below(learns_below)
     groups: dict[tuple[str, str, float], list[tuple[tuple[float, ...], Path]]] = {}
     for summary in sorted(out.glob("*/summary.json")):
         run = summary.parent
@@ -178,7 +183,7 @@ def ship(out: Path, dest: Path = SHIP_DIR, learns_below: float | None = None) ->
         "(mean ITAE / base ITAE over channels). From scratch (`*-scratch*`, base `none`): the fewest failed "
         "validation episodes, then the longest mean flight, then the score (mean ITAE / PID ITAE). "
         "With `--learns-below S`, a residual agent ships only where it learns: if its best seed's validation score is "
-        "below S (the every-base runs were shipped with S = 0.95; docs/residual.md lists the agents left out). "
+        "below S (docs/residual.md says which experiments were shipped with it and lists the agents left out). "
         "`python -m eval` evaluates the residual agents beside their base controllers; docs/results.md says how "
         "long the experiments take.\n\n" + header + "\n|---|---|--:|--:|---|--:|\n" + "\n".join(body) + "\n"
     )
@@ -205,16 +210,18 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--reselect", action="store_true",
                    help="only re-validate the saved checkpoints of the from-scratch runs in --out and reselect best")  # fmt: skip
     a = p.parse_args(argv)
+    if a.learns_below is not None and not a.ship:
+        p.error("--learns-below chooses what --ship copies; pass it with --ship")
     if a.reselect:
         for summary in sorted(a.out.glob("*/summary.json")):
             reselect(summary.parent)
         return
     if a.ship:
         try:
-            shipped = ship(a.out, learns_below=a.learns_below)
+            check_learns_below(a.learns_below)
         except ValueError as e:
             p.error(str(e))
-        for target in shipped:
+        for target in ship(a.out, learns_below=a.learns_below):
             print(f"shipped {target}")
         return
     if not a.budget > 0:

@@ -1,5 +1,5 @@
 """The fixed controllers on the evaluation's episodes: the implicit NPFTC against the targets of
-a non-chattering NPFTC (``TARGETS``: ITAE within 10 % of the paper's NPFTC; input variation and
+a non-chattering NPFTC (``TARGETS``: ITAE at most 10 % above the paper's NPFTC's; input variation and
 energy within 1.5x NSMPDC's; a rotor at its limit in at most 2 % of steps), and where INDI and
 PID stand (docs/controllers.md).
 
