@@ -154,9 +154,9 @@ def ship(out: Path, dest: Path = SHIP_DIR, learns_below: float | None = None) ->
                 rows[cells[0].strip("`")] = cells
     shipped = []
     for (algo, base, budget), runs in sorted(groups.items()):
-        _, run = min(runs)
+        rank, run = min(runs)
+        score = rank[-1]  # the validation score, last in every rank
         target = dest / ship_name(algo, base, budget)
-        score = min(runs)[0][-1]
         if learns_below is not None and base != "none" and not score < learns_below:
             print(f"not shipping {target.name}: its best seed ({run.name}) scores {score:.3f} on validation, "
                   f"not below {learns_below:g}: too close to {base} alone")  # fmt: skip
