@@ -17,6 +17,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any
 
+import numba
 import numpy as np
 from gymnasium import spaces
 
@@ -145,37 +146,52 @@ def hover_rotor_speeds(scen: Scenario) -> np.ndarray:
     return D.rotor_speeds(np.clip(w, wmin, wmax))[0]
 
 
+# Indices of the ``info`` entries into the info rows' last axis, made once (building them was a
+# fifth of a single env's ``info``).
+_SIGMA, _XI, _ROTOR_SIGMA, _DIST, _UCMD, _UAPP, _ROTOR_SPEED = (
+    (Ellipsis, slice(start, start + 4))
+    for start in (D.I_SIGMA, D.I_XI, D.I_ROTOR_SIGMA, D.I_DIST, D.I_UCMD, D.I_UAPP, D.I_ROTOR_SPEED)
+)
+_STATE, _ERROR = (Ellipsis, slice(D.I_STATE, D.I_STATE + 8)), (Ellipsis, slice(D.I_ERROR, D.I_ERROR + 8))
+
+
 def info_fields(inf: np.ndarray, rew: np.ndarray, sat: Any, obs: np.ndarray | None = None) -> dict[str, Any]:
-    """The numeric ``info`` entries as views of kernel info rows ``inf`` (..., 31 or 47), reward
-    rows ``rew`` (..., 5) and the saturation flags ``sat`` (...): one env's rows (1-D and a flag) or
-    a batch's (2-D and (N,)). Pass copies: the kernel reuses its.
+    """The numeric ``info`` entries of kernel info rows ``inf`` (..., 31 or 47), reward rows ``rew``
+    (..., 5) and the saturation flags ``sat`` (...): one env's rows (1-D and a flag) or a batch's
+    (2-D and (N,)). The arrays are views of ``inf`` and ``obs``: pass copies, the kernel reuses its.
+    For one env, ``t`` and the reward terms are Python floats; for a batch, views of ``inf`` and
+    ``rew``.
 
     With the observation rows ``obs`` (the envs pass them when a ``SensorModel`` makes the
     observation a measurement, and then ``inf`` has the truth columns): ``state`` and ``error``
     (e, edot) are the truth at the observation's time, ``measurement`` what the observation says
     the state is (a view of ``obs``, float32 as the observation)."""
+    if inf.ndim == 1:
+        t, terms = inf.item(D.I_T_OBS), rew.tolist()
+    else:
+        t, terms = inf[:, D.I_T_OBS], rew.T
     out = {
-        "t": inf[..., D.I_T_OBS],
-        "fault_sigma": inf[..., D.I_SIGMA : D.I_SIGMA + 4],
-        "fault_xi": inf[..., D.I_XI : D.I_XI + 4],
-        "rotor_sigma": inf[..., D.I_ROTOR_SIGMA : D.I_ROTOR_SIGMA + 4],
-        "disturbance": inf[..., D.I_DIST : D.I_DIST + 4],
-        "u_cmd": inf[..., D.I_UCMD : D.I_UCMD + 4],
-        "u_applied": inf[..., D.I_UAPP : D.I_UAPP + 4],
-        "rotor_speed": inf[..., D.I_ROTOR_SPEED : D.I_ROTOR_SPEED + 4],
+        "t": t,
+        "fault_sigma": inf[_SIGMA],
+        "fault_xi": inf[_XI],
+        "rotor_sigma": inf[_ROTOR_SIGMA],
+        "disturbance": inf[_DIST],
+        "u_cmd": inf[_UCMD],
+        "u_applied": inf[_UAPP],
+        "rotor_speed": inf[_ROTOR_SPEED],
         "saturated": sat,
-        "reward_tracking": rew[..., 0],
-        "reward_rate": rew[..., 1],
-        "reward_effort": rew[..., 2],
-        "reward_termination": rew[..., 4],
+        "reward_tracking": terms[0],
+        "reward_rate": terms[1],
+        "reward_effort": terms[2],
+        "reward_termination": terms[4],  # column 3 is the reward
     }
     if obs is not None:
         if inf.shape[-1] < D.INFO_TRUTH_DIM:
             raise ValueError(
                 f"info rows of {inf.shape[-1]} columns have no truth columns (a batch that measures has {D.INFO_TRUTH_DIM})"
             )
-        out["state"] = inf[..., D.I_STATE : D.I_STATE + 8]
-        out["error"] = inf[..., D.I_ERROR : D.I_ERROR + 8]
+        out["state"] = inf[_STATE]
+        out["error"] = inf[_ERROR]
         out["measurement"] = obs[..., :8]
     return out
 
@@ -233,6 +249,7 @@ class SimBatch:
         self.disturbances: list[Disturbance] = [Disturbance.none()] * n
         self._cache: dict[tuple[int, ...], tuple[Any, Any]] = {}
         self._flat: tuple[Any, ...] | None = None
+        self._direct: tuple[tuple[Any, ...], Any] | None = None  # (_flat, the kernel's entry point for it)
         self._any_sensing: bool | None = None
 
     @property
@@ -407,7 +424,7 @@ class SimBatch:
         ``active`` copied from the current ones. The vector env steps into new arrays so that it
         returns them without copying them out of the other core's cache afterwards.
         """
-        self.actions[:] = actions
+        self.actions[...] = actions
         act = self.active if active is None else active
         if outputs is not None:
             before = tuple(getattr(self, name) for name in STEP_OUTPUTS)
@@ -419,12 +436,28 @@ class SimBatch:
         args = self._flat_args()
         if active is not None:  # another mask in the place of self.active
             args = (*args[:_ACTIVE_ARG], act, *args[_ACTIVE_ARG + 1 :])
-        ended = self._kernel(*args)
+        # numba's dispatcher types all 27 arguments on every call, 0.8 us of a single env's step.
+        # While the arguments are the same arrays (until one grows or is swapped), call the compiled
+        # function that the dispatcher chose for them directly.
+        direct = self._direct
+        if direct is not None and direct[0] is args:
+            ended = direct[1](*args)
+        else:
+            ended = self._kernel(*args)
+            if outputs is None and args is self._flat:
+                self._direct = (args, self._compiled_for(args))
         if ended < 0:  # nothing was stepped
             if outputs is not None:
                 self.use_outputs(before)
             self._raise_bad_action(act)
         self.n_ended = ended
+
+    def _compiled_for(self, args: tuple[Any, ...]) -> Any:
+        """The kernel's compiled function for ``args``' types (the dispatcher if it has none)."""
+        try:
+            return self._kernel.get_overload(tuple(numba.typeof(a) for a in args))
+        except KeyError:
+            return self._kernel
 
     def use_outputs(self, arrays: tuple[np.ndarray, ...]) -> None:
         """Make ``arrays`` (of ``STEP_OUTPUTS``, shaped and typed as the current ones) the batch's

@@ -114,3 +114,19 @@ def test_gym_make_and_reset_options_take_a_delay():
     assert np.array_equal(np.array(rows), want)
     with pytest.raises(ValueError, match="delay must be a whole number"):
         gym.make("QuadAttitudeFault-v0", delay=-2)
+
+
+def test_a_longer_delay_after_steps_without_one_is_the_fresh_envs():
+    """A reset that needs a larger command buffer than the env has stepped with grows its arrays:
+    the steps after it use the new ones (the same bits as a new env with that delay)."""
+    scen = make_scenario("paper-tracking").replace(horizon=0.2)
+    actions = np.random.default_rng(6).uniform(-0.3, 0.3, (20, 4))
+    want, _ = _run(scen.replace(delay=3), actions)
+    env = gym.make("QuadAttitudeFault-v0", scenario=scen)
+    env.reset(seed=1)
+    for a in actions[:5]:
+        env.step(a)
+    before = env.unwrapped._sim.abuf
+    obs, _ = env.reset(seed=3, options={"delay": 3})
+    assert env.unwrapped._sim.abuf is not before  # grown
+    assert np.array_equal(np.array([obs] + [env.step(a)[0] for a in actions]), want)

@@ -500,13 +500,35 @@ def test_reward_is_the_sum_of_its_named_terms():
     assert info["reward_tracking"] == pytest.approx(-(1.0 + math.pi / 21 + math.pi / 20), rel=1e-3)
 
 
-def test_info_values_are_copies():
-    env = QuadAttitudeFaultEnv("paper-tracking")
+@pytest.mark.parametrize("setting", ["digital", "realistic"])
+def test_info_values_are_copies(setting):
+    env = QuadAttitudeFaultEnv("paper-tracking", setting)
     env.reset(seed=0)
     first = env.step(ZERO_ACTION)[4]
-    kept = first["u_cmd"].copy()
-    env.step(np.full(4, 0.2, dtype=np.float32))
-    np.testing.assert_array_equal(first["u_cmd"], kept)
+    kept = {k: v.copy() for k, v in first.items() if isinstance(v, np.ndarray)}
+    assert {"u_cmd", "rotor_speed"} <= set(kept) and (
+        setting == "digital" or {"state", "error", "measurement"} <= set(kept)
+    )
+    for _ in range(3):
+        env.step(np.full(4, 0.2, dtype=np.float32))
+    for key, value in kept.items():
+        np.testing.assert_array_equal(first[key], value, err_msg=key)
+
+
+@pytest.mark.parametrize("setting", ["digital", "realistic"])
+def test_step_returns_python_scalars_and_the_documented_info_types(setting):
+    env = QuadAttitudeFaultEnv("paper-tracking", setting)
+    env.reset(seed=0)
+    _, reward, terminated, truncated, info = env.step(ZERO_ACTION)
+    assert type(reward) is float and type(terminated) is bool and type(truncated) is bool
+    for key in ("t", "reward_tracking", "reward_rate", "reward_effort", "reward_termination"):
+        assert type(info[key]) is float, key
+    assert type(info["saturated"]) is bool and info["termination_reason"] == ""
+    assert info["t"] == pytest.approx(env.dt)
+    for key in ("fault_sigma", "fault_xi", "rotor_sigma", "disturbance", "u_cmd", "u_applied", "rotor_speed"):
+        assert info[key].shape == (4,) and info[key].dtype == np.float64, key
+    if setting == "realistic":
+        assert info["state"].shape == info["error"].shape == info["measurement"].shape == (8,)
 
 
 # ---------------------------------------------------------------------------------------------

@@ -32,13 +32,9 @@ OBS_LAYOUT: tuple[tuple[str, str], ...] = (
 
 def step_info(sim: SimBatch, i: int) -> dict[str, Any]:
     """The ``info`` dict of env ``i``'s last step from the batch's arrays (copied, never views)."""
-    obs = sim.obs[i].copy() if sim.cfg[i, D.C_SENSE] != 0.0 else None
-    info = info_fields(sim.info[i].copy(), sim.rew[i].copy(), sim.saturated[i], obs)
-    reason = int(sim.reason[i])
-    for key in ("t", "reward_tracking", "reward_rate", "reward_effort", "reward_termination"):
-        info[key] = float(info[key])
-    info["saturated"] = bool(info["saturated"])
-    info["termination_reason"] = D.REASONS[reason]
+    obs = sim.obs[i].copy() if sim.cfg.item(i, D.C_SENSE) != 0.0 else None
+    info = info_fields(sim.info[i].copy(), sim.rew[i], sim.saturated.item(i), obs)  # floats of rew[i]: copies
+    info["termination_reason"] = D.REASONS[sim.reason.item(i)]
     return info
 
 
@@ -212,9 +208,9 @@ class QuadAttitudeFaultEnv(gym.Env[np.ndarray, np.ndarray]):
             raise ValueError(f"action must have shape (4,) (z, phi, theta, psi, each in [-1, 1]), got shape {a.shape}")
         sim = self._sim
         sim.step(a)
-        terminated, truncated = bool(sim.terminated[0]), bool(sim.truncated[0])  # the kernel decides
+        terminated, truncated = sim.terminated.item(0), sim.truncated.item(0)  # the kernel decides
         self._needs_reset = terminated or truncated
-        return sim.obs[0].copy(), float(sim.rew[0, 3]), terminated, truncated, step_info(sim, 0)
+        return sim.obs[0].copy(), sim.rew.item(0, 3), terminated, truncated, step_info(sim, 0)
 
     def render(self) -> np.ndarray | None:
         if self.render_mode is None:
