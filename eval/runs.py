@@ -37,6 +37,7 @@ __all__ = [
     "Run",
     "episodes",
     "load_policy_checkpoint",
+    "load_policy_spec",
     "metric_rows",
     "policy_kind",
     "policy_label",
@@ -63,6 +64,19 @@ def load_policy_checkpoint(path: str) -> Any:
             raise ImportError(f"checkpoint policies need the rl extra: pip install -e '.[rl]' ({e})") from None
         _LOADED[path] = load_checkpoint(path)
     return _LOADED[path]
+
+
+_SPECS: dict[str, Any] = {}
+
+
+def load_policy_spec(path: str) -> Any:
+    """A checkpoint's ``ResidualSpec`` (cached per path), from its ``checkpoint.json`` and file
+    hashes alone: what the parent process needs to plan the jobs, without torch or the model."""
+    if path not in _SPECS:
+        from agents.checkpoint import read_checkpoint
+
+        _SPECS[path] = read_checkpoint(path)[1]
+    return _SPECS[path]
 
 
 def load_external_policy(name: str) -> ExternalPolicy:
@@ -95,7 +109,7 @@ def policy_kind(name: str) -> str:
         return "fixed controller"
     if is_external(name):
         return "external"
-    base = load_policy_checkpoint(name).spec.base
+    base = load_policy_spec(name).base
     return "from scratch" if base == "none" else f"residual on {base}"
 
 
@@ -149,7 +163,7 @@ def skip_reason(policy: str, scenario: str, setting: str) -> str | None:
     """Why a checkpoint or external policy is not evaluated on ``scenario`` in ``setting`` (None: it is)."""
     if policy in CONTROLLERS:
         return None
-    if not is_external(policy) and load_policy_checkpoint(policy).spec.setting != setting:
+    if not is_external(policy) and load_policy_spec(policy).setting != setting:
         return "trained in the other setting (a checkpoint runs only in its training setting)"
     if _yardstick(scenario, setting):
         return f"{setting} paper-regulation runs the continuous-time yardstick, which takes fixed controllers only"
@@ -349,8 +363,7 @@ def run_all(
     import multiprocessing as mp
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
-    # The slow jobs (short control periods, the continuous-time yardstick) go first.
-    order = sorted(range(len(jobs)), key=lambda i: make_setting(jobs[i][2]).control_dt)
+    order = pool_order(jobs)
     results: list[Run | None] = [None] * len(jobs)
     pool = ProcessPoolExecutor(n, mp_context=mp.get_context("spawn"), initializer=_init_worker)
     try:
@@ -362,6 +375,34 @@ def run_all(
         raise
     pool.shutdown()
     return results
+
+
+def pool_order(jobs: Sequence[tuple[str, ...]]) -> list[int]:
+    """The order in which a local pool starts ``jobs`` (indices into them).
+
+    The slow jobs go first: short control periods, and among them the continuous-time yardstick,
+    longest law first. Yardstick jobs alternate with the others, so that on an empty kernel cache
+    one worker compiles the env kernels for its closed loop while the next compiles the
+    yardstick's, instead of both compiling the same env kernels at once (22 s of CPU each on the
+    AMD EPYC of docs/benchmarks.md)."""
+    dt = {i: make_setting(job[2]).control_dt for i, job in enumerate(jobs)}
+    order: list[int] = []
+    for step in sorted(set(dt.values())):
+        same = [i for i in dt if dt[i] == step]
+        yard = sorted(
+            (i for i in same if _yardstick(jobs[i][1], jobs[i][2])),
+            key=lambda i: _YARDSTICK_COST.get(jobs[i][0], 0),
+            reverse=True,
+        )
+        rest = [i for i in same if not _yardstick(jobs[i][1], jobs[i][2])]
+        for k in range(max(len(yard), len(rest))):
+            order += rest[k : k + 1] + yard[k : k + 1]
+    return order
+
+
+#: Relative run time of a law in the yardstick (its right-hand sides on paper-regulation, 6
+#: starts), to start the longest first.
+_YARDSTICK_COST = {"indi": 5, "npftc-implicit": 4, "npftc": 3, "nsmpdc": 2, "pid": 1}
 
 
 def _stop_now(pool: Any) -> None:

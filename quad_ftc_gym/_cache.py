@@ -334,6 +334,18 @@ def specialize(func: Callable[..., Any], name: str, **bindings: Any) -> Callable
     return copy
 
 
+def compiled_for(dispatcher: Any, *args: Any) -> Callable[..., Any]:
+    """The compiled function that ``dispatcher`` (a :func:`kernel`) runs for the types of
+    ``args``, loaded or compiled now if it has none.
+
+    For Python loops that call a kernel with arguments of the same types millions of times: the
+    dispatcher types every argument of every call (0.7-0.9 us for a call of a few arrays on the
+    AMD EPYC of docs/benchmarks.md). The compiled function does not check its arguments: call it
+    only with exactly these types (dtype, ndim, layout, writeability).
+    """
+    return dispatcher.compile(tuple(numba.typeof(a) for a in args))
+
+
 def kernel(**options: Any) -> Callable[[Callable[..., Any]], Any]:
     """``numba.njit(**options)`` with this module's disk cache (``cache=`` is not an option here)."""
     if "cache" in options:

@@ -17,11 +17,11 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any
 
-import numba
 import numpy as np
 from gymnasium import spaces
 
 from quad_ftc_gym import dynamics as D
+from quad_ftc_gym._cache import compiled_for
 from quad_ftc_gym.actuators import ActionMap, RotorDynamics
 from quad_ftc_gym.disturbances import Disturbance, make_disturbance
 from quad_ftc_gym.faults import FaultSchedule, make_fault_source
@@ -445,19 +445,12 @@ class SimBatch:
         else:
             ended = self._kernel(*args)
             if outputs is None and args is self._flat:
-                self._direct = (args, self._compiled_for(args))
+                self._direct = (args, compiled_for(self._kernel, *args))
         if ended < 0:  # nothing was stepped
             if outputs is not None:
                 self.use_outputs(before)
             self._raise_bad_action(act)
         self.n_ended = ended
-
-    def _compiled_for(self, args: tuple[Any, ...]) -> Any:
-        """The kernel's compiled function for ``args``' types (the dispatcher if it has none)."""
-        try:
-            return self._kernel.get_overload(tuple(numba.typeof(a) for a in args))
-        except KeyError:
-            return self._kernel
 
     def use_outputs(self, arrays: tuple[np.ndarray, ...]) -> None:
         """Make ``arrays`` (of ``STEP_OUTPUTS``, shaped and typed as the current ones) the batch's

@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 
 from quad_ftc_gym import dynamics as D
-from quad_ftc_gym._cache import kernel
+from quad_ftc_gym._cache import compiled_for, kernel
 from quad_ftc_gym.batch import SimBatch
 from quad_ftc_gym.scenarios import Scenario, make_scenario
 
@@ -123,6 +123,11 @@ def simulate_continuous(
     u = np.zeros((1, 4))
     s = np.zeros((1, 4))
     law_args = (obs, *params, *views, PROBE, controller.adapt, u, s)
+    # The law and the inverse mixer always get these same arrays: call their compiled functions
+    # past the dispatcher, which types every argument (about half of a right-hand side's time in
+    # these two calls). The calls that take the solver's y keep it.
+    law = compiled_for(controller.law, *law_args) if hasattr(controller.law, "compile") else controller.law
+    omega = compiled_for(_ode_omega, u, p)
 
     def rhs(t: float, y: np.ndarray) -> np.ndarray:
         _ode_observe(t, y, *ref, obs)
@@ -130,8 +135,8 @@ def simulate_continuous(
         for _ in range(2):  # Omega_t of the command itself (it only enters through I_r, tiny)
             obs[0, D.O_OMEGA_T] = omega_t
             buf[:] = y[8:]
-            controller.law(*law_args)
-            w, omega_t = _ode_omega(u, p)
+            law(*law_args)
+            w, omega_t = omega(u, p)
         return _ode_derivative(t, y, w, omega_t, buf, *exo, p, PROBE)
 
     episode = sim.scenarios[0]  # reset options may have switched the scenario

@@ -301,3 +301,20 @@ def test_results_doc_has_a_realistic_section_that_checks_the_papers_claims(tmp_p
     results_doc([str(paper), str(mc), "--docs", str(docs)])
     again = (docs / "results.md").read_text()
     assert "given no realistic runs" in again and again[again.index("## The realistic setting") :].count("\n## ") == 0
+
+
+def test_the_pool_starts_the_slow_jobs_first_and_the_two_kinds_of_compile_side_by_side():
+    from eval.runs import pool_order
+
+    jobs = [
+        (p, s, st) for s in ("paper-tracking", "paper-regulation") for st in ("digital", "ideal") for p in CONTROLLERS
+    ]
+    order = pool_order(jobs)
+    assert sorted(order) == list(range(len(jobs)))
+    started = [jobs[i] for i in order]
+    n = len(CONTROLLERS)
+    assert all(st == "ideal" for _, _, st in started[: 2 * n])  # 10 us steps and the yardstick first
+    # The two workers' first jobs: a closed loop (the env kernels) and the yardstick, INDI's the longest.
+    assert started[0][1] == "paper-tracking" and started[1] == ("indi", "paper-regulation", "ideal")
+    kinds = [s for _, s, _ in started[: 2 * n]]
+    assert kinds == ["paper-tracking", "paper-regulation"] * n
