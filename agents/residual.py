@@ -15,7 +15,6 @@
 
 from __future__ import annotations
 
-import hashlib
 import json
 import os
 import shutil
@@ -32,16 +31,14 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.vec_env import VecEnv, VecMonitor, VecNormalize
 
+from agents.checkpoint import CHECKPOINT_FORMAT, CHECKPOINT_VERSION, ResidualSpec, read_checkpoint, sha256
 from agents.hyperparams import ZOO_KEYS
 from agents.vec_env import Sb3VecEnv
 from quad_ftc_gym.controllers import BASES
 from quad_ftc_gym.residual import (
     AGENT_OBS_DIM,
-    DEFAULT_AGENT_PERIOD,
-    DEFAULT_BETA,
     ResidualPolicy,
     ResidualVectorEnv,
-    validate_beta,
 )
 from quad_ftc_gym.scenarios import Scenario, make_scenario
 
@@ -60,13 +57,6 @@ __all__ = [
     "zero_residual_output",
 ]
 
-CHECKPOINT_FORMAT = "quad-ftc-gym residual checkpoint"
-CHECKPOINT_VERSION = 1
-CHECKPOINT_HINT = (
-    "a checkpoint is a folder with checkpoint.json and model.zip written by `python -m train` "
-    "(for example runs/train/<run>/best, or checkpoints/ in the repository)"
-)
-
 
 class ResidualSAC(SAC):
     """SAC whose warm-up steps (``learning_starts``) act with the policy, not uniform noise.
@@ -81,34 +71,6 @@ class ResidualSAC(SAC):
 
 
 ALGOS: dict[str, type[BaseAlgorithm]] = {"ppo": PPO, "sac": ResidualSAC}
-
-
-@dataclass(frozen=True)
-class ResidualSpec:
-    """What a residual agent sits on; everything evaluation needs besides the weights."""
-
-    algo: str
-    base: str
-    beta: tuple[float, ...] = DEFAULT_BETA
-    agent_period: int = DEFAULT_AGENT_PERIOD
-    scenario: str = "random-faults"
-    setting: str = "digital"
-    n_substeps: int = 1
-
-    def __post_init__(self) -> None:
-        if self.algo not in ALGOS:
-            raise ValueError(f"unknown algorithm {self.algo!r}; valid: {sorted(ALGOS)}")
-        if self.base not in BASES:
-            raise ValueError(f"unknown base controller {self.base!r}; valid: {sorted(BASES)}")
-        validate_beta(self.beta)
-        object.__setattr__(self, "beta", tuple(float(b) for b in self.beta))
-
-    def train_scenario(self) -> Scenario:
-        return make_scenario(self.scenario, self.setting).replace(n_substeps=self.n_substeps)
-
-    @property
-    def label(self) -> str:
-        return f"{self.algo}+{self.base}"
 
 
 def make_train_env(
@@ -173,10 +135,6 @@ def build_agent(
 # ------------------------------------------------------------------------------------------------
 # Checkpoints
 # ------------------------------------------------------------------------------------------------
-def _sha256(path: Path) -> str:
-    return hashlib.sha256(path.read_bytes()).hexdigest()
-
-
 def _replace_dir(tmp: Path, final: Path) -> None:
     """Move the complete folder ``tmp`` to ``final``, replacing an older one only at the end."""
     old = final.with_name(f".old-{final.name}-{os.getpid()}")
@@ -223,7 +181,7 @@ def save_checkpoint(
                 "clip_obs": float(vecnorm.clip_obs),
                 "epsilon": float(vecnorm.epsilon),
             },
-            "sha256": {name: _sha256(tmp / name) for name in files},
+            "sha256": {name: sha256(tmp / name) for name in files},
             **(extra or {}),
         }
         (tmp / "checkpoint.json").write_text(json.dumps(meta, indent=1))
@@ -380,40 +338,7 @@ def live_policy(
 
 def load_checkpoint(path: str | Path) -> Checkpoint:
     """Load a checkpoint folder (or its ``checkpoint.json``); clear errors if missing or corrupt."""
-    folder = Path(path)
-    if folder.name == "checkpoint.json":
-        folder = folder.parent
-    if not folder.exists():
-        raise FileNotFoundError(f"no checkpoint at {str(path)!r}: {CHECKPOINT_HINT}")
-    meta_file = folder / "checkpoint.json"
-    if not meta_file.is_file():
-        raise FileNotFoundError(f"{str(path)!r} has no checkpoint.json: {CHECKPOINT_HINT}")
-    try:
-        meta = json.loads(meta_file.read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError) as e:
-        raise ValueError(f"corrupt checkpoint {folder}: checkpoint.json is not valid JSON ({e}); retrain it") from None
-    if not isinstance(meta, dict) or meta.get("format") != CHECKPOINT_FORMAT:
-        raise ValueError(f"{meta_file} is not a {CHECKPOINT_FORMAT!r} file: {CHECKPOINT_HINT}")
-    if meta.get("version") != CHECKPOINT_VERSION:
-        raise ValueError(f"checkpoint {folder} has version {meta.get('version')!r}; this package reads version 1")
-    try:
-        spec = ResidualSpec(**{**meta["spec"], "beta": tuple(meta["spec"]["beta"])})
-        norm = meta["obs_norm"]
-        if not (len(norm["mean"]) == len(norm["var"]) == AGENT_OBS_DIM):
-            raise ValueError(f"observation statistics of length {len(norm['mean'])}, expected {AGENT_OBS_DIM}")
-    except (KeyError, TypeError, ValueError) as e:
-        raise ValueError(f"corrupt checkpoint {folder}: checkpoint.json is incomplete or invalid ({e})") from None
-    for name, digest in meta.get("sha256", {}).items():
-        file = folder / name
-        if name == "replay_buffer.pkl" and not file.exists():
-            continue  # optional (resume only)
-        if not file.is_file():
-            raise FileNotFoundError(f"checkpoint {folder} is missing {name}: {CHECKPOINT_HINT}")
-        if _sha256(file) != digest:
-            raise ValueError(
-                f"corrupt checkpoint {folder}: {name} does not match the sha256 recorded in checkpoint.json "
-                "(truncated or changed after saving); retrain it or restore the file"
-            )
+    folder, spec, meta = read_checkpoint(path)
     try:
         model = ALGOS[spec.algo].load(folder / "model.zip", device="cpu")
     except Exception as e:

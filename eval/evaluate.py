@@ -39,6 +39,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import importlib.util
 import json
 import os
 import shlex
@@ -57,7 +58,7 @@ from eval.runs import (
     SHARD,
     Run,
     load_external_policy,
-    load_policy_checkpoint,
+    load_policy_spec,
     metric_rows,
     policy_kind,
     policy_label,
@@ -85,9 +86,7 @@ def shipped_checkpoints() -> list[str]:
     scenarios; they are on the leaderboard, docs/leaderboard.md, not in the paper's table.)"""
     if not SHIPPED_CHECKPOINTS.is_dir():
         return []
-    try:
-        import stable_baselines3  # noqa: F401
-    except ImportError:
+    if importlib.util.find_spec("stable_baselines3") is None:  # not imported here: the workers load the agents
         print("note: the shipped residual agents need the rl extra (pip install -e '.[rl]'); skipping them")
         return []
     return [
@@ -178,12 +177,16 @@ def validate(cfg: EvalConfig, parser: argparse.ArgumentParser | None = None) -> 
                 "a factory import path (module:function) or a stable-baselines3 model file (.zip)"
             )
         try:
-            ckpt = load_policy_checkpoint(name)
-        except (FileNotFoundError, ValueError, ImportError) as e:
+            spec = load_policy_spec(name)  # the model loads in the worker that runs it
+        except (FileNotFoundError, ValueError) as e:
             fail(f"policy {name!r}: {e}. Fixed controllers: {sorted(CONTROLLERS)}")
         else:
-            if ckpt.spec.base in CONTROLLERS and ckpt.spec.base not in cfg.policies:
-                cfg.policies.append(ckpt.spec.base)  # compared pairwise with its base (none: from scratch)
+            if importlib.util.find_spec("stable_baselines3") is None:
+                fail(
+                    f"policy {name!r} is a checkpoint, and checkpoint policies need the rl extra: pip install -e '.[rl]'"
+                )
+            if spec.base in CONTROLLERS and spec.base not in cfg.policies:
+                cfg.policies.append(spec.base)  # compared pairwise with its base (none: from scratch)
     for name in cfg.scenarios:
         if name not in scenario_names():
             fail(f"unknown scenario {name!r}; valid scenarios: {scenario_names()}")
@@ -255,9 +258,9 @@ def main(argv: list[str] | None = None) -> Path:
                 else:
                     runs.append(run)
             bases = {
-                policy_label(p): load_policy_checkpoint(p).spec.base
+                policy_label(p): load_policy_spec(p).base
                 for p in cfg.policies
-                if p not in CONTROLLERS and not is_external(p) and load_policy_checkpoint(p).spec.base in CONTROLLERS
+                if p not in CONTROLLERS and not is_external(p) and load_policy_spec(p).base in CONTROLLERS
             }
             rows = [r for run in runs for r in metric_rows(run)]
             command = shlex.join(["python", "-m", "eval", *(sys.argv[1:] if argv is None else argv)])

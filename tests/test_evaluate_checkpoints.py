@@ -110,3 +110,26 @@ def test_the_shipped_checkpoints_load_and_fly():
         policy = ckpt.policy(scen)
         traj = simulate(policy, scen, seeds=[0], policy=policy.act)
         assert traj.reason == [""] and np.isfinite(traj.obs).all()
+
+
+def test_planning_an_evaluation_of_checkpoints_imports_neither_torch_nor_the_models(checkpoint):
+    """The parent process reads what each agent is from checkpoint.json; the workers load them."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys; from eval.evaluate import parse_args, validate; from eval.runs import skip_reason; "
+        f"cfg = parse_args(['--policies', {str(checkpoint)!r}, 'pid']); validate(cfg); "
+        "assert cfg.policies[-1] == 'nsmpdc', cfg.policies; "
+        f"assert skip_reason({str(checkpoint)!r}, 'paper-tracking', 'ideal'); "
+        "print(sorted(m for m in ('torch', 'stable_baselines3') if m in sys.modules))"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert done.stdout.strip() == "[]"
+
+
+def test_the_checkpoint_format_knows_every_algorithm_and_no_other():
+    from agents.checkpoint import ALGO_NAMES
+    from agents.residual import ALGOS
+
+    assert tuple(ALGOS) == ALGO_NAMES
