@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 from numba import prange
@@ -45,6 +45,7 @@ __all__ = [
     "step_batch",
     "step_batch_parallel",
     "advance",
+    "advance_parallel",
     "Episode",
     "SimState",
     "StepOut",
@@ -953,17 +954,19 @@ step_batch = kernel()(_step_batch)
 step_batch_parallel = kernel(parallel=True)(specialize(_step_batch, "_step_batch_parallel"))
 
 
-@kernel(inline="always")
-def advance(ep, st, out, actions, active, dt, nsub, parallel):
-    """:func:`step_batch` (or its parallel copy) on bundles, for compiled callers (``rollout``)."""
-    if parallel:
-        return step_batch_parallel(
-            st.steps, st.x, st.ebuf, st.abuf, st.rotor, st.sens, st.rng, actions, active, ep.plant, ep.cfg, ep.events, ep.dist_off, ep.dist_sin,
-            ep.ref_off, ep.ref_sin, ep.ref_step, ep.max_steps, dt, nsub, out.obs, out.rew, out.info, out.reason,
-            out.terminated, out.truncated, out.saturated,
-        )  # fmt: skip
-    return step_batch(
+_STEP: Any = None  # step_batch or its parallel copy: bound in each copy of _advance
+
+
+def _advance(ep, st, out, actions, active, dt, nsub):
+    """:func:`step_batch` (``advance``) or its parallel copy (``advance_parallel``) on bundles, for
+    compiled callers (``rollout``). Two copies, not a flag: a compiled caller then links only the
+    one it calls (the parallel kernel is 6 s of compile)."""
+    return _STEP(
         st.steps, st.x, st.ebuf, st.abuf, st.rotor, st.sens, st.rng, actions, active, ep.plant, ep.cfg, ep.events, ep.dist_off, ep.dist_sin,
         ep.ref_off, ep.ref_sin, ep.ref_step, ep.max_steps, dt, nsub, out.obs, out.rew, out.info, out.reason,
         out.terminated, out.truncated, out.saturated,
     )  # fmt: skip
+
+
+advance = kernel(inline="always")(specialize(_advance, "advance", _STEP=step_batch))
+advance_parallel = kernel(inline="always")(specialize(_advance, "advance_parallel", _STEP=step_batch_parallel))

@@ -76,6 +76,7 @@ class Trajectory:
 
 
 _LAW: Any = None  # the compiled law: bound in each copy of the loop (closed_loop)
+_ADVANCE: Any = None  # dynamics.advance or advance_parallel: bound likewise
 
 
 class Recording(NamedTuple):
@@ -110,9 +111,7 @@ def _record(r, out, st, rec):
             rec.e[i, r, j] = st.ebuf[i, j]
 
 
-def _closed_loop(
-    n_steps, rec_every, parallel, dt, nsub, ep, st, out, actions, active, call, law_params, law_state, rec
-):
+def _closed_loop(n_steps, rec_every, dt, nsub, ep, st, out, actions, active, call, law_params, law_state, rec):
     """Template of the compiled loop: law ``_LAW``, env kernel, recording, for ``n_steps``.
 
     Called once per ``simulate`` with bundles (``dynamics.Episode``, ``SimState``, ``StepOut``,
@@ -132,7 +131,7 @@ def _closed_loop(
         for i in range(n):
             for ch in range(4):
                 actions[i, ch] = (call.u[i, ch] - call.center[ch]) / call.half[ch]
-        D.advance(ep, st, out, actions, active, dt, nsub, parallel)
+        _ADVANCE(ep, st, out, actions, active, dt, nsub)
         for i in range(n):
             if active[i] and (out.terminated[i] or out.truncated[i]):  # as the kernel decided
                 active[i] = False
@@ -151,12 +150,15 @@ def _closed_loop(
 
 
 @functools.cache
-def closed_loop(name: str) -> Any:
-    """The compiled closed loop of the law ``COMPILED_LAWS[name]``: one kernel (and one set of
-    cache files) per law, so the loop calls its law directly and no law number exists."""
+def closed_loop(name: str, parallel: bool = False) -> Any:
+    """The compiled closed loop of the law ``COMPILED_LAWS[name]`` with the serial env kernel, or
+    the parallel one: one kernel (and one set of cache files) per law and kernel, so the loop
+    calls its law directly, no law number exists, and a loop links only the env kernel it runs."""
     if name not in COMPILED_LAWS:
         raise ValueError(f"unknown compiled law {name!r}; the compiled laws are {sorted(COMPILED_LAWS)}")
-    return kernel()(specialize(_closed_loop, f"_closed_loop_{name}", _LAW=COMPILED_LAWS[name]))
+    step = D.advance_parallel if parallel else D.advance
+    copy = f"_closed_loop_{name}_parallel" if parallel else f"_closed_loop_{name}"
+    return kernel()(specialize(_closed_loop, copy, _LAW=COMPILED_LAWS[name], _ADVANCE=step))
 
 
 def simulate(
@@ -218,8 +220,8 @@ def simulate(
         )  # fmt: skip
         rec = Recording(obs=rec_obs, x=rec_x, e=rec_e, info=rec_info, end_step=end_step, end_reason=end_reason)
         law_params, law_state = controller.law_args()
-        closed_loop(law)(
-            n_steps, record_every, sim.parallel, sim.dt, sim.nsub, sim.episode(), sim.sim_state(), sim.step_out(),
+        closed_loop(law, sim.parallel)(
+            n_steps, record_every, sim.dt, sim.nsub, sim.episode(), sim.sim_state(), sim.step_out(),
             sim.actions, sim.active, call, law_params, law_state, rec,
         )  # fmt: skip
     else:

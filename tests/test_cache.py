@@ -200,7 +200,7 @@ def test_the_cache_left_by_a_run_is_sound(tmp_path: Path, fixed: bool) -> None:
     run(prelude + simulate_snippet("NSMPDC", 64), tmp_path)
     (folder,) = (tmp_path / "quad_ftc_gym" / "numba").iterdir()
     cached = {p.name.split("-")[0] for p in folder.glob("*.nbi")}
-    assert {"dynamics._step_batch_parallel", "rollout._closed_loop_nsmpdc"} <= cached
+    assert {"dynamics._step_batch_parallel", "rollout._closed_loop_nsmpdc_parallel"} <= cached
     # The serial and the parallel loop share one compile of the env step (one signature, int64).
     (index,) = folder.glob("dynamics._step_one-*.nbi")
     assert len(_cache._CacheFile(str(folder), index.name[: -len(".nbi")], _cache.source_key())._load_index()) == 1
@@ -209,7 +209,7 @@ def test_the_cache_left_by_a_run_is_sound(tmp_path: Path, fixed: bool) -> None:
         assert problems == []
     else:
         assert len(problems) == 1
-        assert problems[0].startswith("rollout._closed_loop_nsmpdc-")
+        assert problems[0].startswith("rollout._closed_loop_nsmpdc_parallel-")
         assert "does not start it on load" in problems[0]
 
 
@@ -228,7 +228,7 @@ def corrupt(folder: Path) -> list[str]:
     index.write_bytes(b"not a pickle")
     done.append(index.name)
     serial = next(folder.glob("dynamics._step_batch-*.1.nbc"))
-    serial.write_bytes(next(folder.glob("dynamics._step_batch_parallel-*.1.nbc")).read_bytes())
+    serial.write_bytes(next(folder.glob("dynamics._rk4_rotors-*.1.nbc")).read_bytes())  # another kernel's code
     done.append(serial.name)
     return done
 

@@ -321,7 +321,7 @@ def test_the_flat_step_entry_takes_the_bundles_fields_in_order():
     params = list(inspect.signature(D._step_batch).parameters)
     expected = [*D.SimState._fields, "actions", "active", *D.Episode._fields, "dt", "nsub", *D.StepOut._fields]
     assert params == expected
-    src = inspect.getsource(D.advance)
+    src = inspect.getsource(D._advance)
     unpacked = [f"st.{f}" for f in D.SimState._fields] + ["actions", "active"]
     unpacked += [f"ep.{f}" for f in D.Episode._fields] + ["dt", "nsub"] + [f"out.{f}" for f in D.StepOut._fields]
-    assert " ".join(src.split()).count(", ".join(unpacked)) == 2  # the serial and the parallel call
+    assert " ".join(src.split()).count(", ".join(unpacked)) == 1  # one body, two copies (serial, parallel)
