@@ -98,6 +98,8 @@ def read_checkpoint(path: str | Path) -> tuple[Path, ResidualSpec, dict[str, Any
             raise ValueError(f"observation statistics of length {len(norm['mean'])}, expected {AGENT_OBS_DIM}")
     except (KeyError, TypeError, ValueError) as e:
         raise ValueError(f"corrupt checkpoint {folder}: checkpoint.json is incomplete or invalid ({e})") from None
+    if not (folder / "model.zip").is_file():
+        raise FileNotFoundError(f"checkpoint {folder} is missing model.zip: {CHECKPOINT_HINT}")
     for name, digest in meta.get("sha256", {}).items():
         file = folder / name
         if name == "replay_buffer.pkl" and not file.exists():

@@ -80,13 +80,18 @@ __all__ = ["METRICS", "PAPER_TABLE_I", "EvalConfig", "main", "parse_args", "vali
 SHIPPED_CHECKPOINTS = Path(__file__).resolve().parents[1] / "checkpoints"
 
 
+def _rl_installed() -> bool:
+    """Whether the rl extra (torch, stable-baselines3) is installed, without importing it."""
+    return all(importlib.util.find_spec(name) is not None for name in ("torch", "stable_baselines3"))
+
+
 def shipped_checkpoints() -> list[str]:
     """The shipped residual agents' folders, if this is a source checkout with the RL extra
     installed. (The from-scratch agents, base ``none``, fail every episode of the paper's
     scenarios; they are on the leaderboard, docs/leaderboard.md, not in the paper's table.)"""
     if not SHIPPED_CHECKPOINTS.is_dir():
         return []
-    if importlib.util.find_spec("stable_baselines3") is None:  # not imported here: the workers load the agents
+    if not _rl_installed():  # not imported here: the workers load the agents
         print("note: the shipped residual agents need the rl extra (pip install -e '.[rl]'); skipping them")
         return []
     return [
@@ -181,7 +186,7 @@ def validate(cfg: EvalConfig, parser: argparse.ArgumentParser | None = None) -> 
         except (FileNotFoundError, ValueError) as e:
             fail(f"policy {name!r}: {e}. Fixed controllers: {sorted(CONTROLLERS)}")
         else:
-            if importlib.util.find_spec("stable_baselines3") is None:
+            if not _rl_installed():
                 fail(
                     f"policy {name!r} is a checkpoint, and checkpoint policies need the rl extra: pip install -e '.[rl]'"
                 )

@@ -341,9 +341,13 @@ def compiled_for(dispatcher: Any, *args: Any) -> Callable[..., Any]:
     For Python loops that call a kernel with arguments of the same types millions of times: the
     dispatcher types every argument of every call (0.7-0.9 us for a call of a few arrays on the
     AMD EPYC of docs/benchmarks.md). The compiled function does not check its arguments: call it
-    only with exactly these types (dtype, ndim, layout, writeability).
+    only with exactly these types (dtype, ndim, layout, writeability). A dispatcher that may not
+    compile them (one given explicit signatures) is returned as it is.
     """
-    return dispatcher.compile(tuple(numba.typeof(a) for a in args))
+    try:
+        return dispatcher.compile(tuple(numba.typeof(a) for a in args))
+    except RuntimeError:  # "compilation disabled": it converts the arguments to its own signatures
+        return dispatcher
 
 
 def kernel(**options: Any) -> Callable[[Callable[..., Any]], Any]:

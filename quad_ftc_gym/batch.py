@@ -169,7 +169,7 @@ def info_fields(inf: np.ndarray, rew: np.ndarray, sat: Any, obs: np.ndarray | No
     if inf.ndim == 1:
         t, terms = inf.item(D.I_T_OBS), rew.tolist()
     else:
-        t, terms = inf[:, D.I_T_OBS], rew.T
+        t, terms = inf[..., D.I_T_OBS], np.moveaxis(rew, -1, 0)
     out = {
         "t": t,
         "fault_sigma": inf[_SIGMA],
@@ -451,6 +451,10 @@ class SimBatch:
                 self.use_outputs(before)
             self._raise_bad_action(act)
         self.n_ended = ended
+
+    def __getstate__(self) -> dict[str, Any]:
+        # The compiled function of the direct call does not pickle; it is found again on the next step.
+        return {**self.__dict__, "_direct": None}
 
     def use_outputs(self, arrays: tuple[np.ndarray, ...]) -> None:
         """Make ``arrays`` (of ``STEP_OUTPUTS``, shaped and typed as the current ones) the batch's

@@ -235,7 +235,7 @@ def simulate(
         record(slice(0, 1))
         r = 1
         for k in tqdm(range(n_steps), disable=not progress, desc=f"{scen.id}", unit="step", mininterval=0.5):
-            sim.step(act(sim.obs))
+            sim.step(act(sim.obs.view()))  # a view: a policy cannot change the flags or shape of the batch's own
             ended = sim.active & (sim.terminated | sim.truncated)  # as the kernel decided
             if ended.any():
                 end_step[ended] = k + 1

@@ -37,3 +37,17 @@ def test_continuous_refuses_a_command_delay_it_cannot_model():
         ValueError, match=r"no command delay \(the law acts inside the ODE\), but the episode has delay=3;"
     ):
         simulate_continuous(NPFTC(plain.nominal, plain.control_dt), plain, options={"delay": 3})
+
+
+def test_compiled_for_hands_back_a_dispatcher_that_may_not_compile_new_types():
+    """A law given explicit signatures (numba converts C arrays to them) keeps its dispatcher."""
+    import numba
+
+    from quad_ftc_gym._cache import compiled_for
+
+    @numba.njit("float64(float64[:, :])")
+    def total(a):
+        return a.sum()
+
+    assert compiled_for(total, np.ones((2, 3))) is total
+    assert compiled_for(total, np.ones((2, 3)))(np.ones((2, 3))) == 6.0

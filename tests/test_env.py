@@ -633,3 +633,18 @@ def test_the_termination_term_is_in_info_and_zero_at_truncation():
     assert info["reward_termination"] == -1.0 * left
     terms = (info["reward_tracking"], info["reward_rate"], info["reward_effort"], info["reward_termination"])
     assert r == pytest.approx(sum(terms), rel=1e-15)
+
+
+@pytest.mark.parametrize("setting", ["digital", "realistic"])
+def test_a_stepped_env_pickles_and_its_copy_steps_as_it_would(setting):
+    import pickle
+
+    env = QuadAttitudeFaultEnv("paper-tracking", setting)
+    env.reset(seed=4)
+    for _ in range(3):
+        env.step(np.full(4, 0.1, dtype=np.float32))
+    copy = pickle.loads(pickle.dumps(env))
+    a = np.array([0.2, -0.1, 0.05, 0.0], dtype=np.float32)
+    for _ in range(3):
+        want, got = env.step(a), copy.step(a)
+        assert np.array_equal(want[0], got[0]) and want[1:4] == got[1:4]

@@ -52,6 +52,13 @@ def test_missing_and_corrupt_checkpoints_are_refused_before_anything_runs(tmp_pa
     with pytest.raises(SystemExit):
         main(["--policies", str(bad), "--out", str(tmp_path / "runs")])
     assert "corrupt checkpoint" in capsys.readouterr().err
+    unlisted = shutil.copytree(checkpoint, tmp_path / "unlisted")
+    meta = json.loads((unlisted / "checkpoint.json").read_text())
+    (unlisted / "checkpoint.json").write_text(json.dumps({**meta, "sha256": {}}))
+    (unlisted / "model.zip").unlink()
+    with pytest.raises(SystemExit):
+        main(["--policies", str(unlisted), "--out", str(tmp_path / "runs")])
+    assert "is missing model.zip" in capsys.readouterr().err
     assert not (tmp_path / "runs").exists()  # nothing was started
 
 
