@@ -168,8 +168,10 @@ def info_fields(inf: np.ndarray, rew: np.ndarray, sat: Any, obs: np.ndarray | No
     the state is (a view of ``obs``, float32 as the observation)."""
     if inf.ndim == 1:
         t, terms = inf.item(D.I_T_OBS), rew.tolist()
+    elif inf.ndim == 2:
+        t, terms = inf[:, D.I_T_OBS], rew.T  # rew.T: 80 ns, np.moveaxis 4 us of a vector step
     else:
-        t, terms = inf[..., D.I_T_OBS], np.moveaxis(rew, -1, 0)
+        raise ValueError(f"info rows of one env (1-D) or a batch (2-D), got {inf.ndim}-D")
     out = {
         "t": t,
         "fault_sigma": inf[_SIGMA],

@@ -350,3 +350,16 @@ def test_spaces_are_defined_once_and_batched_by_gymnasium():
     assert isinstance(res, gym.vector.VectorWrapper) and isinstance(res.unwrapped, QuadAttitudeFaultVectorEnv)
     assert res.observation_space == batch_space(agent_observation_space(), 5)
     assert res.action_space == vec.action_space and res.num_envs == 5
+
+
+def test_info_fields_take_one_envs_rows_or_a_batchs_and_refuse_more_axes():
+    from quad_ftc_gym.batch import info_fields
+    from quad_ftc_gym.dynamics import INFO_DIM
+
+    inf, rew, sat = np.arange(3.0 * INFO_DIM).reshape(3, INFO_DIM), np.arange(15.0).reshape(3, 5), np.zeros(3, bool)
+    batch = info_fields(inf, rew, sat)
+    one = info_fields(inf[1], rew[1], False)
+    assert batch["reward_termination"].tolist() == [4.0, 9.0, 14.0] and one["reward_termination"] == 9.0
+    assert batch["t"][1] == one["t"] and batch["u_cmd"][1].tolist() == one["u_cmd"].tolist()
+    with pytest.raises(ValueError, match="got 3-D"):
+        info_fields(inf[None], rew[None], sat[None])
