@@ -3,7 +3,7 @@
 Prints a Markdown table (with the issue's targets and a pass/fail column) and writes the numbers,
 the config and the machine to JSON. Run by hand, never from the test suite::
 
-    .venv/bin/python benchmarks/bench_env.py            # ~1.5 min on a quiet machine, at most ~3 min
+    .venv/bin/python benchmarks/bench_env.py            # ~2.5 min on a quiet machine, at most ~4 min
     .venv/bin/python benchmarks/bench_env.py --quick    # ~15 s, a smoke run
     .venv/bin/python benchmarks/bench_env.py --out runs/benchmarks/mine.json
 
@@ -43,6 +43,7 @@ import argparse
 import dataclasses
 import datetime as dt
 import json
+import math
 import os
 import platform
 import statistics
@@ -447,6 +448,79 @@ def vector_reset_runner(envs: gym.vector.VectorEnv, seed: int) -> Runner:
 
 
 # ---------------------------------------------------------------------------------------------
+# The floor: what the kernel's calls into libm (and its Gaussian draws) cost on their own
+# ---------------------------------------------------------------------------------------------
+def _floor_env(i, steps, x, sens, rng, cfg, dist_off, dist_sin, ref_off, ref_sin, ref_step, dt, cycle, measured, out):  # fmt: skip
+    """The calls into libm that one env step with one RK4 substep makes, with the same arguments,
+    and nothing else: the disturbance at the substep's midpoint and end (its start is cached from
+    the step before), ``cos(phi) cos(theta)`` at each of the four RK4 stages, the reference and its
+    derivatives at the step's end; with ``measured``, also the measurement (its Gaussian draws).
+    The package's own inlined functions make the calls. The env's step counter wraps at ``cycle``,
+    so its time runs over the benchmark's zero-action episode as in the whole-episode case."""
+    t1 = (steps[i] + 1) * dt
+    dm = D._disturbance(dist_off, dist_sin, i, steps[i] * dt + 0.5 * dt)
+    d1 = D._disturbance(dist_off, dist_sin, i, t1)
+    acc = dm[0] + dm[1] + dm[2] + dm[3] + d1[0] + d1[1] + d1[2] + d1[3]
+    for s in range(4):  # four stage angles (distinct, as the stages' are; s = 0 is the state's own)
+        acc += math.cos(x[i, 1] + s * 1e-6) * math.cos(x[i, 2] - s * 1e-6)
+    for ch in range(4):
+        r, rd, rdd = D._signal3(ref_off, ref_sin, ref_step, i, ch, t1)
+        acc += r + rd + rdd
+    if measured:
+        e = D._measure(x, i, steps[i] + 1, sens, rng, cfg)
+        acc += e[0] + e[1] + e[2] + e[3] + e[4] + e[5] + e[6] + e[7]
+    out[i] = acc
+    steps[i] = (steps[i] + 1) % cycle
+
+
+_floor_one = numba.njit(inline="always")(_floor_env)
+
+
+def _floor(steps, x, sens, rng, cfg, dist_off, dist_sin, ref_off, ref_sin, ref_step, dt, cycle, measured, out):  # fmt: skip
+    for i in numba.prange(x.shape[0]):
+        _floor_one(i, steps, x, sens, rng, cfg, dist_off, dist_sin, ref_off, ref_sin, ref_step, dt, cycle, measured, out)  # fmt: skip
+
+
+floor_serial = numba.njit(_floor)
+floor_parallel = numba.njit(parallel=True)(_floor)
+
+
+def floor_runner(sim: SimBatch, parallel: bool, cycle: int) -> Runner:
+    """The libm floor of ``sim``'s kernel (:func:`_floor_env`) on copies of its arrays, the envs'
+    step counters spread evenly over one zero-action episode cycle, so that every call costs the
+    episode's average."""
+    steps = (np.arange(sim.n, dtype=np.int64) * cycle) // sim.n
+    ep = sim.episode()
+    measured = bool(np.any(ep.cfg[:, D.C_SENSE] != 0.0))
+    args = (
+        steps, sim.x.copy(), sim.sens.copy(), sim.rng.copy(), ep.cfg, ep.dist_off, ep.dist_sin, ep.ref_off, ep.ref_sin,
+        ep.ref_step, sim.dt, cycle, measured, np.zeros(sim.n),
+    )  # fmt: skip
+    fn = floor_parallel if parallel else floor_serial
+    fn(*args)  # compile
+
+    def run(calls: int) -> tuple[float, int | None]:
+        t0 = time.perf_counter()
+        for _ in range(calls):
+            fn(*args)
+        return time.perf_counter() - t0, None
+
+    return run
+
+
+def floor_cases(cfg: Config) -> list[Case]:
+    """The floor of the kernels at the vector targets' size with one substep: digital (serial and
+    parallel) and realistic (parallel). No kernel with these libm calls and draws can be faster."""
+    n = cfg.target_vector_envs
+    out = []
+    for setting, parallel in (("digital", False), ("digital", True), ("realistic", True)):
+        sim = make_sim(cfg, n, 1, parallel, setting)
+        name = f"libm calls of {'step_batch_parallel' if parallel else 'step_batch'}, {setting}"
+        out.append(Case("floor", name, n, 1, floor_runner(sim, parallel, zero_action_cycle(cfg, 1, setting))))
+    return out
+
+
+# ---------------------------------------------------------------------------------------------
 # The cases
 # ---------------------------------------------------------------------------------------------
 def single_cases(cfg: Config) -> list[Case]:
@@ -711,7 +785,7 @@ def main(argv: list[str] | None = None) -> None:
     start = time.perf_counter()
     print(f"bench_env: {cfg}")
     budget = RetryBudget(cfg.max_retry_time)
-    cases = single_cases(cfg) + vector_cases(cfg) + realistic_cases(cfg) + kernel_cases(cfg)
+    cases = single_cases(cfg) + vector_cases(cfg) + realistic_cases(cfg) + kernel_cases(cfg) + floor_cases(cfg)
     results = measure(cases, cfg, budget)
     fit = overhead_fit(results, cfg.overhead_substeps)
     machine = {**machine_info(), "loadavg_before": load_before}
