@@ -35,6 +35,8 @@ from quad_ftc_gym.signals import pack_signals
 #: the scenario's own.
 EFFECTS = ("delay", "rotor", "sensor")
 _EFFECT_SET = frozenset(EFFECTS)
+#: Packed scenarios, schedules, disturbances and references a batch keeps (``SimBatch._cached``).
+_PACK_CACHE_SIZE = 256
 
 RESET_OPTIONS = frozenset(
     {"scenario", "fault_schedule", "initial_state", "disturbance", "fault_index", "initial_index", *EFFECTS}
@@ -315,15 +317,19 @@ class SimBatch:
         self._flat = None
 
     def _cached(self, obj: Any, extra: tuple[int, ...], make: Any) -> Any:
-        """``make(obj)``, computed once per (object, array capacities): scenarios, schedules and
-        references are frozen, so a fixed one is packed once, not at every reset."""
+        """``make(obj)``, computed once per (object, array capacities): scenarios, schedules,
+        disturbances and references are frozen, so a fixed one is packed once, not at every reset.
+
+        The least recently used entry goes when the cache is full: the schedules and disturbances
+        that a random source draws for each episode age out, while the ones every reset uses stay.
+        """
         key = (id(obj), *extra)
-        hit = self._cache.get(key)
+        hit = self._cache.pop(key, None)
         if hit is None or hit[0] is not obj:
-            if len(self._cache) > 256:
-                self._cache.clear()
+            if len(self._cache) >= _PACK_CACHE_SIZE:
+                del self._cache[next(iter(self._cache))]  # the least recently used
             hit = (obj, make(obj))
-            self._cache[key] = hit
+        self._cache[key] = hit  # (again) the most recently used
         return hit[1]
 
     def _scenario_rows(self, scen: Scenario) -> tuple[np.ndarray, np.ndarray, int, np.ndarray, tuple[Any, Any]]:
@@ -352,7 +358,8 @@ class SimBatch:
         cap = self.events.shape[1]
         self.events[i] = self._cached(sched, (cap,), lambda s: s.pack(cap))
         self._grow("dist_sin", 2, max(len(s.sines) for s in dist.channels))
-        self.dist_off[i], self.dist_sin[i], _ = pack_signals(dist.channels, self.dist_sin.shape[2], 0)
+        k = self.dist_sin.shape[2]
+        self.dist_off[i], self.dist_sin[i], _ = self._cached(dist, (k,), lambda d: pack_signals(d.channels, k, 0))
         ref = scen.reference
         self._grow("ref_sin", 2, max(len(s.sines) for s in ref.channels))
         self._grow("ref_step", 2, max(len(s.steps) for s in ref.channels))

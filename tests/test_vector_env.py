@@ -11,9 +11,11 @@ import pytest
 from gymnasium.vector import AutoresetMode
 
 import quad_ftc_gym  # noqa: F401  (registers the env)
+from quad_ftc_gym import batch
 from quad_ftc_gym.envs import QuadAttitudeFaultEnv, QuadAttitudeFaultVectorEnv
 from quad_ftc_gym.faults import RandomFaults
 from quad_ftc_gym.scenarios import make_scenario
+from quad_ftc_gym.signals import pack_signals
 
 N = 3
 INFO_KEYS = ("fault_sigma", "fault_xi", "rotor_sigma", "disturbance", "u_cmd", "u_applied", "rotor_speed")
@@ -363,3 +365,20 @@ def test_info_fields_take_one_envs_rows_or_a_batchs_and_refuse_more_axes():
     assert batch["t"][1] == one["t"] and batch["u_cmd"][1].tolist() == one["u_cmd"].tolist()
     with pytest.raises(ValueError, match="got 3-D"):
         info_fields(inf[None], rew[None], sat[None])
+
+
+def test_a_batch_packs_what_every_reset_shares_once_while_the_drawn_schedules_age_out():
+    """Random sources draw a new schedule and disturbance per episode: they must not push the
+    scenario's packed rows (which every reset uses) out of the batch's cache."""
+    sim = batch.SimBatch(2, make_scenario("random-faults"))
+    rng = np.random.default_rng(0)
+    sim.reset_one(0, rng)
+    rows = sim._scenario_rows(sim.base)
+    for _ in range(3 * batch._PACK_CACHE_SIZE):
+        sim.reset_one(1, rng)
+    assert sim._scenario_rows(sim.base) is rows  # packed at the first reset, never again
+    assert len(sim._cache) <= batch._PACK_CACHE_SIZE
+    off, sines, _ = pack_signals(sim.disturbances[1].channels, sim.dist_sin.shape[2], 0)
+    np.testing.assert_array_equal(sim.dist_off[1], off)  # the last episode's own disturbance
+    np.testing.assert_array_equal(sim.dist_sin[1], sines)
+    np.testing.assert_array_equal(sim.events[1], sim.schedules[1].pack(sim.events.shape[1]))
