@@ -344,29 +344,36 @@ class SimBatch:
         return self._cached(scen, (), make)
 
     def _pack(self, i: int, scen: Scenario, sched: FaultSchedule, dist: Disturbance) -> None:
-        """Write episode ``i``'s scenario, schedule and disturbance into the packed arrays."""
+        """Write episode ``i``'s scenario, schedule and disturbance into the packed arrays.
+
+        Every array grows and every row is packed before the first is written, so a failure (an
+        allocation that does not fit in memory) leaves the batch as it was: a row never describes
+        an episode whose arrays were not made for it (the kernel reads a command delay's ring of
+        ``abuf`` as long as ``cfg`` says).
+        """
         plant, cfg, max_steps, hover, _ = self._scenario_rows(scen)
+        ref = scen.reference
+        if scen.setting.sensor is not None:
+            self._grow("info", 1, D.INFO_TRUTH_DIM)  # room for the truth beside a measurement
+        self._grow("abuf", 1, scen.setting.delay or 0)
+        self._grow("events", 1, len(sched.events))
+        self._grow("dist_sin", 2, max(len(s.sines) for s in dist.channels))
+        self._grow("ref_sin", 2, max(len(s.sines) for s in ref.channels))
+        self._grow("ref_step", 2, max(len(s.steps) for s in ref.channels))
+        cap, k, j = self.events.shape[1], self.ref_sin.shape[2], self.ref_step.shape[2]
+        events = self._cached(sched, (cap,), lambda s: s.pack(cap))
+        kd = self.dist_sin.shape[2]
+        dist_rows = self._cached(dist, (kd,), lambda d: pack_signals(d.channels, kd, 0))
+        ref_rows = self._cached(ref, (k, j), lambda r: pack_signals(r.channels, k, j))
+
         self.plant[i] = plant
         self.cfg[i] = cfg
         self._any_sensing = None
-        if scen.setting.sensor is not None:
-            self._grow("info", 1, D.INFO_TRUTH_DIM)  # room for the truth beside a measurement
         self.rotor[i] = hover
         self.max_steps[i] = max_steps
-        self._grow("abuf", 1, scen.setting.delay or 0)
-        self._grow("events", 1, len(sched.events))
-        cap = self.events.shape[1]
-        self.events[i] = self._cached(sched, (cap,), lambda s: s.pack(cap))
-        self._grow("dist_sin", 2, max(len(s.sines) for s in dist.channels))
-        k = self.dist_sin.shape[2]
-        self.dist_off[i], self.dist_sin[i], _ = self._cached(dist, (k,), lambda d: pack_signals(d.channels, k, 0))
-        ref = scen.reference
-        self._grow("ref_sin", 2, max(len(s.sines) for s in ref.channels))
-        self._grow("ref_step", 2, max(len(s.steps) for s in ref.channels))
-        k, j = self.ref_sin.shape[2], self.ref_step.shape[2]
-        self.ref_off[i], self.ref_sin[i], self.ref_step[i] = self._cached(
-            ref, (k, j), lambda r: pack_signals(r.channels, k, j)
-        )
+        self.events[i] = events
+        self.dist_off[i], self.dist_sin[i], _ = dist_rows
+        self.ref_off[i], self.ref_sin[i], self.ref_step[i] = ref_rows
 
     def reset_one(self, i: int, rng: np.random.Generator, options: Mapping[str, Any] | None = None) -> dict[str, Any]:
         """Start episode ``i``: draw or take its scenario, faults, disturbance and initial state."""
@@ -388,10 +395,10 @@ class SimBatch:
         else:
             x0 = scen.sample_initial_state(rng, opts.get("initial_index"))
 
+        self._pack(i, scen, sched, dist)  # first: if it fails, episode i is still the one it was
         self.scenarios[i] = scen
         self.schedules[i] = sched
         self.disturbances[i] = dist
-        self._pack(i, scen, sched, dist)
         self.steps[i] = 0
         self.x[i] = x0
         self.reason[i] = 0

@@ -910,11 +910,15 @@ def _step_batch(
     Returns the number of stepped envs whose episode ended (terminated or truncated), so a caller
     looks at the flags only when one did; or -1, having stepped nothing, if an active env's
     action is not finite (its ``reason`` is then ``R_BAD_ACTION``), so a bad batch leaves every
-    env as it was.
+    env as it was. Raises ValueError, having stepped nothing, if an active env's delay is longer
+    than the ring ``abuf``.
     """
     bad = False
+    ring = abuf.shape[1]
     for i in range(x.shape[0]):
         if active[i]:
+            if cfg[i, C_DELAY] > ring:  # SimBatch grows the ring first; anything else would read past it
+                raise ValueError("step_batch: an env's command delay (cfg C_DELAY) is longer than its ring abuf")
             for k in range(4):
                 if not math.isfinite(actions[i, k]):
                     reason[i] = R_BAD_ACTION

@@ -50,6 +50,7 @@ __all__ = [
     "DIGITAL_RATE_LIMIT",
     "IDEAL_DT",
     "IDEAL_RATE_LIMIT",
+    "MAX_DELAY",
 ]
 
 #: Default digital setting: 1 kHz control, 10 RK4 substeps of 0.1 ms (docs/integration.md).
@@ -62,6 +63,9 @@ IDEAL_DT = 1e-5
 #: Ideal setting's rate limit: a blow-up detector only. The predefined-time laws drive transient
 #: rates past 70 rad/s there (docs/integration.md); the digital setting keeps 50 rad/s.
 IDEAL_RATE_LIMIT = 1e4
+#: Longest command delay [control periods]: 1 s at the digital rate. Each env keeps a ring of this
+#: many commands (``dynamics.SimState.abuf``), so the bound also bounds a batch's memory.
+MAX_DELAY = 1000
 
 
 #: Field metadata: the field is part of :meth:`Setting.record` (what a trained agent depends on).
@@ -133,6 +137,11 @@ class Setting:
             if isinstance(self.delay, bool) or not isinstance(self.delay, (int, np.integer)) or self.delay < 0:
                 raise ValueError(
                     f"{where}: delay must be a whole number of control periods >= 0 (or None), got {self.delay!r}"
+                )
+            if self.delay > MAX_DELAY:
+                raise ValueError(
+                    f"{where}: delay = {self.delay} control periods ({self.delay * self.control_dt:g} s) is longer than "
+                    f"the {MAX_DELAY} periods supported; use a delay of 0 to {MAX_DELAY}"
                 )
             # 0 is no delay: stored as None, so its record equals a setting without the field.
             object.__setattr__(self, "delay", int(self.delay) if self.delay > 0 else None)

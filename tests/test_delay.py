@@ -130,3 +130,32 @@ def test_a_longer_delay_after_steps_without_one_is_the_fresh_envs():
     obs, _ = env.reset(seed=3, options={"delay": 3})
     assert env.unwrapped._sim.abuf is not before  # grown
     assert np.array_equal(np.array([obs] + [env.step(a)[0] for a in actions]), want)
+
+
+def test_a_delay_is_bounded_by_name_and_the_bound_is_accepted():
+    from quad_ftc_gym.settings import MAX_DELAY
+
+    scen = make_scenario("paper-tracking")
+    assert scen.replace(delay=MAX_DELAY).setting.delay == MAX_DELAY
+    with pytest.raises(
+        ValueError, match=rf"delay = {MAX_DELAY + 1} control periods .* use a delay of 0 to {MAX_DELAY}"
+    ):
+        scen.replace(delay=MAX_DELAY + 1)
+    env = gym.make("QuadAttitudeFault-v0").unwrapped
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="longer than the 1000 periods supported"):
+        env.reset(options={"delay": 10**12})  # refused before anything is allocated or written
+
+
+def test_the_kernel_refuses_a_delay_longer_than_its_ring_instead_of_reading_past_it():
+    from quad_ftc_gym import dynamics as D
+
+    sim = SimBatch(2, make_scenario("paper-tracking").replace(delay=2))
+    rng = np.random.default_rng(0)
+    for i in range(2):
+        sim.reset_one(i, rng)
+    sim.cfg[1, D.C_DELAY] = 3.0  # what a row written without growing the ring would say
+    x = sim.x.copy()
+    with pytest.raises(ValueError, match="longer than its ring abuf"):
+        sim.step(np.zeros((2, 4)))
+    np.testing.assert_array_equal(sim.x, x)

@@ -648,3 +648,33 @@ def test_a_stepped_env_pickles_and_its_copy_steps_as_it_would(setting):
     for _ in range(3):
         want, got = env.step(a), copy.step(a)
         assert np.array_equal(want[0], got[0]) and want[1:4] == got[1:4]
+
+
+def test_a_reset_that_fails_leaves_the_episode_as_it_was_and_the_env_refuses_to_step(monkeypatch):
+    """A reset that fails half way (here: the delay ring does not fit in memory) must not leave a
+    config row that promises arrays the batch does not have (the kernel would read past them)."""
+    from quad_ftc_gym.batch import SimBatch
+
+    env = QuadAttitudeFaultEnv()
+    env.reset(seed=0)
+    env.step(np.zeros(4))
+    sim = env._sim
+    names = ("cfg", "plant", "abuf", "x", "steps", "events", "dist_sin", "rotor", "max_steps")
+    before = {name: getattr(sim, name).copy() for name in names}
+    grow = SimBatch._grow
+
+    def no_room(self, name, axis, size, pad_inf=False):
+        if name == "abuf" and size > self.abuf.shape[1]:
+            raise MemoryError("no room for the delay ring")
+        return grow(self, name, axis, size, pad_inf)
+
+    monkeypatch.setattr(SimBatch, "_grow", no_room)
+    with pytest.raises(MemoryError):
+        env.reset(options={"delay": 5})
+    for name, arr in before.items():
+        np.testing.assert_array_equal(getattr(sim, name), arr, err_msg=name)
+    with pytest.raises(RuntimeError, match=r"call reset\(\) before step\(\)"):
+        env.step(np.zeros(4))
+    monkeypatch.undo()
+    env.reset(seed=0, options={"delay": 5})
+    assert sim.abuf.shape[1] == 5 and np.isfinite(env.step(np.zeros(4))[0]).all()

@@ -382,3 +382,22 @@ def test_a_batch_packs_what_every_reset_shares_once_while_the_drawn_schedules_ag
     np.testing.assert_array_equal(sim.dist_off[1], off)  # the last episode's own disturbance
     np.testing.assert_array_equal(sim.dist_sin[1], sines)
     np.testing.assert_array_equal(sim.events[1], sim.schedules[1].pack(sim.events.shape[1]))
+
+
+def test_the_vector_env_steps_only_after_a_reset_that_reset_every_sub_env():
+    vec = QuadAttitudeFaultVectorEnv(num_envs=2)
+    with pytest.raises(RuntimeError, match=r"call reset\(\) before step\(\)"):
+        vec.step(np.zeros((2, 4)))
+    with pytest.raises(RuntimeError, match=r"call reset\(\) before step\(\)"):
+        vec.advance(np.zeros((2, 4)), np.ones(2, dtype=np.bool_))
+    with pytest.raises(ValueError, match="the first reset"):
+        vec.reset(seed=0, options={"reset_mask": np.array([True, False])})
+    vec.reset(seed=0)
+    vec.step(np.zeros((2, 4)))
+    with pytest.raises(ValueError, match="fault"):
+        vec.reset(options={"fault_schedule": "no-such-schedule"})
+    with pytest.raises(RuntimeError, match="a reset that raised"):
+        vec.step(np.zeros((2, 4)))
+    vec.reset(seed=1)
+    obs, *_ = vec.step(np.zeros((2, 4)))
+    assert np.isfinite(obs).all()

@@ -195,6 +195,7 @@ class QuadAttitudeFaultEnv(gym.Env[np.ndarray, np.ndarray]):
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
         super().reset(seed=seed)
+        self._needs_reset = True  # until this reset succeeds: a failed one leaves nothing to step
         info = self._sim.reset_one(0, self.np_random, options)
         self.action_map = ActionMap.for_airframe(self.active_scenario.nominal)
         self._needs_reset = False

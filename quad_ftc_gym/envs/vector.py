@@ -126,6 +126,7 @@ class QuadAttitudeFaultVectorEnv(VectorEnv):
         self._no_reasons = np.full(self.num_envs, "", dtype=object)
         self._no_reasons.flags.writeable = False
         self._started = False
+        self._needs_reset = True  # until a reset succeeds: a failed one may have reset only some sub-envs
         self._outputs = _OutputPool(self._sim)
         self._returned = False  # the batch's output arrays are the ones the last step returned
 
@@ -179,6 +180,8 @@ class QuadAttitudeFaultVectorEnv(VectorEnv):
         mask = np.asarray(opts.pop("reset_mask", np.ones(self.num_envs, dtype=np.bool_)), dtype=np.bool_)
         if mask.shape != (self.num_envs,):
             raise ValueError(f"reset_mask must have shape ({self.num_envs},), got {mask.shape}")
+        if not self._started and not mask.all():
+            raise ValueError("the first reset() must reset every sub-env: leave out reset_mask, or set it all True")
         if seed is None:
             seeds: list[int | None] = [None] * self.num_envs
         elif isinstance(seed, (int, np.integer)):
@@ -189,12 +192,14 @@ class QuadAttitudeFaultVectorEnv(VectorEnv):
                 raise ValueError(f"got {len(seeds)} seeds for {self.num_envs} envs")
         info: dict[str, Any] = {}
         resets = []
+        self._needs_reset = True
         for i in np.flatnonzero(mask):
             if seeds[i] is not None or not self._started:
                 self._rngs[i] = seeding.np_random(seeds[i])[0]
             resets.append((int(i), self._sim.reset_one(int(i), self._rngs[i], opts)))
         self._add_reset_infos(info, resets)
         self._started = True
+        self._needs_reset = False
         self._autoreset = self._autoreset & ~mask
         return self._sim.obs.copy(), info
 
@@ -240,6 +245,7 @@ class QuadAttitudeFaultVectorEnv(VectorEnv):
         """Batch interface: one control period for the sub-envs where ``mask``, no autoreset, no
         info dicts (results in ``observations``, ``rewards``, ``times``, ``reasons``). Returns
         (terminated, truncated) as the kernel decided them, False outside ``mask``."""
+        self._check_reset()
         self._detach()
         sim = self._sim
         sim.step(actions, mask)
@@ -257,7 +263,14 @@ class QuadAttitudeFaultVectorEnv(VectorEnv):
         self._add_reset_infos(out, [(int(i), self._sim.reset_one(int(i), self._rngs[i])) for i in np.flatnonzero(mask)])
         return out
 
+    def _check_reset(self) -> None:
+        if self._needs_reset:
+            raise RuntimeError(
+                "call reset() before step() (and again after a reset that raised: some sub-envs may not have been reset)"
+            )
+
     def step(self, actions: np.ndarray):
+        self._check_reset()
         actions = np.asarray(actions)
         if actions.shape != (self.num_envs, 4):
             raise ValueError(f"actions must have shape ({self.num_envs}, 4), got {actions.shape}")
