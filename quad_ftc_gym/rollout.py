@@ -131,7 +131,15 @@ def _closed_loop(n_steps, rec_every, dt, nsub, ep, st, out, actions, active, cal
         for i in range(n):
             for ch in range(4):
                 actions[i, ch] = (call.u[i, ch] - call.center[ch]) / call.half[ch]
-        _ADVANCE(ep, st, out, actions, active, dt, nsub)
+        if _ADVANCE(ep, st, out, actions, active, dt, nsub) < 0:
+            # A command that is not finite (the law blew up) stepped nothing: its episode ends
+            # here, with the reason, after k steps; the others take this period's step.
+            for i in range(n):
+                if active[i] and out.reason[i] == D.R_BAD_ACTION:
+                    active[i] = False
+                    rec.end_step[i] = k
+                    rec.end_reason[i] = D.R_BAD_ACTION
+            _ADVANCE(ep, st, out, actions, active, dt, nsub)
         for i in range(n):
             if active[i] and (out.terminated[i] or out.truncated[i]):  # as the kernel decided
                 active[i] = False
@@ -189,6 +197,9 @@ def simulate(
         Record every this many control steps (plus the initial observation).
     progress
         Show a progress bar (Python path only; the compiled path runs in one call).
+
+    An episode whose command is not finite (a law or policy that blew up) ends before that step,
+    with reason ``"non_finite_action"``; the batch's other episodes go on as they would alone.
     """
     scen = make_scenario(scenario, setting)
     seed_list = [seeds] if isinstance(seeds, (int, np.integer)) else list(seeds)
@@ -235,7 +246,15 @@ def simulate(
         record(slice(0, 1))
         r = 1
         for k in tqdm(range(n_steps), disable=not progress, desc=f"{scen.id}", unit="step", mininterval=0.5):
-            sim.step(act(sim.obs.view()))  # a view: a policy cannot change the flags or shape of the batch's own
+            a = np.asarray(act(sim.obs.view()), dtype=np.float64)  # a view: a policy cannot change the batch's own
+            if a.shape == sim.actions.shape:  # (anything else: SimBatch.step says what it expected)
+                bad = sim.active & ~np.isfinite(a).all(axis=1)
+                if bad.any():  # as the compiled loop: those episodes end before this step, the others take it
+                    end_step[bad] = k
+                    end_reason[bad] = D.R_BAD_ACTION
+                    sim.active[bad] = False
+                    a[bad] = 0.0  # not applied: those envs are no longer active
+            sim.step(a)
             ended = sim.active & (sim.terminated | sim.truncated)  # as the kernel decided
             if ended.any():
                 end_step[ended] = k + 1

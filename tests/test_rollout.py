@@ -111,3 +111,26 @@ def test_each_episode_stops_at_its_own_scenarios_horizon(short_scenario):
     assert tr.reason == ["", ""]
     assert [s.horizon for s in tr.scenarios] == [0.1, 0.5]
     assert tr.obs[0, -1, D.O_T] == np.float32(0.1)  # held after its end
+
+
+def test_a_command_that_is_not_finite_ends_its_episode_and_no_other_in_both_loops():
+    """A law that blows up for one episode (here: its adaptive weights are NaN from the start)
+    ends that episode with reason non_finite_action before its first step; the other episodes fly
+    on as they would alone, in the compiled loop and the Python one alike."""
+
+    class Poisoned(NPFTC):
+        def reset(self, n_envs=1, mask=None):
+            super().reset(n_envs, mask)
+            self.state.W[1] = np.nan
+
+    scen = make_scenario("nominal").replace(horizon=0.05)
+    compiled = simulate(Poisoned.for_scenario(scen), scen, seeds=[0, 1, 2])
+    ctrl = Poisoned.for_scenario(scen)
+    python = simulate(ctrl, scen, seeds=[0, 1, 2], policy=ctrl.act)
+    alone = simulate(NPFTC.for_scenario(scen), scen, seeds=[0, 2])
+    for tr in (compiled, python):
+        assert tr.end_step.tolist() == [50, 0, 50]
+        assert tr.reason == ["", "non_finite_action", ""]
+        np.testing.assert_array_equal(tr.state[[0, 2]], alone.state)
+        np.testing.assert_array_equal(tr.state[1], np.broadcast_to(tr.state[1, 0], tr.state[1].shape))  # never moved
+    np.testing.assert_array_equal(compiled.obs, python.obs)
