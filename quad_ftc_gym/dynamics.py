@@ -159,6 +159,9 @@ EBUF_DIM = 14
 
 # Termination reasons returned by the kernel (index into REASONS).
 R_NONE, R_NONFINITE, R_ATTITUDE, R_GROUND, R_RATE, R_BAD_ACTION = 0, 1, 2, 3, 4, 5
+#: The largest state or rotor speed a step keeps: beyond it the float32 observation would be inf,
+#: so the step ends the episode as "non_finite_state" with the last state within it.
+OBS_MAX = float(np.finfo(np.float32).max)
 REASONS = ("", "non_finite_state", "attitude_limit", "ground", "rate_limit", "non_finite_action")
 
 
@@ -773,11 +776,14 @@ def _step_one(
             sat = 1.0
         w = wc
     (om0, om1, om2, om3), omega_t = _speeds(w)
-    # An action so large that the inputs overflow (ideal actuators apply any finite action):
-    # nothing finite can be integrated, so the episode ends here with the state as it was.
-    inputs_finite = math.isfinite(omega_t) and math.isfinite(ucmd[0] + ucmd[1] + ucmd[2] + ucmd[3])
+    # An action so large that the inputs or its effort overflow (ideal actuators apply any finite
+    # action): nothing finite can be integrated, so the episode ends here with the state as it was.
+    inputs_finite = (
+        math.isfinite(omega_t) and math.isfinite(ucmd[0] + ucmd[1] + ucmd[2] + ucmd[3]) and math.isfinite(effort)
+    )
     if not inputs_finite:
         omega_t = ebuf[i, E_OMEGA_T]  # the last observation's
+        effort = 0.0  # not applied; the reward's failure term stands for it
 
     xs = (x[i, 0], x[i, 1], x[i, 2], x[i, 3], x[i, 4], x[i, 5], x[i, 6], x[i, 7])
     t_start = steps[i] * dt
@@ -840,15 +846,15 @@ def _step_one(
                 u1, _, _, _ = _inputs(w, events, i, t1, tm, p)
             xn = _rk4(xs, h, u0, d0, um, dm, u1, d1, omega_t, p)
             omn = omr
-        finite = True
+        finite = True  # and small enough for the float32 observation (not NaN: the test is false)
         for k in range(8):
-            if not math.isfinite(xn[k]):
+            if not abs(xn[k]) <= OBS_MAX:
                 finite = False
         for k in range(4):
-            if not math.isfinite(omn[k]):
+            if not abs(omn[k]) <= OBS_MAX:
                 finite = False
         if not finite:
-            # Keep the last finite state: observations are never NaN.
+            # Keep the last finite state: observations are never NaN or inf.
             r = R_NONFINITE
             t_end = t0
             break

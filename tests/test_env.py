@@ -430,21 +430,29 @@ def test_other_termination_reasons(x0, reason):
     assert info["termination_reason"] == reason
 
 
-def test_blow_up_terminates_and_keeps_the_last_finite_state():
+@pytest.mark.parametrize("a", [1e306, 1e155, 1e100])
+@pytest.mark.parametrize("channel", [0, 1])
+def test_blow_up_terminates_and_keeps_the_last_finite_state(a, channel):
     """The ideal setting applies any finite action; one too large to integrate ends the episode
-    with "non_finite_state", the last finite state, and (documented) never a NaN observation.
+    with "non_finite_state", the last finite state, and (documented) never a NaN or inf in the
+    observation or the reward.
 
-    Fails while ``dynamics._step_one`` builds ``omega_t`` from infinite rotor speeds (``w`` overflows
-    for |u_cmd| > ~3e303, and ``-inf + inf`` is NaN) and writes it into the observation.
+    1e306 failed while ``dynamics._step_one`` built ``omega_t`` from infinite rotor speeds (``w``
+    overflows for |u_cmd| > ~3e303, and ``-inf + inf`` is NaN); 1e155 while the effort term
+    (a squared) overflowed to a reward of -inf; 1e100 while a state past float32's range made the
+    observation inf.
     """
     env = QuadAttitudeFaultEnv("nominal", setting="ideal")
     x0 = np.array([0.5, 0.1, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
     env.reset(seed=0, options={"initial_state": x0})
-    obs, _, terminated, _, info = env.step(np.array([0.0, 1e306, 0.0, 0.0]))
+    action = np.zeros(4)
+    action[channel] = a
+    obs, reward, terminated, _, info = env.step(action)
     assert terminated
     assert info["termination_reason"] == "non_finite_state"
     np.testing.assert_array_equal(env.state, x0)
     assert np.all(np.isfinite(obs)), obs
+    assert math.isfinite(reward) and all(math.isfinite(info[k]) for k in ("reward_effort", "reward_rate"))
 
 
 # ---------------------------------------------------------------------------------------------

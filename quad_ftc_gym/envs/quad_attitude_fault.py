@@ -114,8 +114,9 @@ class QuadAttitudeFaultEnv(gym.Env[np.ndarray, np.ndarray]):
 
     *Terminated* on physical failure, with ``info["termination_reason"]``: ``"attitude_limit"``
     (abs(phi) or abs(theta) above 80 degrees), ``"ground"`` (z below ``z_floor``, -1 m),
-    ``"rate_limit"`` (a rate above 50 rad/s or m/s; 1e4, a blow-up detector, in the ideal setting), ``"non_finite_state"`` (the integration blew up; the last
-    finite state is returned). *Truncated* at the scenario's horizon (``max_steps`` control
+    ``"rate_limit"`` (a rate above 50 rad/s or m/s; 1e4, a blow-up detector, in the ideal setting), ``"non_finite_state"`` (the integration blew up, or the state
+    left float32's range, or an ideal-setting action so large that its inputs or effort overflow;
+    the last finite state is returned, and the observation and reward stay finite). *Truncated* at the scenario's horizon (``max_steps`` control
     steps): the horizon is part of the scenario and ``reset`` may switch scenario, so the env
     counts steps itself and the registration sets no ``max_episode_steps``.
     A non-finite action raises ``ValueError``.
