@@ -27,7 +27,8 @@ Every run writes a new folder ``<out>/<UTC time>[-<tag>]/`` with ``config.json``
 and ``results.json`` (one row per policy x scenario x setting x episode x channel), ``table.md``
 (Table I's layout, the paper's numbers beside ours) and the figures. The folder is assembled under
 a hidden temporary name and renamed when complete, so an interrupted run never leaves a partial
-folder under a real name and never touches an earlier run.
+folder under a real name and never touches an earlier run; the hidden name claims the real one, so
+runs started in the same second get different names (``-1``, ``-2``, ...).
 
 Ideal setting: ``paper-tracking`` runs the env's fixed 10 us step (within 0.001 % of continuous
 time there, docs/integration.md); ``paper-regulation`` (Fig. 2, initial errors up to 1 rad and
@@ -223,17 +224,29 @@ def write_csv(path: Path, rows: list[dict[str, Any]]) -> None:
 
 
 def new_run_folder(out: Path, tag: str) -> tuple[Path, Path]:
-    """(temporary folder to fill, final name); the final name never exists yet."""
+    """(temporary folder to fill, final name); the final name never exists yet.
+
+    Making the temporary folder claims the final name: a run takes a name only if it made its
+    temporary folder (mkdir fails if another run did) and the final folder is not there, and the
+    one rename turns the first into the second. So two runs started in the same second get two
+    names, whichever finishes first."""
     stamp = time.strftime("%Y%m%d-%H%M%S", time.gmtime())
     name = stamp + (f"-{tag}" if tag else "")
+    out.mkdir(parents=True, exist_ok=True)
     final = out / name
     k = 1
-    while final.exists():
+    while True:
+        tmp = out / f".incomplete-{final.name}"
+        try:
+            tmp.mkdir()
+        except FileExistsError:  # another run's, or one that was killed
+            pass
+        else:
+            if not final.exists():
+                return tmp, final
+            tmp.rmdir()
         final = out / f"{name}-{k}"
         k += 1
-    tmp = out / f".incomplete-{final.name}-{os.getpid()}"
-    tmp.mkdir(parents=True)
-    return tmp, final
 
 
 def main(argv: list[str] | None = None) -> Path:
@@ -297,10 +310,10 @@ def main(argv: list[str] | None = None) -> Path:
                 from eval.figures import write_figures
 
                 write_figures(runs, tmp)
-            tmp.rename(final)
         except BaseException:
             shutil.rmtree(tmp, ignore_errors=True)
             raise
+        tmp.rename(final)  # outside the clean-up: should it fail, the finished results stay in tmp
     print(table)
     if mc:
         print(mc)

@@ -1,6 +1,7 @@
 """The evaluation command: outputs, errors and the never-overwrite guarantee."""
 
 import csv
+import itertools
 import json
 import os
 import re
@@ -318,3 +319,20 @@ def test_the_pool_starts_the_slow_jobs_first_and_the_two_kinds_of_compile_side_b
     assert started[0][1] == "paper-tracking" and started[1] == ("indi", "paper-regulation", "ideal")
     kinds = [s for _, s, _ in started[: 2 * n]]
     assert kinds == ["paper-tracking", "paper-regulation"] * n
+
+
+def test_two_runs_started_in_the_same_second_keep_both_results(tmp_path, monkeypatch):
+    """Both picked the same name: the second one's rename failed and its finished results were deleted."""
+    from eval.evaluate import new_run_folder
+
+    now = time.gmtime()
+    monkeypatch.setattr(time, "gmtime", lambda *args: now)
+    monkeypatch.setattr(os, "getpid", itertools.count(1000).__next__)  # two processes
+    (first_tmp, first), (second_tmp, second) = new_run_folder(tmp_path, "t"), new_run_folder(tmp_path, "t")
+    assert first != second
+    (first_tmp / "table.md").write_text("first")
+    (second_tmp / "table.md").write_text("second")
+    second_tmp.rename(second)  # as main() finishes, the later run first
+    first_tmp.rename(first)
+    assert (first / "table.md").read_text() == "first" and (second / "table.md").read_text() == "second"
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted([first.name, second.name])
