@@ -214,6 +214,19 @@ def validate(cfg: EvalConfig, parser: argparse.ArgumentParser | None = None) -> 
         fail("--address needs --engine ray")
     if not 0 <= cfg.heldout <= 900:
         fail(f"--heldout must be in [0, 900] (schedules 900-999 are the training validation set), got {cfg.heldout}")
+    if any(s < 0 for s in cfg.seeds):
+        fail(f"--seeds must be >= 0, got {min(cfg.seeds)}")
+    skips = [(job[0], skip_reason(*job[:3])) for job in run_jobs(cfg)]
+    if all(reason is not None for _, reason in skips):
+        fail("nothing to evaluate: " + "; ".join(f"{p}: {reason}" for p, reason in dict.fromkeys(skips)))
+
+
+def run_jobs(cfg: EvalConfig) -> list[tuple[str, ...]]:
+    """(policy, scenario, setting[, task]) of every run: each task's, else every scenario x setting."""
+    if cfg.tasks:
+        chosen = [make_task(t) for t in cfg.tasks]
+        return [(p, t.scenario, t.setting, t.id) for t in chosen for p in cfg.policies]
+    return [(p, s, st) for s in cfg.scenarios for st in cfg.settings for p in cfg.policies]
 
 
 def write_csv(path: Path, rows: list[dict[str, Any]]) -> None:
@@ -259,12 +272,7 @@ def main(argv: list[str] | None = None) -> Path:
     with sigterm_as_interrupt():  # a kill cleans up like Ctrl-C
         tmp, final = new_run_folder(cfg.out, cfg.tag)
         try:
-            jobs: list[tuple[str, ...]]
-            if cfg.tasks:
-                chosen = [make_task(t) for t in cfg.tasks]
-                jobs = [(p, t.scenario, t.setting, t.id) for t in chosen for p in cfg.policies]
-            else:
-                jobs = [(p, s, st) for s in cfg.scenarios for st in cfg.settings for p in cfg.policies]
+            jobs = run_jobs(cfg)
             runs: list[Run] = []
             skipped: dict[tuple[str, str, str | None], list[str]] = {}  # (scenario, setting, reason) -> policies
             for job, run in zip(

@@ -163,8 +163,8 @@ def skip_reason(policy: str, scenario: str, setting: str) -> str | None:
     """Why a checkpoint or external policy is not evaluated on ``scenario`` in ``setting`` (None: it is)."""
     if policy in CONTROLLERS:
         return None
-    if not is_external(policy) and load_policy_spec(policy).setting != setting:
-        return "trained in the other setting (a checkpoint runs only in its training setting)"
+    if not is_external(policy) and (trained := load_policy_spec(policy).setting) != setting:
+        return f"trained in the {trained} setting (a checkpoint runs only in its training setting)"
     if _yardstick(scenario, setting):
         return f"{setting} paper-regulation runs the continuous-time yardstick, which takes fixed controllers only"
     return None

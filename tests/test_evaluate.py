@@ -1,6 +1,7 @@
 """The evaluation command: outputs, errors and the never-overwrite guarantee."""
 
 import csv
+import importlib.util
 import itertools
 import json
 import os
@@ -168,12 +169,29 @@ def _cmdline(pid: str) -> str:
         (["--policies", "lqr"], "unknown policy 'lqr'.*valid policies: " + re.escape(str(sorted(CONTROLLERS)))),
         (["--policies", "runs/agent.zip"], r"no stable-baselines3 model file at 'runs/agent.zip'"),
         (["--scenarios", "mars"], r"unknown scenario 'mars'.*valid scenarios"),
+        (["--seeds", "0", "-1"], r"--seeds must be >= 0, got -1"),
     ],
 )
 def test_bad_input_names_the_valid_choices(argv, match, capsys):
     with pytest.raises(SystemExit):
         parse_args(argv)
     assert __import__("re").search(match, capsys.readouterr().err)
+
+
+def test_a_run_where_every_job_would_be_skipped_is_refused_before_it_starts(tmp_path, capsys):
+    """It made a run folder, ran nothing and died on the first row of no results (IndexError)."""
+    out = tmp_path / "runs"
+    hand = "docs.examples.hand_policy:make_policy"
+    with pytest.raises(SystemExit):
+        main(["--policies", hand, "--scenarios", "paper-regulation", "--settings", "ideal", "--out", str(out)])
+    err = capsys.readouterr().err
+    assert f"nothing to evaluate: {hand}: ideal paper-regulation runs the continuous-time yardstick" in err
+    if importlib.util.find_spec("stable_baselines3") is not None:  # checkpoint policies need the rl extra
+        agent = str(ROOT / "checkpoints" / "sac-scratch")  # no base controller: nothing joins it
+        with pytest.raises(SystemExit):
+            main(["--policies", agent, "--scenarios", "nominal", "--settings", "ideal", "--out", str(out)])
+        assert f"nothing to evaluate: {agent}: trained in the digital setting" in capsys.readouterr().err
+    assert not out.exists()
 
 
 def test_monte_carlo_over_heldout_schedules_is_paired_and_aggregated(tmp_path):

@@ -39,7 +39,7 @@ def test_a_checkpoint_is_skipped_in_the_setting_it_was_not_trained_in(tmp_path, 
                 "--out", str(tmp_path), "--no-figures"])  # fmt: skip
     table = (out / "table.md").read_text()
     assert "| phi | ppo-nsmpdc | - | - |" in table  # no ideal-setting numbers
-    assert "skipped on paper-tracking (ideal): ppo-nsmpdc: trained in the other setting" in capsys.readouterr().out
+    assert "skipped on paper-tracking (ideal): ppo-nsmpdc: trained in the digital setting" in capsys.readouterr().out
 
 
 def test_missing_and_corrupt_checkpoints_are_refused_before_anything_runs(tmp_path, checkpoint, capsys):
