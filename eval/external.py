@@ -6,7 +6,9 @@
 A factory is called with no arguments and returns an object with ``act(obs)`` (actions for
 observations) or ``predict(obs)`` (stable-baselines3's: ``(actions, state)``). It receives a
 batch of observations (N, 30) and returns actions (N, 4) in the env's action space; a policy that
-takes one observation (30,) and returns (4,) is called once per episode. If the object has
+takes one observation (30,) and returns (4,) is called once per episode. A copy of the object
+(``copy.deepcopy``) is tried on the first batch to tell which of the two it is, so the policy
+itself is called once per step and sees every observation once. If the object has
 ``reset(n_envs)``, it is called at the start of the episodes. Its name in the tables is its
 ``name`` attribute, else the factory's.
 
@@ -19,6 +21,7 @@ yardstick (ideal ``paper-regulation``), which takes fixed controllers only.
 
 from __future__ import annotations
 
+import copy
 import importlib
 import pickle
 import re
@@ -76,24 +79,32 @@ class ExternalPolicy:
         o = np.asarray(obs, dtype=np.float32)
         if self._normalize is not None:
             o = np.asarray(self._normalize(o), dtype=np.float32)
-        n = o.shape[0]
         if self._batched is None:  # the first call decides: a batch in, a batch out?
-            try:
-                a = self._call(o)
-                self._batched = a.shape == (n, 4)
-            except Exception:
-                self._batched = False
-            if self._batched:
-                return self._checked(a, n)
+            self._batched = self._takes_batches(o)
         if self._batched:
-            return self._checked(self._call(o), n)
-        return self._checked(np.stack([self._call(row) for row in o]), n)
+            return self._checked(self._call(o), o)
+        return np.stack([self._checked(self._call(row), row) for row in o])
 
-    def _checked(self, a: np.ndarray, n: int) -> np.ndarray:
-        if a.shape != (n, 4):
+    def _takes_batches(self, o: np.ndarray) -> bool:
+        """Whether the policy answers a batch of observations with one row of actions each, asked
+        of a copy of it: the policy itself sees every observation once (a stateful one would
+        otherwise see its first twice). One that cannot be copied is taken to take batches."""
+        try:
+            probe = ExternalPolicy(copy.deepcopy(self.obj), self.name)
+        except Exception:
+            return True
+        try:
+            a = probe._call(o)
+        except Exception:  # a policy of one observation, most likely (else the rows fail alike)
+            return False
+        return a.ndim == 2 and a.shape[0] == o.shape[0]
+
+    def _checked(self, a: np.ndarray, o: np.ndarray) -> np.ndarray:
+        expected = (*o.shape[:-1], 4)
+        if a.shape != expected:
             raise ValueError(
-                f"policy {self.name!r} returned actions of shape {a.shape}; expected (N, 4) for a batch of N "
-                f"observations ({OBS_DIM} entries each) or (4,) for one"
+                f"policy {self.name!r} returned actions of shape {a.shape} for observations of shape {o.shape}; "
+                f"expected {expected} (actions (N, 4) for a batch (N, {OBS_DIM}), or (4,) for one observation)"
             )
         return a
 

@@ -102,6 +102,31 @@ def test_a_policy_of_one_observation_is_called_per_episode():
     assert len(calls) == 3
 
 
+@pytest.mark.parametrize("batched", [True, False])
+def test_a_stateful_policy_is_called_once_per_step_and_sees_each_observation_once(batched):
+    """Finding out whether a policy takes batches called it on the first batch, then again row by row."""
+
+    class Stateful:
+        def __init__(self):
+            self.calls = 0
+            self.seen = []
+
+        def act(self, obs):
+            self.calls += 1
+            if obs.shape != ((3, 30) if batched else (30,)):
+                raise ValueError(f"observations {obs.shape}")
+            self.seen.extend(np.atleast_2d(obs)[:, 0])
+            return np.full(obs.shape[:-1] + (4,), 0.1)
+
+    obj = Stateful()
+    p = ExternalPolicy(obj, "stateful")
+    steps = [np.full((3, 30), 10 * k + np.arange(3)[:, None], dtype=np.float32) for k in range(2)]
+    for obs in steps:
+        np.testing.assert_array_equal(p.act(obs), np.full((3, 4), 0.1))
+    assert obj.calls == (2 if batched else 6)  # once per step (per episode and step, one at a time)
+    assert obj.seen == [0, 1, 2, 10, 11, 12]
+
+
 def test_predict_style_and_wrong_outputs():
     class Predict:
         def predict(self, obs):
@@ -113,8 +138,19 @@ def test_predict_style_and_wrong_outputs():
         def act(self, obs):
             return np.zeros(3)
 
-    with pytest.raises(ValueError, match=r"returned actions of shape \(2, 3\); expected \(N, 4\)"):
+    with pytest.raises(
+        ValueError, match=r"returned actions of shape \(3,\) for observations of shape \(30,\); expected \(4,\)"
+    ):
         ExternalPolicy(Wrong(), "w").act(np.zeros((2, 30)))
+
+    class ThreeChannels:  # a batch in, a batch out, one channel short
+        def act(self, obs):
+            return np.zeros((obs.shape[0], 3))
+
+    with pytest.raises(
+        ValueError, match=r"returned actions of shape \(2, 3\) for observations of shape \(2, 30\); expected \(2, 4\)"
+    ):
+        ExternalPolicy(ThreeChannels(), "three").act(np.zeros((2, 30)))
     with pytest.raises(TypeError, match="neither act"):
         ExternalPolicy(object(), "x")
 
