@@ -17,6 +17,7 @@ and the rotor speeds to their limits; ideal actuators apply any finite ``a`` as 
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -174,4 +175,7 @@ class RotorDynamics:
 
     @classmethod
     def from_dict(cls, d: dict[str, object]) -> RotorDynamics:
+        names = {f.name for f in dataclasses.fields(cls)}
+        if set(d) - names:
+            raise ValueError(f"unknown RotorDynamics field(s) {sorted(set(d) - names)}; fields: {sorted(names)}")
         return cls(**d)  # type: ignore[arg-type]

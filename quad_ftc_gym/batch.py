@@ -24,8 +24,8 @@ from quad_ftc_gym import dynamics as D
 from quad_ftc_gym._cache import compiled_for
 from quad_ftc_gym.actuators import ActionMap, RotorDynamics
 from quad_ftc_gym.disturbances import Disturbance, make_disturbance
-from quad_ftc_gym.faults import FaultSchedule, make_fault_source
-from quad_ftc_gym.scenarios import Scenario, _state8, make_scenario
+from quad_ftc_gym.faults import FaultSchedule, RandomFaults, make_fault_source
+from quad_ftc_gym.scenarios import InitialStates, Scenario, _state8, make_scenario
 from quad_ftc_gym.sensors import S_DIM, SensorModel, sensor_rows
 from quad_ftc_gym.signals import pack_signals
 
@@ -87,6 +87,10 @@ def validate_options(options: Mapping[str, Any] | None) -> dict[str, Any]:
     unknown = set(options) - RESET_OPTIONS
     if unknown:
         raise ValueError(f"unknown reset option(s) {sorted(unknown)}; valid options: {sorted(RESET_OPTIONS)}")
+    for key in ("fault_index", "initial_index"):
+        value = options.get(key)
+        if value is not None and (isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 0):
+            raise ValueError(f"reset option {key!r} must be a whole number >= 0 (an index), got {value!r}")
     return dict(options)
 
 
@@ -387,12 +391,22 @@ class SimBatch:
                 f"was built with control_dt={self.dt}, n_substeps={self.nsub}; make a new env for another setting"
             )
         fault_src = make_fault_source(opts["fault_schedule"]) if "fault_schedule" in opts else scen.faults
+        if opts.get("fault_index") is not None and isinstance(fault_src, (FaultSchedule, RandomFaults)):
+            raise ValueError(
+                f"reset option 'fault_index' picks a schedule of a held-out family, but this episode's faults are "
+                f"{type(fault_src).__name__}, which has no index; use fault_schedule='heldout' (or a held-out scenario)"
+            )
         sched = fault_src.sample(rng, opts.get("fault_index"))
         dist_src = make_disturbance(opts["disturbance"]) if "disturbance" in opts else scen.disturbance
         dist = dist_src.sample(rng)
         if "initial_state" in opts:
             x0 = _state8(opts["initial_state"], "options['initial_state']")
         else:
+            if opts.get("initial_index") is not None and not isinstance(scen.initial_state, InitialStates):
+                raise ValueError(
+                    f"reset option 'initial_index' picks one of a fixed set of initial states, but scenario "
+                    f"{scen.name!r} draws them from {type(scen.initial_state).__name__}; leave it out"
+                )
             x0 = scen.sample_initial_state(rng, opts.get("initial_index"))
 
         self._pack(i, scen, sched, dist)  # first: if it fails, episode i is still the one it was

@@ -152,7 +152,7 @@ class Setting:
                 raise ValueError(
                     f"{where}: the rotor time constant tau = {self.rotor.tau} s is shorter than the physics step "
                     f"{self.physics_dt} s, which RK4 does not resolve; raise n_substeps to at least "
-                    f"{math.ceil(self.control_dt / self.rotor.tau)} or use rotor=None (no rotor dynamics)"
+                    f"{self._substeps_for(self.rotor.tau)} or use rotor=None (no rotor dynamics)"
                 )
         if self.sensor is not None and not isinstance(self.sensor, SensorModel):
             raise TypeError(f"{where}: sensor must be a SensorModel or None, got {self.sensor!r}")
@@ -160,6 +160,13 @@ class Setting:
     @property
     def physics_dt(self) -> float:
         return self.control_dt / self.n_substeps
+
+    def _substeps_for(self, tau: float) -> int:
+        """The fewest substeps whose physics step is at most ``tau`` (as the check computes it)."""
+        n = max(1, math.floor(self.control_dt / tau))
+        while self.control_dt / n > tau:
+            n += 1
+        return n
 
     def replace(self, **changes: Any) -> Setting:
         return dataclasses.replace(self, **changes)

@@ -296,6 +296,12 @@ def test_rotor_saturation_is_reported_and_limits_the_applied_input():
         ({"initial_state": [0.0, math.nan, 0.0, 0.0]}, "must be finite"),
         ({"scenario": make_scenario("nominal").replace(control_dt=2e-3)}, "control_dt=0.002.*make a new env"),
         ({"scenario": "paper-tracking-v0", "initial_index": 3}, r"out of range \[0, 1\)"),
+        ({"initial_index": 1.5}, r"'initial_index' must be a whole number >= 0 \(an index\), got 1.5"),
+        ({"fault_index": True}, r"'fault_index' must be a whole number >= 0 \(an index\), got True"),
+        ({"fault_index": -1}, r"'fault_index' must be a whole number >= 0"),
+        ({"fault_index": 3}, r"'fault_index' picks a schedule of a held-out family.*FaultSchedule.*'heldout'"),
+        ({"scenario": "random-faults", "fault_index": 3}, r"RandomFaults, which has no index"),
+        ({"scenario": "random-faults", "initial_index": 0}, r"draws them from UniformInitialState; leave it out"),
     ],
 )
 def test_bad_reset_options_raise_and_name_the_valid_choices(options, match):

@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import json
+import re
 
+import gymnasium as gym
 import pytest
 
 from quad_ftc_gym import make_scenario
@@ -119,3 +121,21 @@ def test_a_registered_setting_reaches_the_cli_and_the_table_order(third_setting)
     rows = [{**row, "setting": s, "channel": ch} for s in ("slow-computer", "digital") for ch in ("phi", "z")]
     head = table_i(rows).splitlines()[0]
     assert head.index("T digital") < head.index("T slow-computer")  # registry order, not input order
+
+
+@pytest.mark.parametrize("tau", [1e-6, 3e-5, 7e-6])
+def test_a_rotor_too_fast_for_the_physics_step_names_the_fewest_substeps_that_resolve_it(tau):
+    scen = make_scenario("paper-tracking")
+    with pytest.raises(ValueError, match=r"raise n_substeps to at least (\d+)") as err:
+        scen.replace(rotor=RotorDynamics(tau=tau))
+    n = int(re.search(r"at least (\d+)", str(err.value)).group(1))  # type: ignore[union-attr]
+    assert scen.replace(rotor=RotorDynamics(tau=tau), n_substeps=n).setting.n_substeps == n
+    with pytest.raises(ValueError, match="RK4 does not resolve"):
+        scen.replace(rotor=RotorDynamics(tau=tau), n_substeps=n - 1)
+
+
+def test_a_rotor_dict_with_an_unknown_field_names_the_fields():
+    with pytest.raises(ValueError, match=r"unknown RotorDynamics field\(s\) \['taux'\]; fields: \['slew', 'tau'\]"):
+        RotorDynamics.from_dict({"taux": 0.1})
+    with pytest.raises(ValueError, match="unknown RotorDynamics field"):
+        gym.make("QuadAttitudeFault-v0", rotor={"taux": 0.1})
