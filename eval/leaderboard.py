@@ -16,6 +16,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import shutil
 import sys
 from collections.abc import Sequence
@@ -25,26 +26,28 @@ from typing import Any
 from eval.scores import SCORES_FORMAT, SCORES_VERSION, fmt_score
 from quad_ftc_gym.benchmark import TASKS
 
-__all__ = ["LEADERBOARD", "RESULTS_DIR", "load_results", "render"]
+__all__ = ["LEADERBOARD", "RESULTS_DIR", "load_results", "read_scores", "render"]
 
 REPO = Path(__file__).resolve().parents[1]
 RESULTS_DIR = REPO / "docs" / "leaderboard"
 LEADERBOARD = REPO / "docs" / "leaderboard.md"
 
 
+def read_scores(path: Path, fix: str = "restore it or remove it") -> dict[str, Any]:
+    """The scores file at ``path``, checked for its format; ``fix``: what the error tells the user to do."""
+    try:
+        rec = json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as e:
+        raise ValueError(f"{path} is not valid JSON ({e}); {fix}") from None
+    if not isinstance(rec, dict) or rec.get("format") != SCORES_FORMAT or rec.get("version") != SCORES_VERSION:
+        raise ValueError(f"{path} is not a {SCORES_FORMAT!r} file of version {SCORES_VERSION}")
+    rec["file"] = path.name
+    return rec
+
+
 def load_results(folder: Path) -> list[dict[str, Any]]:
     """Every scores file in ``folder`` (sorted by name), checked for its format."""
-    records = []
-    for path in sorted(folder.glob("*.json")):
-        try:
-            rec = json.loads(path.read_text())
-        except json.JSONDecodeError as e:
-            raise ValueError(f"{path} is not valid JSON ({e}); restore it or remove it") from None
-        if not isinstance(rec, dict) or rec.get("format") != SCORES_FORMAT or rec.get("version") != SCORES_VERSION:
-            raise ValueError(f"{path} is not a {SCORES_FORMAT!r} file of version {SCORES_VERSION}")
-        rec["file"] = path.name
-        records.append(rec)
-    return records
+    return [read_scores(path) for path in sorted(folder.glob("*.json"))]
 
 
 def _fmt(v: Any, spec: str) -> str:
@@ -130,13 +133,28 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--out", type=Path, default=LEADERBOARD)
     p.add_argument("--check", action="store_true", help="exit 1 if the file would change")
     a = p.parse_args(argv)
+    evaluate = "evaluate with --tasks (python -m eval --tasks all --policies ...)"
+    copies: dict[Path, Path] = {}  # every run is checked before any is copied in
     for run in a.add:
-        src = run / "scores.json"
+        src, dest = run / "scores.json", a.results / f"{run.name}.json"
         if not src.is_file():
-            p.error(f"{run} has no scores.json: evaluate with --tasks (python -m eval --tasks all --policies ...)")
-        a.results.mkdir(parents=True, exist_ok=True)
-        shutil.copyfile(src, a.results / f"{run.name}.json")
-        print(f"added {src} as {a.results / (run.name + '.json')}")
+            p.error(f"{run} has no scores.json: {evaluate}")
+        try:
+            read_scores(src, fix=f"{evaluate} again")
+        except ValueError as e:
+            p.error(str(e))
+        if dest.exists() or dest in copies:
+            p.error(f"{dest} exists already; to replace it, remove it first (or add the run under another folder name)")
+        copies[dest] = src
+    for dest, src in copies.items():
+        dest.parent.mkdir(parents=True, exist_ok=True)
+        tmp = dest.with_name(f".incomplete-{dest.name}-{os.getpid()}")  # not *.json: never read as a result
+        try:
+            shutil.copyfile(src, tmp)
+            tmp.replace(dest)
+        finally:
+            tmp.unlink(missing_ok=True)
+        print(f"added {src} as {dest}")
     text = render(load_results(a.results))
     if a.check:
         if not a.out.is_file() or a.out.read_text() != text:

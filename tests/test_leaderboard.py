@@ -72,3 +72,47 @@ def test_a_file_that_is_not_a_scores_file_is_refused(tmp_path):
     (tmp_path / "x.json").write_text("{broken")
     with pytest.raises(ValueError, match="not valid JSON"):
         load_results(tmp_path)
+
+
+def _run(tmp_path, name, created="2026-02-01T00:00:00Z"):
+    """An evaluation run folder ``name`` with a scores.json, and a leaderboard folder with one older file."""
+    board = tmp_path / "leaderboard"
+    board.mkdir(exist_ok=True)
+    _write(board, "old", _rows("a", "paper-tracking-digital-v1", 1.0), "2026-01-01T00:00:00Z")
+    run = tmp_path / "runs" / name
+    run.mkdir(parents=True, exist_ok=True)
+    _write(run, "scores", _rows("b", "paper-tracking-digital-v1", 10.0), created)
+    return run, board
+
+
+def test_add_checks_the_scores_file_before_copying_it_in(tmp_path, capsys):
+    run, board = _run(tmp_path, "new")
+    out = tmp_path / "board.md"
+    good = (run / "scores.json").read_text()
+    (run / "scores.json").write_text(good[: len(good) // 2])  # truncated
+    with pytest.raises(SystemExit):
+        main(["--add", str(run), "--results", str(board), "--out", str(out)])
+    assert f"{run / 'scores.json'} is not valid JSON" in capsys.readouterr().err
+    (run / "scores.json").write_text(json.dumps({"format": "something else"}))
+    with pytest.raises(SystemExit):
+        main(["--add", str(run), "--results", str(board), "--out", str(out)])
+    assert "is not a 'quad-ftc-gym scores' file" in capsys.readouterr().err
+    assert [p.name for p in board.iterdir()] == ["old.json"] and not out.exists()  # nothing copied in
+    (run / "scores.json").write_text(good)
+    main(["--add", str(run), "--results", str(board), "--out", str(out)])
+    assert sorted(p.name for p in board.iterdir()) == ["new.json", "old.json"]
+    assert (board / "new.json").read_text() == good and "| b |" in out.read_text()
+    main(["--results", str(board), "--out", str(out), "--check"])
+
+
+def test_add_never_replaces_a_file_of_the_same_name(tmp_path, capsys):
+    run, board = _run(tmp_path, "new")
+    out = tmp_path / "board.md"
+    main(["--add", str(run), "--results", str(board), "--out", str(out)])
+    first = (board / "new.json").read_text()
+    _write(run, "scores", _rows("b", "paper-tracking-digital-v1", 100.0), "2026-03-01T00:00:00Z")
+    with pytest.raises(SystemExit):
+        main(["--add", str(run), "--results", str(board), "--out", str(out)])
+    assert f"{board / 'new.json'} exists already; to replace it, remove it first" in capsys.readouterr().err
+    assert (board / "new.json").read_text() == first
+    main(["--results", str(board), "--out", str(out), "--check"])
