@@ -97,6 +97,21 @@ def test_bad_arguments_name_the_value_and_the_choices(args, match, capsys):
     assert match in capsys.readouterr().err
 
 
+@pytest.mark.parametrize(
+    ("args", "match"),
+    [(["--beta", "0", "0", "0", "0"], "beta = (0.0, 0.0, 0.0, 0.0) must be 4 numbers in (0, 2]"),
+     (["--beta", "nan", "1", "1", "1"], "beta = (nan, 1.0, 1.0, 1.0) must be 4 numbers in (0, 2]"),
+     (["--seed", "-1"], "--seed must be in [0, 2**32 - 1], got -1")],
+)  # fmt: skip
+def test_bad_input_is_refused_before_the_run_folder_is_made(args, match, tmp_path, capsys):
+    out = tmp_path / "runs"
+    out.mkdir()
+    with pytest.raises(SystemExit):
+        main(["--algo", "ppo", "--base", "pid", "--timesteps", "10", "--out", str(out), *TINY, *args])
+    assert list(out.iterdir()) == []  # nothing to resume or to clear away by hand
+    assert match in capsys.readouterr().err
+
+
 def test_resume_of_a_folder_that_is_not_a_run(tmp_path):
     with pytest.raises(SystemExit, match="not a training run folder"):
         main(["--resume", str(tmp_path)])

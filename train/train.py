@@ -46,6 +46,7 @@ from typing import Any
 import numpy as np
 from tqdm.auto import tqdm
 
+from agents.checkpoint import ResidualSpec
 from quad_ftc_gym._interrupt import sigterm_as_interrupt
 from quad_ftc_gym.residual import DEFAULT_AGENT_PERIOD, DEFAULT_BETA, VALIDATION_START, validation_metrics
 from quad_ftc_gym.settings import setting_names
@@ -110,6 +111,10 @@ class TrainConfig:
             raise ValueError(f"unknown base controller {self.base!r}; valid: {sorted(BASES)} or 'baseline'")
         if self.scenario not in scenario_names():
             raise ValueError(f"unknown scenario {self.scenario!r}; valid scenarios: {scenario_names()}")
+        if self.setting not in setting_names():
+            raise ValueError(f"unknown setting {self.setting!r}; valid settings: {setting_names()}")
+        if not (0 <= self.seed < 2**32):  # what numpy and SB3 can seed with
+            raise ValueError(f"--seed must be in [0, 2**32 - 1], got {self.seed}")
         for key in ("eval_freq", "eval_episodes", "checkpoint_freq", "threads", "agent_period", "n_substeps"):
             if getattr(self, key) < 1:
                 raise ValueError(f"--{key.replace('_', '-')} must be >= 1, got {getattr(self, key)}")
@@ -124,6 +129,12 @@ class TrainConfig:
             raise ValueError(f"--n-envs must be >= 1, got {self.n_envs}")
         if not (0 <= self.energy_margin < math.inf):
             raise ValueError(f"--energy-margin must be >= 0, got {self.energy_margin}")
+        self.spec()  # beta and the rest of what the agent sits on
+
+    def spec(self) -> ResidualSpec:
+        """What the agent sits on (validated by :class:`ResidualSpec`)."""
+        return ResidualSpec(self.algo, self.base, self.beta, self.agent_period, self.scenario, self.setting,
+                            self.n_substeps)  # fmt: skip
 
 
 def parse_args(argv: list[str] | None = None) -> tuple[TrainConfig, Path | None]:
@@ -334,17 +345,16 @@ def _reconcile(run: Path, state: dict[str, Any], step: int) -> dict[str, Any]:
     return state
 
 
-def _make_run_folder(cfg: TrainConfig, run_dir: Path | None = None) -> Path:
+def _run_folder(cfg: TrainConfig, run_dir: Path | None = None) -> Path:
+    """A new run's folder, refused if it holds a run; :func:`train` makes it once the agent is built."""
     if run_dir is not None:  # a folder made for the run (a Ray Tune trial's): fine unless it holds a run
         if (run_dir / "config.json").exists():
             raise FileExistsError(f"{run_dir} holds a run already; continue it with --resume {run_dir}")
-        run_dir.mkdir(parents=True, exist_ok=True)
         return run_dir
     stamp = time.strftime("%Y%m%d-%H%M%S", time.gmtime())
     run = Path(cfg.out) / (cfg.name or f"{cfg.algo}-{cfg.base}-seed{cfg.seed}-{stamp}")
     if run.exists():
         raise FileExistsError(f"run folder {run} exists; continue it with --resume {run} or pick another --name")
-    run.mkdir(parents=True)
     return run
 
 
@@ -362,7 +372,7 @@ def train(
 
     import quad_ftc_gym
     from agents.hyperparams import load_hyperparams
-    from agents.residual import ALGOS, ResidualSpec, build_agent, make_train_env, save_checkpoint
+    from agents.residual import ALGOS, build_agent, make_train_env, save_checkpoint
 
     if resume is not None:
         config_file = resume / "config.json"
@@ -376,14 +386,16 @@ def train(
     else:
         cfg.validate()
         hp = load_hyperparams(cfg.algo, cfg.hyperparams)
-        run = _make_run_folder(cfg, run_dir)
+        run = _run_folder(cfg, run_dir)
     torch.set_num_threads(cfg.threads)
     n_envs = int(cfg.n_envs or hp.get("n_envs", 8))
     total = int(cfg.timesteps or hp.get("n_timesteps", 100_000))
-    spec = ResidualSpec(cfg.algo, cfg.base, cfg.beta, cfg.agent_period, cfg.scenario, cfg.setting, cfg.n_substeps)
+    spec = cfg.spec()
     env = make_train_env(spec, n_envs, hp.get("normalize", {}))
 
-    if resume is None:
+    if resume is None:  # the folder is made only once the agent is: bad input leaves nothing behind
+        model = build_agent(cfg.algo, env, hp, seed=cfg.seed, tensorboard_log=str(run / "tb"))
+        run.mkdir(parents=True, exist_ok=run_dir is not None)
         cfg.n_envs, cfg.timesteps = n_envs, total
         (run / "config.json").write_text(json.dumps(
             {"config": asdict(cfg), "hyperparams": _json_ready(hp), "package_version": quad_ftc_gym.__version__,
@@ -394,7 +406,6 @@ def train(
             else Path(__file__).parents[1] / "agents" / "hyperparams" / f"{cfg.algo}.yml"
         )
         shutil.copyfile(src, run / "hyperparams.yml")
-        model = build_agent(cfg.algo, env, hp, seed=cfg.seed, tensorboard_log=str(run / "tb"))
         state: dict[str, Any] = {"wall_time": 0.0}
     else:
         from stable_baselines3.common.vec_env import VecNormalize
