@@ -12,12 +12,19 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from quad_ftc_gym.controllers import BASES
-from quad_ftc_gym.residual import AGENT_OBS_DIM, DEFAULT_AGENT_PERIOD, DEFAULT_BETA, validate_beta
+from quad_ftc_gym.residual import (
+    AGENT_OBS_DIM,
+    DEFAULT_AGENT_PERIOD,
+    DEFAULT_BETA,
+    validate_agent_period,
+    validate_beta,
+)
 from quad_ftc_gym.scenarios import Scenario, make_scenario
 
 __all__ = [
@@ -59,6 +66,7 @@ class ResidualSpec:
             raise ValueError(f"unknown base controller {self.base!r}; valid: {sorted(BASES)}")
         validate_beta(self.beta)
         object.__setattr__(self, "beta", tuple(float(b) for b in self.beta))
+        object.__setattr__(self, "agent_period", validate_agent_period(self.agent_period))
 
     def train_scenario(self) -> Scenario:
         return make_scenario(self.scenario, self.setting).replace(n_substeps=self.n_substeps)
@@ -96,8 +104,20 @@ def read_checkpoint(path: str | Path) -> tuple[Path, ResidualSpec, dict[str, Any
         norm = meta["obs_norm"]
         if not (len(norm["mean"]) == len(norm["var"]) == AGENT_OBS_DIM):
             raise ValueError(f"observation statistics of length {len(norm['mean'])}, expected {AGENT_OBS_DIM}")
+        mean, var = [float(v) for v in norm["mean"]], [float(v) for v in norm["var"]]
     except (KeyError, TypeError, ValueError) as e:
         raise ValueError(f"corrupt checkpoint {folder}: checkpoint.json is incomplete or invalid ({e})") from None
+    # impossible statistics would otherwise fail only in an evaluation worker, as NaN observations
+    for name, values, rule, ok in (
+        ("mean", mean, "finite", [math.isfinite(v) for v in mean]),
+        ("var", var, "finite and >= 0", [math.isfinite(v) and v >= 0 for v in var]),
+    ):
+        if not all(ok):
+            k = ok.index(False)
+            raise ValueError(
+                f"corrupt checkpoint {folder}: obs_norm.{name} must be {rule} (entry {k} is {values[k]}); "
+                "retrain it or restore checkpoint.json"
+            )
     if not (folder / "model.zip").is_file():
         raise FileNotFoundError(f"checkpoint {folder} is missing model.zip: {CHECKPOINT_HINT}")
     for name, digest in meta.get("sha256", {}).items():

@@ -47,6 +47,7 @@ __all__ = [
     "env_action",
     "make_base",
     "make_residual_env",
+    "validate_agent_period",
     "validate_beta",
 ]
 
@@ -67,7 +68,7 @@ def validate_beta(beta: Sequence[float]) -> np.ndarray:
     return b
 
 
-def _validate_period(agent_period: int) -> int:
+def validate_agent_period(agent_period: int) -> int:
     if not (isinstance(agent_period, (int, np.integer)) and agent_period >= 1):
         raise ValueError(f"agent_period must be an integer >= 1 control steps, got {agent_period!r}")
     return int(agent_period)
@@ -128,7 +129,7 @@ class ResidualWrapper(gym.Wrapper):
     ) -> None:
         super().__init__(env)
         self.beta = validate_beta(beta)
-        self.agent_period = _validate_period(agent_period)
+        self.agent_period = validate_agent_period(agent_period)
         self.base = make_base(base, env)
         self.action_space = action_space()
         self.observation_space = agent_observation_space()
@@ -206,7 +207,7 @@ class ResidualVectorEnv(VectorWrapper):
         parallel: bool | None = None,
     ) -> None:
         self.beta = validate_beta(beta)
-        self.agent_period = _validate_period(agent_period)
+        self.agent_period = validate_agent_period(agent_period)
         self.venv = QuadAttitudeFaultVectorEnv(
             num_envs, scenario, setting, autoreset_mode=AutoresetMode.SAME_STEP, parallel=parallel
         )
@@ -310,7 +311,7 @@ class ResidualPolicy:
         self.residual_fn = residual_fn
         self.base = base
         self.beta = validate_beta(beta)
-        self.agent_period = _validate_period(agent_period)
+        self.agent_period = validate_agent_period(agent_period)
         self.clip = clip
         self.name = name
         self.action_map = base.action_map

@@ -2,6 +2,7 @@
 
 import csv
 import json
+import re
 import shutil
 from pathlib import Path
 
@@ -59,6 +60,34 @@ def test_missing_and_corrupt_checkpoints_are_refused_before_anything_runs(tmp_pa
     with pytest.raises(SystemExit):
         main(["--policies", str(unlisted), "--out", str(tmp_path / "runs")])
     assert "is missing model.zip" in capsys.readouterr().err
+    assert not (tmp_path / "runs").exists()  # nothing was started
+
+
+@pytest.mark.parametrize(
+    ("key", "value", "match"),
+    [("var", -1.0, "obs_norm.var must be finite and >= 0 (entry 3 is -1.0)"),
+     ("var", float("inf"), "obs_norm.var must be finite and >= 0 (entry 3 is inf)"),
+     ("mean", float("nan"), "obs_norm.mean must be finite (entry 3 is nan)"),
+     ("agent_period", 0, "agent_period must be an integer >= 1 control steps, got 0")],
+)  # fmt: skip
+def test_impossible_observation_statistics_and_agent_period_are_refused_before_anything_runs(
+    tmp_path, checkpoint, capsys, key, value, match
+):
+    from agents.checkpoint import read_checkpoint
+
+    bad = shutil.copytree(checkpoint, tmp_path / "bad")
+    meta = json.loads((bad / "checkpoint.json").read_text())
+    if key == "agent_period":
+        meta["spec"][key] = value
+    else:
+        meta["obs_norm"][key][3] = value
+    (bad / "checkpoint.json").write_text(json.dumps(meta))  # (not hashed: the files' hashes still match)
+    with pytest.raises(ValueError, match=f"corrupt checkpoint {re.escape(str(bad))}: .*{re.escape(match)}"):
+        read_checkpoint(bad)
+    with pytest.raises(SystemExit):
+        main(["--policies", str(bad), "--scenarios", "heldout-faults", "--settings", "digital", "--heldout", "1",
+              "--out", str(tmp_path / "runs"), "--no-figures"])  # fmt: skip
+    assert match in capsys.readouterr().err
     assert not (tmp_path / "runs").exists()  # nothing was started
 
 
