@@ -2,6 +2,7 @@
 
 import csv
 import json
+import shutil
 
 import pytest
 
@@ -196,3 +197,71 @@ def test_resume_after_an_unclean_exit_drops_rows_newer_than_latest(tmp_path):
         f.write(f"{10**9}" + ",0" * (len(rows(run)[0]) - 1) + "\n")
     main(["--resume", str(run), "--timesteps", "256", "--no-progress"])
     assert [int(r["step"]) for r in rows(run)] == [0, 128, 256]
+
+
+@pytest.fixture(scope="module")
+def sac_run(tmp_path_factory):
+    """A tiny SAC run (so checkpoints/latest keeps a replay buffer), with step_128 and step_256."""
+    out = tmp_path_factory.mktemp("sac")
+    tiny = out / "tiny-sac.yml"
+    tiny.write_text(
+        "QuadAttitudeFaultResidual-v0:\n  n_envs: 2\n  policy: 'MlpPolicy'\n  normalize: true\n"
+        "  buffer_size: 1000\n  learning_starts: 64\n  batch_size: 32\n"
+        '  policy_kwargs: "dict(log_std_init=-2.0, net_arch=[16, 16])"\n'
+    )
+    return main(["--algo", "sac", "--base", "pid", "--timesteps", "256", "--out", str(out), "--name", "r", *TINY,
+                 "--hyperparams", str(tiny)])  # fmt: skip
+
+
+def _truncate(path):
+    path.write_bytes(path.read_bytes()[: path.stat().st_size // 2])
+
+
+def _unlisted_truncated_replay_buffer(latest):
+    meta = json.loads((latest / "checkpoint.json").read_text())
+    del meta["sha256"]["replay_buffer.pkl"]
+    (latest / "checkpoint.json").write_text(json.dumps(meta))
+    _truncate(latest / "replay_buffer.pkl")
+
+
+@pytest.mark.parametrize(
+    ("damage", "match"),
+    [(lambda latest: _truncate(latest / "replay_buffer.pkl"),
+      "latest: replay_buffer.pkl does not match the sha256 recorded in checkpoint.json"),
+     (lambda latest: _truncate(latest / "vecnormalize.pkl"),
+      "latest: vecnormalize.pkl does not match the sha256 recorded in checkpoint.json"),
+     (lambda latest: (latest / "checkpoint.json").write_text(""), "latest: checkpoint.json is not valid JSON"),
+     (_unlisted_truncated_replay_buffer,
+      "checkpoints/latest/replay_buffer.pkl cannot be loaded (UnpicklingError: pickle data was truncated)")],
+    ids=["replay-buffer", "vecnormalize", "checkpoint-json", "unlisted-replay-buffer"],
+)  # fmt: skip
+def test_resume_from_a_damaged_latest_names_the_file_and_the_checkpoints_to_resume_from(sac_run, tmp_path, damage,
+                                                                                        match):  # fmt: skip
+    run = shutil.copytree(sac_run, tmp_path / "r")
+    damage(run / "checkpoints" / "latest")
+    with pytest.raises(SystemExit) as e:
+        main(["--resume", str(run), "--timesteps", "384", "--no-progress"])
+    msg = str(e.value.code)
+    assert f"cannot resume {run}" in msg and match in msg
+    ckpts = run / "checkpoints"
+    assert "step_128, step_256" in msg and f"cp -r {ckpts / 'step_256'} {ckpts / 'latest'}" in msg
+
+
+def test_resume_of_a_run_whose_config_is_damaged_says_so(sac_run, tmp_path):
+    run = shutil.copytree(sac_run, tmp_path / "r")
+    _truncate(run / "config.json")
+    with pytest.raises(SystemExit, match=f"corrupt run {run}: config.json is not valid JSON .*start a new run"):
+        main(["--resume", str(run), "--timesteps", "384", "--no-progress"])
+
+
+def test_a_run_resumes_from_an_earlier_checkpoint_copied_over_latest(sac_run, tmp_path):
+    """What the message for a damaged latest suggests: step_N keeps the training state (the base's
+    validation numbers), so the resumed run measures against the same base."""
+    run = shutil.copytree(sac_run, tmp_path / "r")
+    latest = run / "checkpoints" / "latest"
+    base_itae = json.loads((latest / "checkpoint.json").read_text())["train_state"]["base_itae"]
+    shutil.rmtree(latest)
+    shutil.copytree(run / "checkpoints" / "step_128", latest)
+    main(["--resume", str(run), "--timesteps", "384", "--no-progress"])
+    assert [int(r["step"]) for r in rows(run)] == [0, 128, 256, 384]  # the 256 of the first try dropped, redone
+    assert json.loads((latest / "checkpoint.json").read_text())["train_state"]["base_itae"] == base_itae

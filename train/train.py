@@ -7,7 +7,8 @@ Each run gets a folder ``<out>/<algo>-<base>-seed<seed>-<UTC time>/`` with
 
 - ``config.json``: every setting, the hyperparameters used and the package version;
 - ``hyperparams.yml``: the hyperparameter entry in RL Baselines3 Zoo's format;
-- ``checkpoints/latest`` (with SAC's replay buffer, for ``--resume``) and ``checkpoints/step_<n>``;
+- ``checkpoints/latest`` (with SAC's replay buffer, for ``--resume``) and ``checkpoints/step_<n>`` (a run resumes
+  from one copied over latest);
 - ``best``: the checkpoint with the best validation score (below), ``final``: the last one;
 - ``evaluations.csv``: one row per validation, with training throughput;
 - ``tb/``: tensorboard logs (``tensorboard --logdir runs/train``).
@@ -46,7 +47,7 @@ from typing import Any
 import numpy as np
 from tqdm.auto import tqdm
 
-from agents.checkpoint import ResidualSpec
+from agents.checkpoint import ResidualSpec, read_checkpoint
 from quad_ftc_gym._interrupt import sigterm_as_interrupt
 from quad_ftc_gym.residual import DEFAULT_AGENT_PERIOD, DEFAULT_BETA, VALIDATION_START, validation_metrics
 from quad_ftc_gym.settings import setting_names
@@ -226,8 +227,9 @@ def _callback(
             self.bar.update(self.num_timesteps - self.bar.n)
             if self.num_timesteps - self.last_eval >= cfg.eval_freq:
                 self._validate()
-            if self.num_timesteps - self.last_ckpt >= cfg.checkpoint_freq:
-                save_checkpoint(run / "checkpoints" / f"step_{self.num_timesteps}", self.model, self._vecnorm(), spec)
+            if self.num_timesteps - self.last_ckpt >= cfg.checkpoint_freq:  # with the state: resumable over latest
+                save_checkpoint(run / "checkpoints" / f"step_{self.num_timesteps}", self.model, self._vecnorm(), spec,
+                                extra=self.train_state())  # fmt: skip
                 self.last_ckpt = self.num_timesteps
             return True
 
@@ -245,9 +247,13 @@ def _callback(
             steps = self.num_timesteps - self.steps_start
             return steps / wall if steps > 0 and wall > 0 else 0.0
 
+        def train_state(self) -> dict[str, Any]:
+            """What a resume needs besides the agent (the validation record), as checkpoint.json extras."""
+            return {"train_state": {**state, "wall_time": state["wall_time"] + self.elapsed()}}
+
         def save_latest(self) -> None:
             save_checkpoint(run / "checkpoints" / "latest", self.model, self._vecnorm(), spec, replay_buffer=True,
-                            extra={"train_state": {**state, "wall_time": state["wall_time"] + self.elapsed()}})  # fmt: skip
+                            extra=self.train_state())  # fmt: skip
 
         def elapsed(self) -> float:
             return time.perf_counter() - self.t_start
@@ -345,6 +351,29 @@ def _reconcile(run: Path, state: dict[str, Any], step: int) -> dict[str, Any]:
     return state
 
 
+def _resume_hint(run: Path, algo: str) -> str:
+    """What to do when ``run``'s checkpoints/latest cannot be resumed from: copy an intact earlier
+    checkpoint that keeps the training state over it, or start a new run."""
+
+    def resumable(path: Path) -> bool:
+        try:
+            return "train_state" in read_checkpoint(path)[2]
+        except (FileNotFoundError, ValueError):
+            return False
+
+    ckpts = run / "checkpoints"
+    found = [p for p in ckpts.glob("step_*") if p.name.removeprefix("step_").isdigit()]
+    steps = [p for p in sorted(found, key=lambda p: int(p.name.removeprefix("step_"))) if resumable(p)]
+    if not steps:
+        return "Start a new run (python -m train with another --name)"
+    latest = ckpts / "latest"
+    buffer = " (SAC's replay buffer, which only latest keeps, starts again empty)" if algo == "sac" else ""
+    return (
+        f"To resume from an earlier checkpoint ({', '.join(p.name for p in steps)}), copy it over checkpoints/latest "
+        f"(rm -rf {latest} && cp -r {steps[-1]} {latest}){buffer}, or start a new run (another --name)"
+    )
+
+
 def _run_folder(cfg: TrainConfig, run_dir: Path | None = None) -> Path:
     """A new run's folder, refused if it holds a run; :func:`train` makes it once the agent is built."""
     if run_dir is not None:  # a folder made for the run (a Ray Tune trial's): fine unless it holds a run
@@ -378,7 +407,12 @@ def train(
         config_file = resume / "config.json"
         if not config_file.is_file():
             raise FileNotFoundError(f"{resume} is not a training run folder (no config.json)")
-        saved = json.loads(config_file.read_text())
+        try:
+            saved = json.loads(config_file.read_text())
+        except (json.JSONDecodeError, UnicodeDecodeError) as e:
+            raise ValueError(
+                f"corrupt run {resume}: config.json is not valid JSON ({e}); restore it, or start a new run"
+            ) from None
         override = {"progress": cfg.progress, **({"timesteps": cfg.timesteps} if cfg.timesteps else {})}
         cfg = TrainConfig(**{**saved["config"], "beta": tuple(saved["config"]["beta"]), **override})
         hp = load_hyperparams(cfg.algo, resume / "hyperparams.yml")
@@ -411,14 +445,28 @@ def train(
         from stable_baselines3.common.vec_env import VecNormalize
 
         latest = run / "checkpoints" / "latest"
-        if not (latest / "model.zip").is_file():
-            raise FileNotFoundError(f"{run} has no checkpoints/latest to resume from")
-        meta = json.loads((latest / "checkpoint.json").read_text())
-        env = VecNormalize.load(str(latest / "vecnormalize.pkl"), env.venv)
-        model = ALGOS[cfg.algo].load(latest / "model.zip", env=env, device="cpu", tensorboard_log=str(run / "tb"))
-        if (latest / "replay_buffer.pkl").is_file() and hasattr(model, "load_replay_buffer"):
-            model.load_replay_buffer(latest / "replay_buffer.pkl")
-        state = _reconcile(run, dict(meta.get("train_state", {"wall_time": 0.0})), int(model.num_timesteps))
+        if not latest.is_dir():
+            raise FileNotFoundError(f"{run} has no checkpoints/latest to resume from. {_resume_hint(run, cfg.algo)}")
+        try:  # what evaluation checks (format, spec, the files' hashes), and the training state
+            meta = read_checkpoint(latest)[2]
+            if "train_state" not in meta:
+                raise ValueError(f"{latest} has no training state (it was not saved as a run's latest)")
+        except (FileNotFoundError, ValueError) as e:
+            raise ValueError(f"cannot resume {run}: {e}. {_resume_hint(run, cfg.algo)}") from None
+        file = "vecnormalize.pkl"  # the file that fails to load is named (a pickle the hashes do not cover)
+        try:
+            env = VecNormalize.load(str(latest / file), env.venv)
+            file = "model.zip"
+            model = ALGOS[cfg.algo].load(latest / file, env=env, device="cpu", tensorboard_log=str(run / "tb"))
+            file = "replay_buffer.pkl"
+            if (latest / file).is_file() and hasattr(model, "load_replay_buffer"):
+                model.load_replay_buffer(latest / file)
+        except Exception as e:
+            raise ValueError(
+                f"cannot resume {run}: checkpoints/latest/{file} cannot be loaded ({type(e).__name__}: {e}). "
+                f"{_resume_hint(run, cfg.algo)}"
+            ) from e
+        state = _reconcile(run, dict(meta["train_state"]), int(model.num_timesteps))
         print(f"resuming {run} at step {model.num_timesteps} of {total}")
     callback = _callback(run, cfg, spec, state, total, on_validation)
     remaining = max(0, total - int(model.num_timesteps))
