@@ -154,7 +154,10 @@ def test_default_betas_sit_on_the_section_iii_bound_which_implies_lemma_2_1():
         ({"eta1": 1.0}, "eta1"),
         ({"eta2": 0.5}, r"eta2 = 0.5 must be in \(0.5, 1\)"),
         ({"beta1": 0.1}, "beta1 = 0.1 must be >="),
-        ({"g1": -1.0}, "g1 = -1.0 must be a finite number > 0"),
+        ({"g1": -1.0}, r"NPFTCGains.g1 = -1.0 must be a finite number in \[1e-09, 1e\+09\]"),
+        ({"g1": 1e308}, r"g1 = 1e\+308 must be a finite number in"),  # overflows the surface to NaN commands
+        ({"zeta": 1e-300}, r"zeta = 1e-300 must be"),  # squares to 0, which the RBF units divide by
+        ({"Tc1": 1e-300}, r"Tc1 = 1e-300 must be"),
         ({"rho": 0.0}, "rho"),
         ({"Tc2": float("nan")}, "Tc2"),
         ({"n": 0}, "n = 0"),

@@ -54,7 +54,16 @@ def test_reaching_law_on_the_nominal_plant():
 
 
 @pytest.mark.parametrize(
-    ("kwargs", "match"), [({"p1": 0.0}, "p1"), ({"p2": 1.5}, "p2"), ({"Tc1": -1.0}, "Tc1"), ({"k": -1.0}, "k")]
+    ("kwargs", "match"),
+    [
+        ({"p1": 0.0}, "p1"),
+        ({"p2": 1.5}, "p2"),
+        ({"Tc1": -1.0}, "Tc1"),
+        ({"k": -1.0}, "k"),
+        ({"eps": 1e-300}, r"NSMPDCGains.eps = 1e-300 must be a finite number in \[1e-09, 1e\+09\]"),  # divided by 0
+        ({"Tc1": 1e-300}, "Tc1 = 1e-300"),
+        ({"k": 1e308}, r"k = 1e\+308 must be a finite number in \[0, 1e\+09\]"),
+    ],
 )
 def test_gains_are_validated(kwargs, match):
     with pytest.raises(ValueError, match=match):

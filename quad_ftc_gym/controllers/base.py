@@ -22,6 +22,18 @@ from quad_ftc_gym.params import QuadParams
 __all__ = ["CompiledController", "Controller", "Hover", "NoState"]
 
 
+#: The range of a law's positive scale gains (gains, predefined times, widths): past it the laws'
+#: products and squares overflow or underflow (a width of 1e-300 squares to 0 and divides by it).
+GAIN_RANGE = (1e-9, 1e9)
+
+
+def check_scale_gain(owner: str, name: str, value: object) -> None:
+    """Raise ValueError unless ``value`` is a number in :data:`GAIN_RANGE`."""
+    lo, hi = GAIN_RANGE
+    if isinstance(value, bool) or not (isinstance(value, (int, float)) and lo <= value <= hi):
+        raise ValueError(f"{owner}.{name} = {value!r} must be a finite number in [{lo:g}, {hi:g}]")
+
+
 class Controller(ABC):
     """Base class of the fixed controllers (a policy with internal state per episode)."""
 

@@ -31,7 +31,7 @@ import numpy as np
 
 from quad_ftc_gym._cache import kernel
 from quad_ftc_gym.actuators import ActionMap
-from quad_ftc_gym.controllers.base import CompiledController
+from quad_ftc_gym.controllers.base import CompiledController, check_scale_gain
 from quad_ftc_gym.dynamics import O_E, O_ED, O_RDD, _affine_obs
 from quad_ftc_gym.params import QuadParams
 
@@ -82,9 +82,7 @@ class NPFTCGains:
             return ValueError(f"NPFTCGains.{name} = {getattr(self, name)!r} {why}")
 
         for name in ("g1", "g2", "Tc1", "Tc2", "upsilon1", "upsilon2", "kappa", "w", "rho", "zeta", "c_max"):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-                raise bad(name, "must be a finite number > 0")
+            check_scale_gain("NPFTCGains", name, getattr(self, name))
         if not (0.75 < self.eta1 < 1.0):
             raise bad("eta1", "must be in (0.75, 1): below 0.75 the law is singular at edot = 0 (NOTES section 2)")
         if not (0.5 < self.eta2 < 1.0):

@@ -30,7 +30,7 @@ import numpy as np
 
 from quad_ftc_gym._cache import kernel
 from quad_ftc_gym.actuators import ActionMap
-from quad_ftc_gym.controllers.base import CompiledController, NoState
+from quad_ftc_gym.controllers.base import GAIN_RANGE, CompiledController, NoState, check_scale_gain
 from quad_ftc_gym.dynamics import O_E, O_ED, O_RDD, _affine_obs
 from quad_ftc_gym.params import QuadParams
 
@@ -69,11 +69,9 @@ class NSMPDCGains:
             if not (isinstance(v, (int, float)) and 0 < v <= 1):
                 raise ValueError(f"NSMPDCGains.{name} = {v!r} must be in (0, 1]")
         for name in ("Tc1", "Tc2", "eps", "w"):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-                raise ValueError(f"NSMPDCGains.{name} = {v!r} must be a finite number > 0")
-        if not (math.isfinite(self.k) and self.k >= 0):
-            raise ValueError(f"NSMPDCGains.k = {self.k!r} must be finite and >= 0")
+            check_scale_gain("NSMPDCGains", name, getattr(self, name))
+        if not (math.isfinite(self.k) and 0 <= self.k <= GAIN_RANGE[1]):
+            raise ValueError(f"NSMPDCGains.k = {self.k!r} must be a finite number in [0, {GAIN_RANGE[1]:g}]")
 
     def pack(self) -> np.ndarray:
         return np.array([self.p1, self.p2, self.Tc1, self.Tc2, self.eps, self.k, self.w], dtype=np.float64)
