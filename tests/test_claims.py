@@ -82,6 +82,6 @@ def test_digital_setting_completes_paper_tracking_and_20_heldout_schedules(name)
     for scen_name, n in (("paper-tracking", 1), ("heldout-faults", 20)):
         scen = make_scenario(scen_name)
         cls = CONTROLLERS[name]
-        tr = simulate(cls(scen.nominal, scen.control_dt), scen, seeds=list(range(n)),
-                      options=[{"fault_index": k} for k in range(n)], record_every=100)  # fmt: skip
+        opts = [{"fault_index": k} if scen_name == "heldout-faults" else {} for k in range(n)]
+        tr = simulate(cls(scen.nominal, scen.control_dt), scen, seeds=list(range(n)), options=opts, record_every=100)
         assert tr.reason == [""] * n, (scen_name, tr.reason)
