@@ -121,6 +121,10 @@ class FaultEvent:
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> FaultEvent:
         fields = {"target", "t_on", "t_off", "sigma", "amplitude", "omega", "phase", "xi"}
+        if not isinstance(data, Mapping):
+            raise TypeError(
+                f"a fault event must be a dict with keys {sorted(fields)} (target, t_on and t_off required), got {data!r}"
+            )
         unknown = set(data) - fields
         if unknown:
             raise ValueError(f"FaultEvent got unknown keys {sorted(unknown)}; valid keys: {sorted(fields)}")
@@ -141,6 +145,8 @@ class FaultSchedule:
     name: str = "custom"
 
     def __post_init__(self) -> None:
+        if not isinstance(self.name, str):
+            raise TypeError(f"FaultSchedule.name must be a string, got {self.name!r}")
         events = tuple(self.events)
         for e in events:
             if not isinstance(e, FaultEvent):
@@ -234,7 +240,10 @@ class FaultSchedule:
             unknown = set(data) - {"name", "events"}
             if unknown:
                 raise ValueError(f"FaultSchedule got unknown keys {sorted(unknown)}; valid: name, events")
-            return cls(tuple(FaultEvent.from_dict(e) for e in data.get("events", ())), name=data.get("name", "custom"))
+            events = data.get("events", ())
+            if isinstance(events, (Mapping, str, bytes)) or not isinstance(events, Sequence):
+                raise TypeError(f"FaultSchedule 'events' must be a list of event dicts, got {events!r}")
+            return cls(tuple(FaultEvent.from_dict(e) for e in events), name=data.get("name", "custom"))
         return cls(tuple(FaultEvent.from_dict(e) for e in data))
 
     @classmethod

@@ -371,3 +371,20 @@ def test_make_fault_source_from_names_json_and_instances():
         make_fault_source("papr")
     with pytest.raises(TypeError, match="cannot make a fault schedule"):
         make_fault_source(3.0)
+
+
+@pytest.mark.parametrize(
+    ("data", "match"),
+    [
+        ([1, 2], r"a fault event must be a dict with keys .*got 1"),
+        ([["z", 0, 3]], r"a fault event must be a dict with keys .*got \['z', 0, 3\]"),
+        ({"events": {"target": "z", "t_on": 0, "t_off": 1}}, r"'events' must be a list of event dicts"),
+        ({"events": "z"}, r"'events' must be a list of event dicts"),
+        ({"name": 5}, r"FaultSchedule.name must be a string, got 5"),
+    ],
+)
+def test_malformed_schedules_say_what_a_schedule_is(data, match):
+    with pytest.raises(TypeError, match=match):
+        FaultSchedule.from_dict(data)
+    with pytest.raises(TypeError, match=match):
+        FaultSchedule.from_json(json.dumps(data))
