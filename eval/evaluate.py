@@ -72,6 +72,7 @@ from quad_ftc_gym._interrupt import sigterm_as_interrupt
 from quad_ftc_gym._ray import require_ray
 from quad_ftc_gym.benchmark import make_task, task_names
 from quad_ftc_gym.controllers import CONTROLLERS
+from quad_ftc_gym.residual import VALIDATION_START
 from quad_ftc_gym.scenarios import scenario_names
 from quad_ftc_gym.settings import main_evaluation_settings, setting_names
 
@@ -216,6 +217,11 @@ def validate(cfg: EvalConfig, parser: argparse.ArgumentParser | None = None) -> 
         fail(f"--heldout must be in [0, 900] (schedules 900-999 are the training validation set), got {cfg.heldout}")
     if any(s < 0 for s in cfg.seeds):
         fail(f"--seeds must be >= 0, got {min(cfg.seeds)}")
+    if "heldout-faults" in cfg.scenarios and cfg.heldout == 0 and cfg.seeds and max(cfg.seeds) >= VALIDATION_START:
+        fail(
+            f"--seeds pick heldout-faults' schedules (seed k runs schedule k), which must be below {VALIDATION_START} "
+            f"(schedules {VALIDATION_START}-999 are the training validation set), got {max(cfg.seeds)}"
+        )
     skips = [(job[0], skip_reason(*job[:3])) for job in run_jobs(cfg)]
     if all(reason is not None for _, reason in skips):
         fail("nothing to evaluate: " + "; ".join(f"{p}: {reason}" for p, reason in dict.fromkeys(skips)))

@@ -170,6 +170,10 @@ def _cmdline(pid: str) -> str:
         (["--policies", "runs/agent.zip"], r"no stable-baselines3 model file at 'runs/agent.zip'"),
         (["--scenarios", "mars"], r"unknown scenario 'mars'.*valid scenarios"),
         (["--seeds", "0", "-1"], r"--seeds must be >= 0, got -1"),
+        (
+            ["--scenarios", "heldout-faults", "--seeds", "3", "950"],
+            r"schedules 900-999 are the training validation set\), got 950",
+        ),
     ],
 )
 def test_bad_input_names_the_valid_choices(argv, match, capsys):
