@@ -254,6 +254,20 @@ def test_resume_of_a_run_whose_config_is_damaged_says_so(sac_run, tmp_path):
         main(["--resume", str(run), "--timesteps", "384", "--no-progress"])
 
 
+@pytest.mark.parametrize("damage", ["hyperparams.yml cut short", "config.json without a key"])
+def test_resume_of_a_run_whose_hyperparameters_or_config_keys_are_damaged_says_so(sac_run, tmp_path, damage):
+    run = shutil.copytree(sac_run, tmp_path / "r")
+    if damage.startswith("hyperparams"):
+        text = (run / "hyperparams.yml").read_text()
+        (run / "hyperparams.yml").write_text(text[: len(text) // 2] + "\n  bad: [unclosed\n")
+    else:
+        saved = json.loads((run / "config.json").read_text())
+        del saved["config"]["beta"]
+        (run / "config.json").write_text(json.dumps(saved))
+    with pytest.raises(SystemExit, match=f"corrupt run {run}: its config.json or hyperparams.yml cannot be read"):
+        main(["--resume", str(run), "--timesteps", "384", "--no-progress"])
+
+
 def test_a_run_resumes_from_an_earlier_checkpoint_copied_over_latest(sac_run, tmp_path):
     """What the message for a damaged latest suggests: step_N keeps the training state (the base's
     validation numbers), so the resumed run measures against the same base."""

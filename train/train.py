@@ -414,8 +414,14 @@ def train(
                 f"corrupt run {resume}: config.json is not valid JSON ({e}); restore it, or start a new run"
             ) from None
         override = {"progress": cfg.progress, **({"timesteps": cfg.timesteps} if cfg.timesteps else {})}
-        cfg = TrainConfig(**{**saved["config"], "beta": tuple(saved["config"]["beta"]), **override})
-        hp = load_hyperparams(cfg.algo, resume / "hyperparams.yml")
+        try:
+            cfg = TrainConfig(**{**saved["config"], "beta": tuple(saved["config"]["beta"]), **override})
+            hp = load_hyperparams(cfg.algo, resume / "hyperparams.yml")
+        except Exception as e:  # a config.json without a key, with an unknown one, or a hyperparams.yml cut short
+            raise ValueError(
+                f"corrupt run {resume}: its config.json or hyperparams.yml cannot be read ({type(e).__name__}: {e}); "
+                "restore them, or start a new run"
+            ) from e
         run = resume
     else:
         cfg.validate()
