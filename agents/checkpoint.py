@@ -105,12 +105,15 @@ def read_checkpoint(path: str | Path) -> tuple[Path, ResidualSpec, dict[str, Any
         if not (len(norm["mean"]) == len(norm["var"]) == AGENT_OBS_DIM):
             raise ValueError(f"observation statistics of length {len(norm['mean'])}, expected {AGENT_OBS_DIM}")
         mean, var = [float(v) for v in norm["mean"]], [float(v) for v in norm["var"]]
+        epsilon, clip_obs = float(norm["epsilon"]), float(norm["clip_obs"])
     except (KeyError, TypeError, ValueError) as e:
         raise ValueError(f"corrupt checkpoint {folder}: checkpoint.json is incomplete or invalid ({e})") from None
     # impossible statistics would otherwise fail only in an evaluation worker, as NaN observations
     for name, values, rule, ok in (
         ("mean", mean, "finite", [math.isfinite(v) for v in mean]),
         ("var", var, "finite and >= 0", [math.isfinite(v) and v >= 0 for v in var]),
+        ("epsilon", [epsilon], "finite and > 0", [math.isfinite(epsilon) and epsilon > 0]),
+        ("clip_obs", [clip_obs], "finite and > 0", [math.isfinite(clip_obs) and clip_obs > 0]),
     ):
         if not all(ok):
             k = ok.index(False)

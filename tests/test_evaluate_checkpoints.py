@@ -68,7 +68,9 @@ def test_missing_and_corrupt_checkpoints_are_refused_before_anything_runs(tmp_pa
     [("var", -1.0, "obs_norm.var must be finite and >= 0 (entry 3 is -1.0)"),
      ("var", float("inf"), "obs_norm.var must be finite and >= 0 (entry 3 is inf)"),
      ("mean", float("nan"), "obs_norm.mean must be finite (entry 3 is nan)"),
-     ("agent_period", 0, "agent_period must be an integer >= 1 control steps, got 0")],
+     ("agent_period", 0, "agent_period must be an integer >= 1 control steps, got 0"),
+     ("epsilon", -1e-8, "obs_norm.epsilon must be finite and > 0 (entry 0 is -1e-08)"),
+     ("clip_obs", 0.0, "obs_norm.clip_obs must be finite and > 0 (entry 0 is 0.0)")],
 )  # fmt: skip
 def test_impossible_observation_statistics_and_agent_period_are_refused_before_anything_runs(
     tmp_path, checkpoint, capsys, key, value, match
@@ -79,6 +81,8 @@ def test_impossible_observation_statistics_and_agent_period_are_refused_before_a
     meta = json.loads((bad / "checkpoint.json").read_text())
     if key == "agent_period":
         meta["spec"][key] = value
+    elif key in ("epsilon", "clip_obs"):
+        meta["obs_norm"][key] = value
     else:
         meta["obs_norm"][key][3] = value
     (bad / "checkpoint.json").write_text(json.dumps(meta))  # (not hashed: the files' hashes still match)
