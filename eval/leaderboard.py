@@ -41,8 +41,36 @@ def read_scores(path: Path, fix: str = "restore it or remove it") -> dict[str, A
         raise ValueError(f"{path} is not valid JSON ({e}); {fix}") from None
     if not isinstance(rec, dict) or rec.get("format") != SCORES_FORMAT or rec.get("version") != SCORES_VERSION:
         raise ValueError(f"{path} is not a {SCORES_FORMAT!r} file of version {SCORES_VERSION}")
+    missing = [k for k in ("command", "package_version", "created", "rows") if k not in rec]
+    if missing or not isinstance(rec["rows"], list):
+        raise ValueError(f"{path} lacks {missing or ['a list of rows']}, which the leaderboard shows; {fix}")
+    for k, row in enumerate(rec["rows"]):
+        if not _score_row(row):
+            raise ValueError(
+                f"{path}: row {k} is not a score row (policy and task names, {', '.join(_ROW_NUMBERS)} as numbers, "
+                f"itae as 4 numbers); {fix}"
+            )
     rec["file"] = path.name
     return rec
+
+
+#: The numbers of a score row that the leaderboard shows (NaN or None where nothing was flown).
+_ROW_NUMBERS = ("score", "score_std", "failures", "episodes", "control_energy", "input_tv_rate", "saturated_fraction")
+
+
+def _score_row(row: Any) -> bool:
+    def number(v: Any, none: bool = False) -> bool:
+        return (v is None and none) or (isinstance(v, (int, float)) and not isinstance(v, bool))
+
+    return (
+        isinstance(row, dict)
+        and isinstance(row.get("policy"), str)
+        and isinstance(row.get("task"), str)
+        and all(number(row.get(n), none=n not in ("score", "score_std", "failures", "episodes")) for n in _ROW_NUMBERS)
+        and isinstance(row.get("itae"), list)
+        and len(row["itae"]) == 4
+        and all(number(v, none=True) for v in row["itae"])
+    )
 
 
 def load_results(folder: Path) -> list[dict[str, Any]]:

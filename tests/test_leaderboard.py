@@ -97,6 +97,12 @@ def test_add_checks_the_scores_file_before_copying_it_in(tmp_path, capsys):
     with pytest.raises(SystemExit):
         main(["--add", str(run), "--results", str(board), "--out", str(out)])
     assert "is not a 'quad-ftc-gym scores' file" in capsys.readouterr().err
+    rec = json.loads(good)
+    del rec["rows"][0]["score"]  # the right format, but a row the leaderboard cannot show
+    (run / "scores.json").write_text(json.dumps(rec))
+    with pytest.raises(SystemExit):
+        main(["--add", str(run), "--results", str(board), "--out", str(out)])
+    assert "row 0 is not a score row (policy and task names, score, " in capsys.readouterr().err
     assert [p.name for p in board.iterdir()] == ["old.json"] and not out.exists()  # nothing copied in
     (run / "scores.json").write_text(good)
     main(["--add", str(run), "--results", str(board), "--out", str(out)])
