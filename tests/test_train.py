@@ -268,6 +268,16 @@ def test_resume_of_a_run_whose_hyperparameters_or_config_keys_are_damaged_says_s
         main(["--resume", str(run), "--timesteps", "384", "--no-progress"])
 
 
+def test_resume_refuses_a_latest_of_another_agent(sac_run, tmp_path):
+    run = shutil.copytree(sac_run, tmp_path / "r")
+    meta_file = run / "checkpoints" / "latest" / "checkpoint.json"
+    meta = json.loads(meta_file.read_text())
+    meta["spec"]["beta"] = [0.5, 0.5, 0.5, 0.5]  # as if copied in from a run of another authority
+    meta_file.write_text(json.dumps(meta))
+    with pytest.raises(SystemExit, match=r"is an agent of ResidualSpec\(.*but the run's config.json trains"):
+        main(["--resume", str(run), "--timesteps", "384", "--no-progress"])
+
+
 def test_a_run_resumes_from_an_earlier_checkpoint_copied_over_latest(sac_run, tmp_path):
     """What the message for a damaged latest suggests: step_N keeps the training state (the base's
     validation numbers), so the resumed run measures against the same base."""

@@ -454,9 +454,11 @@ def train(
         if not latest.is_dir():
             raise FileNotFoundError(f"{run} has no checkpoints/latest to resume from. {_resume_hint(run, cfg.algo)}")
         try:  # what evaluation checks (format, spec, the files' hashes), and the training state
-            meta = read_checkpoint(latest)[2]
+            _, latest_spec, meta = read_checkpoint(latest)
             if "train_state" not in meta:
                 raise ValueError(f"{latest} has no training state (it was not saved as a run's latest)")
+            if latest_spec != spec:
+                raise ValueError(f"{latest} is an agent of {latest_spec}, but the run's config.json trains {spec}")
         except (FileNotFoundError, ValueError) as e:
             raise ValueError(f"cannot resume {run}: {e}. {_resume_hint(run, cfg.algo)}") from None
         file = "vecnormalize.pkl"  # the file that fails to load is named (a pickle the hashes do not cover)
