@@ -85,6 +85,7 @@ def test_it_completes_digital_paper_tracking_inside_the_band_before_the_first_fa
         ({"omega": (1, 2, 3, -4)}, "omega"),
         ({"zeta": 0.0}, "zeta"),
         ({"f_cut": float("nan")}, "f_cut"),
+        ({"omega": (1e200,) * 4}, r"omega = .* must be 4 numbers in \[1e-09, 1e\+09\]"),  # NaN commands
     ],
 )
 def test_gains_are_validated(kwargs, match):

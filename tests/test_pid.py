@@ -42,7 +42,12 @@ def test_regulates_the_nominal_plant_and_clamps_its_integral():
 
 @pytest.mark.parametrize(
     ("kwargs", "match"),
-    [({"omega": (1.0, 2.0, 3.0)}, "omega"), ({"omega": (1, 2, 3, -4)}, "omega"), ({"i_max": (1, 1, 1, -1)}, "i_max")],
+    [
+        ({"omega": (1.0, 2.0, 3.0)}, "omega"),
+        ({"omega": (1, 2, 3, -4)}, "omega"),
+        ({"i_max": (1, 1, 1, -1)}, "i_max"),
+        ({"omega": (1e200,) * 4}, r"omega = .* must be 4 numbers in \[1e-09, 1e\+09\]"),  # omega cubed overflows
+    ],
 )
 def test_gains_are_validated(kwargs, match):
     with pytest.raises(ValueError, match=match):
