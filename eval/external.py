@@ -8,7 +8,8 @@ observations) or ``predict(obs)`` (stable-baselines3's: ``(actions, state)``). I
 batch of observations (N, 30) and returns actions (N, 4) in the env's action space; a policy that
 takes one observation (30,) and returns (4,) is called once per episode. A copy of the object
 (``copy.deepcopy``) is tried on the first batch to tell which of the two it is, so the policy
-itself is called once per step and sees every observation once. If the object has
+itself is called once per step and sees every observation once (an object that cannot be copied
+is tried itself, and then sees its first observation more than once). If the object has
 ``reset(n_envs)``, it is called at the start of the episodes. Its name in the tables is its
 ``name`` attribute, else the factory's.
 
@@ -86,17 +87,29 @@ class ExternalPolicy:
         return np.stack([self._checked(self._call(row), row) for row in o])
 
     def _takes_batches(self, o: np.ndarray) -> bool:
-        """Whether the policy answers a batch of observations with one row of actions each, asked
-        of a copy of it: the policy itself sees every observation once (a stateful one would
-        otherwise see its first twice). One that cannot be copied is taken to take batches."""
+        """Whether the policy answers a batch of observations with a row of actions each, asked of
+        a copy of it, so that the policy itself sees every observation once (a stateful one would
+        otherwise see its first more than once). One that cannot be copied is asked itself.
+
+        Batched: it answers the batch (N, 4). Not batched: it fails on the batch, or answers one
+        observation (4,). A batched answer of another width (N, k) is a batched policy's wrong
+        shape, which the first step then reports."""
         try:
             probe = ExternalPolicy(copy.deepcopy(self.obj), self.name)
-        except Exception:
-            return True
+        except Exception:  # cannot be copied: the policy itself sees the first observation twice
+            probe = self
         try:
             a = probe._call(o)
         except Exception:  # a policy of one observation, most likely (else the rows fail alike)
             return False
+        if a.shape == (o.shape[0], 4):
+            return True
+        try:
+            one = probe._call(o[0])
+        except Exception:
+            one = None
+        if one is not None and one.shape == (4,):
+            return False  # a policy of one observation whose answer to a batch only looked like one
         return a.ndim == 2 and a.shape[0] == o.shape[0]
 
     def _checked(self, a: np.ndarray, o: np.ndarray) -> np.ndarray:

@@ -167,3 +167,27 @@ def test_bad_external_policies_get_clear_errors(name, match, capsys):
     with pytest.raises(SystemExit):
         evaluate(["--policies", name, "--tasks", "paper-tracking-digital", "--no-figures"])
     assert match in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("n", [1, 3, 4, 5])
+def test_a_policy_of_one_observation_is_told_apart_from_a_batched_one(n):
+    """Two policies of one observation that the batched probe mistook for batched ones: one that
+    cannot be copied (it was then handed the batch), and one whose answer to a batch of up to four
+    observations, a slice of it, has one row per observation."""
+    import threading
+
+    class Locked:
+        def __init__(self):
+            self.lock = threading.Lock()  # cannot be deep-copied
+
+        def act(self, obs):
+            assert obs.shape == (30,), obs.shape
+            return np.full(4, 0.2)
+
+    class Slicing:
+        def act(self, obs):
+            return -0.1 * obs[0:4]
+
+    obs = np.ones((n, 30), dtype=np.float32)
+    np.testing.assert_array_equal(ExternalPolicy(Locked(), "locked").act(obs), np.full((n, 4), 0.2))
+    np.testing.assert_allclose(ExternalPolicy(Slicing(), "slicing").act(obs), np.full((n, 4), -0.1), rtol=1e-6)
