@@ -779,7 +779,9 @@ def _step_one(
     # An action so large that the inputs or its effort overflow (ideal actuators apply any finite
     # action): nothing finite can be integrated, so the episode ends here with the state as it was.
     inputs_finite = (
-        math.isfinite(omega_t) and math.isfinite(ucmd[0] + ucmd[1] + ucmd[2] + ucmd[3]) and math.isfinite(effort)
+        math.isfinite(omega_t)
+        and math.isfinite(ucmd[0] + ucmd[1] + ucmd[2] + ucmd[3])
+        and math.isfinite(cfg[i, C_W_EFFORT] * effort)
     )
     if not inputs_finite:
         omega_t = ebuf[i, E_OMEGA_T]  # the last observation's
@@ -872,6 +874,8 @@ def _step_one(
         for k in range(4):
             rotor[i, k] = omr[k]
         omega_t = -omr[0] + omr[1] - omr[2] + omr[3]
+    if r == R_NONFINITE:  # the step was not taken to its end: the last observation's (a finite one)
+        omega_t = ebuf[i, E_OMEGA_T]
     if r == R_NONE:
         if abs(xs[1]) > cfg[i, C_ATT_LIMIT] or abs(xs[2]) > cfg[i, C_ATT_LIMIT]:
             r = R_ATTITUDE

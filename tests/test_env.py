@@ -436,8 +436,8 @@ def test_other_termination_reasons(x0, reason):
     assert info["termination_reason"] == reason
 
 
-@pytest.mark.parametrize("a", [1e306, 1e155, 1e100])
-@pytest.mark.parametrize("channel", [0, 1])
+@pytest.mark.parametrize("a", [1e306, 1e155, 1e100, -1e100])
+@pytest.mark.parametrize("channel", [0, 1, 2, 3])
 def test_blow_up_terminates_and_keeps_the_last_finite_state(a, channel):
     """The ideal setting applies any finite action; one too large to integrate ends the episode
     with "non_finite_state", the last finite state, and (documented) never a NaN or inf in the
@@ -446,7 +446,8 @@ def test_blow_up_terminates_and_keeps_the_last_finite_state(a, channel):
     1e306 failed while ``dynamics._step_one`` built ``omega_t`` from infinite rotor speeds (``w``
     overflows for |u_cmd| > ~3e303, and ``-inf + inf`` is NaN); 1e155 while the effort term
     (a squared) overflowed to a reward of -inf; 1e100 while a state past float32's range made the
-    observation inf.
+    observation inf; a yaw action of 1e100 while the commanded Omega_t (1e50 and more) went into
+    the observation of the step it ended.
     """
     env = QuadAttitudeFaultEnv("nominal", setting="ideal")
     x0 = np.array([0.5, 0.1, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
@@ -692,3 +693,14 @@ def test_a_reset_that_fails_leaves_the_episode_as_it_was_and_the_env_refuses_to_
     monkeypatch.undo()
     env.reset(seed=0, options={"delay": 5})
     assert sim.abuf.shape[1] == 5 and np.isfinite(env.step(np.zeros(4))[0]).all()
+
+
+def test_an_action_whose_weighted_effort_overflows_ends_the_episode_with_a_finite_reward():
+    from quad_ftc_gym.scenarios import RewardWeights
+
+    scen = make_scenario("nominal", "ideal").replace(reward=RewardWeights(effort=10.0))
+    env = QuadAttitudeFaultEnv(scen)
+    env.reset(seed=0)
+    obs, reward, terminated, _, info = env.step(np.array([0.0, 1e154, 0.0, 0.0]))  # its square is finite
+    assert terminated and info["termination_reason"] == "non_finite_state"
+    assert math.isfinite(reward) and math.isfinite(info["reward_effort"]) and np.all(np.isfinite(obs))
