@@ -25,7 +25,7 @@ from quad_ftc_gym._cache import compiled_for
 from quad_ftc_gym.actuators import ActionMap, RotorDynamics
 from quad_ftc_gym.disturbances import Disturbance, make_disturbance
 from quad_ftc_gym.faults import FaultSchedule, RandomFaults, make_fault_source
-from quad_ftc_gym.scenarios import InitialStates, Scenario, _state8, make_scenario
+from quad_ftc_gym.scenarios import Scenario, UniformInitialState, _state8, make_scenario
 from quad_ftc_gym.sensors import S_DIM, SensorModel, sensor_rows
 from quad_ftc_gym.signals import pack_signals
 
@@ -402,7 +402,7 @@ class SimBatch:
         if "initial_state" in opts:
             x0 = _state8(opts["initial_state"], "options['initial_state']")
         else:
-            if opts.get("initial_index") is not None and not isinstance(scen.initial_state, InitialStates):
+            if opts.get("initial_index") is not None and isinstance(scen.initial_state, UniformInitialState):
                 raise ValueError(
                     f"reset option 'initial_index' picks one of a fixed set of initial states, but scenario "
                     f"{scen.name!r} draws them from {type(scen.initial_state).__name__}; leave it out"

@@ -246,7 +246,9 @@ def simulate(
         record(slice(0, 1))
         r = 1
         for k in tqdm(range(n_steps), disable=not progress, desc=f"{scen.id}", unit="step", mininterval=0.5):
-            a = np.asarray(act(sim.obs.view()), dtype=np.float64)  # a view: a policy cannot change the batch's own
+            a = np.array(act(sim.obs.view()), dtype=np.float64)  # a view in, a copy out: neither array is the other's
+            if a.shape != sim.actions.shape and a.size == sim.actions.size == 4:
+                a = a.reshape(sim.actions.shape)  # one env's (4,), as SimBatch.step takes it
             if a.shape == sim.actions.shape:  # (anything else: SimBatch.step says what it expected)
                 bad = sim.active & ~np.isfinite(a).all(axis=1)
                 if bad.any():  # as the compiled loop: those episodes end before this step, the others take it

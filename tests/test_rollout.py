@@ -134,3 +134,35 @@ def test_a_command_that_is_not_finite_ends_its_episode_and_no_other_in_both_loop
         np.testing.assert_array_equal(tr.state[[0, 2]], alone.state)
         np.testing.assert_array_equal(tr.state[1], np.broadcast_to(tr.state[1, 0], tr.state[1].shape))  # never moved
     np.testing.assert_array_equal(compiled.obs, python.obs)
+
+
+def test_the_python_loop_never_writes_into_a_policys_actions_and_takes_one_envs_four():
+    """A read-only answer with a NaN row ends that episode (it was written into and raised), the
+    policy's array stays as it returned it, and one env's (4,) is checked like a batch's."""
+    scen = make_scenario("nominal").replace(horizon=0.01)
+    kept = []
+
+    def read_only(obs):
+        a = np.zeros((obs.shape[0], 4))
+        a[1] = np.nan
+        a.flags.writeable = False
+        kept.append(a)
+        return a
+
+    tr = simulate(NPFTC.for_scenario(scen), scen, seeds=[0, 1], policy=read_only)
+    assert tr.end_step.tolist() == [10, 0] and tr.reason == ["", "non_finite_action"]
+    assert all(np.isnan(a[1]).all() for a in kept)
+    one = simulate(NPFTC.for_scenario(scen), scen, seeds=[0], policy=lambda obs: np.full(4, np.nan))
+    assert one.end_step.tolist() == [0] and one.reason == ["non_finite_action"]
+
+
+def test_an_indexed_initial_state_source_of_ones_own_takes_initial_index():
+    class Grid:
+        states = (np.zeros(8), np.array([0.0, 0.1, 0, 0, 0, 0, 0, 0]))
+
+        def sample(self, rng, index=None):
+            return self.states[0 if index is None else index].copy()
+
+    env = QuadAttitudeFaultEnv(make_scenario("nominal").replace(initial_state=Grid()))
+    _, info = env.reset(seed=0, options={"initial_index": 1})
+    np.testing.assert_array_equal(info["initial_state"], Grid.states[1])
