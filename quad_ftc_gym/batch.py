@@ -443,11 +443,20 @@ class SimBatch:
         }
 
     def step(
-        self, actions: np.ndarray, active: np.ndarray | None = None, outputs: tuple[np.ndarray, ...] | None = None
-    ) -> None:
+        self,
+        actions: np.ndarray,
+        active: np.ndarray | None = None,
+        outputs: tuple[np.ndarray, ...] | None = None,
+        *,
+        refuse: bool = True,
+    ) -> bool:
         """Advance the active episodes by one control period (results in obs, rew, info, reason,
         terminated and truncated; the episodes outside ``active`` read as neither; ``n_ended``
-        counts the episodes that ended).
+        counts the episodes that ended). Returns True.
+
+        If an active episode's action is not finite, nothing is stepped: ``refuse`` raises a
+        ValueError naming it, else the step returns False with those episodes' ``reason`` at
+        ``R_BAD_ACTION`` (what the compiled closed loop reads from the kernel).
 
         ``outputs``: new arrays of ``STEP_OUTPUTS`` (obs, rew, info and the flags), shaped and typed as
         the current ones, to step into: they become this batch's, with the rows of the envs outside
@@ -479,8 +488,11 @@ class SimBatch:
         if ended < 0:  # nothing was stepped
             if outputs is not None:
                 self.use_outputs(before)
-            self._raise_bad_action(act)
+            if refuse:
+                self._raise_bad_action(act)
+            return False
         self.n_ended = ended
+        return True
 
     def __getstate__(self) -> dict[str, Any]:
         # The compiled function of the direct call does not pickle; it is found again on the next step.

@@ -246,17 +246,15 @@ def simulate(
         record(slice(0, 1))
         r = 1
         for k in tqdm(range(n_steps), disable=not progress, desc=f"{scen.id}", unit="step", mininterval=0.5):
-            a = np.array(act(sim.obs.view()), dtype=np.float64)  # a view in, a copy out: neither array is the other's
-            if a.shape != sim.actions.shape and a.size == sim.actions.size == 4:
-                a = a.reshape(sim.actions.shape)  # one env's (4,), as SimBatch.step takes it
-            if a.shape == sim.actions.shape:  # (anything else: SimBatch.step says what it expected)
-                bad = sim.active & ~np.isfinite(a).all(axis=1)
-                if bad.any():  # as the compiled loop: those episodes end before this step, the others take it
-                    end_step[bad] = k
-                    end_reason[bad] = D.R_BAD_ACTION
-                    sim.active[bad] = False
-                    a[bad] = 0.0  # not applied: those envs are no longer active
-            sim.step(a)
+            a = act(sim.obs.view())  # a view: a policy cannot change the flags or shape of the batch's own
+            if not sim.step(a, refuse=False):
+                # As in the compiled loop: the kernel refused a command that is not finite and stepped
+                # nothing; those episodes end here, after k steps, and the others take this step.
+                bad = sim.active & (sim.reason == D.R_BAD_ACTION)
+                end_step[bad] = k
+                end_reason[bad] = D.R_BAD_ACTION
+                sim.active[bad] = False
+                sim.step(a)
             ended = sim.active & (sim.terminated | sim.truncated)  # as the kernel decided
             if ended.any():
                 end_step[ended] = k + 1
