@@ -784,7 +784,6 @@ def _step_one(
         and math.isfinite(cfg[i, C_W_EFFORT] * effort)
     )
     if not inputs_finite:
-        omega_t = ebuf[i, E_OMEGA_T]  # the last observation's
         effort = 0.0  # not applied; the reward's failure term stands for it
 
     xs = (x[i, 0], x[i, 1], x[i, 2], x[i, 3], x[i, 4], x[i, 5], x[i, 6], x[i, 7])
