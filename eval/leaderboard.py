@@ -54,23 +54,25 @@ def read_scores(path: Path, fix: str = "restore it or remove it") -> dict[str, A
     return rec
 
 
-#: The numbers of a score row that the leaderboard shows (NaN or None where nothing was flown).
-_ROW_NUMBERS = ("score", "score_std", "failures", "episodes", "control_energy", "input_tv_rate", "saturated_fraction")
+#: The numbers of a score row that the leaderboard shows: always there, and None (or NaN) where
+#: nothing was flown.
+_ROW_SCORES = ("score", "score_std", "failures", "episodes")
+_ROW_FLOWN = ("control_energy", "input_tv_rate", "saturated_fraction")
+_ROW_NUMBERS = _ROW_SCORES + _ROW_FLOWN
+
+
+def _number(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
 
 
 def _score_row(row: Any) -> bool:
-    def number(v: Any, none: bool = False) -> bool:
-        return (v is None and none) or (isinstance(v, (int, float)) and not isinstance(v, bool))
-
-    return (
-        isinstance(row, dict)
-        and isinstance(row.get("policy"), str)
-        and isinstance(row.get("task"), str)
-        and all(number(row.get(n), none=n not in ("score", "score_std", "failures", "episodes")) for n in _ROW_NUMBERS)
-        and isinstance(row.get("itae"), list)
-        and len(row["itae"]) == 4
-        and all(number(v, none=True) for v in row["itae"])
-    )
+    if not (isinstance(row, dict) and isinstance(row.get("policy"), str) and isinstance(row.get("task"), str)):
+        return False
+    itae = row.get("itae")
+    if not (isinstance(itae, list) and len(itae) == 4):
+        return False
+    flown = [*(row.get(n) for n in _ROW_FLOWN), *itae]
+    return all(_number(row.get(n)) for n in _ROW_SCORES) and all(v is None or _number(v) for v in flown)
 
 
 def load_results(folder: Path) -> list[dict[str, Any]]:

@@ -10,6 +10,7 @@ controllers and agents alike.
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from collections.abc import Sequence
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -27,11 +28,23 @@ __all__ = ["CompiledController", "Controller", "Hover", "NoState"]
 GAIN_RANGE = (1e-9, 1e9)
 
 
+def _in_range(value: object) -> bool:
+    return not isinstance(value, bool) and isinstance(value, (int, float)) and GAIN_RANGE[0] <= value <= GAIN_RANGE[1]
+
+
 def check_scale_gain(owner: str, name: str, value: object) -> None:
     """Raise ValueError unless ``value`` is a number in :data:`GAIN_RANGE`."""
-    lo, hi = GAIN_RANGE
-    if isinstance(value, bool) or not (isinstance(value, (int, float)) and lo <= value <= hi):
-        raise ValueError(f"{owner}.{name} = {value!r} must be a finite number in [{lo:g}, {hi:g}]")
+    if not _in_range(value):
+        raise ValueError(
+            f"{owner}.{name} = {value!r} must be a finite number in [{GAIN_RANGE[0]:g}, {GAIN_RANGE[1]:g}]"
+        )
+
+
+def check_channel_gains(owner: str, name: str, values: Sequence[object], unit: str) -> None:
+    """Raise ValueError unless ``values`` are 4 numbers (one per channel) in :data:`GAIN_RANGE`."""
+    if len(values) != 4 or not all(_in_range(v) for v in values):
+        lo, hi = GAIN_RANGE
+        raise ValueError(f"{owner}.{name} = {values!r} must be 4 numbers in [{lo:g}, {hi:g}] [{unit}]")
 
 
 class Controller(ABC):

@@ -44,7 +44,7 @@ from typing_extensions import Self
 
 from quad_ftc_gym._cache import kernel
 from quad_ftc_gym.actuators import ActionMap
-from quad_ftc_gym.controllers.base import GAIN_RANGE, CompiledController
+from quad_ftc_gym.controllers.base import CompiledController, check_channel_gains
 from quad_ftc_gym.dynamics import O_E, O_ED, O_QD, O_RDD, _affine_obs
 from quad_ftc_gym.params import QuadParams
 from quad_ftc_gym.scenarios import Scenario
@@ -80,9 +80,7 @@ class INDIGains:
     delay: int = 0
 
     def __post_init__(self) -> None:
-        lo, hi = GAIN_RANGE  # the gains are omega squared: 1e200 overflows them
-        if len(self.omega) != 4 or not all(isinstance(w, (int, float)) and lo <= w <= hi for w in self.omega):
-            raise ValueError(f"INDIGains.omega = {self.omega!r} must be 4 numbers in [{lo:g}, {hi:g}] [rad/s]")
+        check_channel_gains("INDIGains", "omega", self.omega, "rad/s")  # the gains are omega squared
         if not (isinstance(self.zeta, (int, float)) and math.isfinite(self.zeta) and self.zeta > 0):
             raise ValueError(f"INDIGains.zeta = {self.zeta!r} must be a finite number > 0")
         if not (isinstance(self.f_cut, (int, float)) and math.isfinite(self.f_cut) and self.f_cut > 0):

@@ -37,7 +37,7 @@ import numpy as np
 
 from quad_ftc_gym._cache import kernel
 from quad_ftc_gym.actuators import ActionMap
-from quad_ftc_gym.controllers.base import GAIN_RANGE, CompiledController
+from quad_ftc_gym.controllers.base import CompiledController, check_channel_gains
 from quad_ftc_gym.dynamics import O_E, O_ED, O_RDD, _affine_obs
 from quad_ftc_gym.params import QuadParams
 
@@ -53,9 +53,7 @@ class PIDGains:
     acc_max: tuple[float, float, float, float] = (30.0, 60.0, 60.0, 60.0)
 
     def __post_init__(self) -> None:
-        lo, hi = GAIN_RANGE  # omega cubed is a gain: 1e200 overflows it
-        if len(self.omega) != 4 or not all(isinstance(w, (int, float)) and lo <= w <= hi for w in self.omega):
-            raise ValueError(f"PIDGains.omega = {self.omega!r} must be 4 numbers in [{lo:g}, {hi:g}] [rad/s]")
+        check_channel_gains("PIDGains", "omega", self.omega, "rad/s")  # omega cubed is a gain: 1e200 overflows it
         if len(self.i_max) != 4 or not all(math.isfinite(v) and v >= 0 for v in self.i_max):
             raise ValueError(f"PIDGains.i_max = {self.i_max!r} must be 4 finite numbers >= 0")
         if len(self.acc_max) != 4 or not all(v > 0 for v in self.acc_max):
