@@ -213,8 +213,9 @@ class SimBatch:
     """
 
     def __init__(self, n: int, scenario: Scenario, parallel: bool | None = None, limit: int | None = None) -> None:
-        if n < 1:
-            raise ValueError(f"number of envs must be >= 1, got {n}")
+        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
+            raise ValueError(f"number of envs must be a whole number >= 1, got {n!r}")
+        n = int(n)
         if limit is not None and not (isinstance(limit, (int, np.integer)) and limit >= 1):
             raise ValueError(f"an episode step limit must be an integer >= 1, got {limit!r}")
         self.limit = limit
@@ -463,8 +464,8 @@ class SimBatch:
         ``active`` copied from the current ones. The vector env steps into new arrays so that it
         returns them without copying them out of the other core's cache afterwards.
         """
-        self.actions[...] = actions
-        act = self.active if active is None else active
+        self.actions[...] = self.check_actions(actions)
+        act = self.active if active is None else self.check_mask(active)
         if outputs is not None:
             before = tuple(getattr(self, name) for name in STEP_OUTPUTS)
             if not act.all():
@@ -493,6 +494,36 @@ class SimBatch:
             return False
         self.n_ended = ended
         return True
+
+    def check_actions(self, actions: Any) -> np.ndarray:
+        """``actions`` as an array the kernel may read: real numbers, one row of four per episode
+        ((N, 4); a batch of one also takes one env's (4,)). Raises instead of letting numpy
+        broadcast a row to every episode, or drop the imaginary part of a complex action."""
+        a = np.asarray(actions)
+        if a.dtype.kind not in "iuf":
+            raise TypeError(
+                f"actions must be real numbers (a float or integer array), got dtype {a.dtype}; "
+                "pass the real part explicitly if that is what is meant"
+            )
+        if a.shape != (self.n, 4) and not (self.n == 1 and a.shape == (4,)):
+            raise ValueError(
+                f"actions must have shape ({self.n}, 4), one row (z, phi, theta, psi) per env, got {a.shape}"
+            )
+        return a
+
+    def check_mask(self, mask: Any, name: str = "mask") -> np.ndarray:
+        """``mask`` as the kernel reads a mask: a C-contiguous bool array of shape (N,). Anything else
+        raises: the kernel would read past a short mask's end, and another dtype or layout would
+        compile another kernel."""
+        if not isinstance(mask, np.ndarray):
+            mask = np.asarray(mask)
+        if mask.dtype != np.bool_:
+            raise TypeError(
+                f"{name} must be a bool array of shape ({self.n},), one flag per env, got dtype {mask.dtype}"
+            )
+        if mask.shape != (self.n,):
+            raise ValueError(f"{name} must have shape ({self.n},), one flag per env, got {mask.shape}")
+        return mask if mask.flags.c_contiguous else np.ascontiguousarray(mask)
 
     def __getstate__(self) -> dict[str, Any]:
         # The compiled function of the direct call does not pickle; it is found again on the next step.

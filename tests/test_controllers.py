@@ -69,3 +69,29 @@ def test_every_compiled_law_takes_its_own_bundles_and_a_flat_entry_in_their_orde
     params, state = ctrl.law_args()
     assert type(params) is cls.Params and type(state) is cls.State
     assert all(arr.shape[0] == 3 for arr in state)
+
+
+@pytest.mark.parametrize("name", sorted(CONTROLLERS))
+def test_what_crosses_into_a_compiled_law_is_checked_where_it_enters(name):
+    """Complex, bool or object observations failed inside numba with a TypingError, an integer one
+    compiled the law again for it, and a reset mask of the wrong length raised a bare IndexError."""
+    venv = gym.make_vec("QuadAttitudeFault-v0", num_envs=4)
+    obs, _ = venv.reset(seed=0)
+    ctrl = CONTROLLERS[name].for_env(venv)
+    for dtype in (complex, bool, object, np.int64):
+        with pytest.raises(TypeError, match=f"observations must be float32 or float64 .* got dtype {np.dtype(dtype)}"):
+            ctrl.act(obs.astype(dtype))
+        with pytest.raises(TypeError, match="observations must be float32 or float64"):
+            ctrl.act_where(obs.astype(dtype), np.ones(4, bool))
+    ctrl.reset(4)
+    for mask, error in [(np.ones(3, bool), ValueError), (np.ones(5, bool), ValueError), (np.ones(4, int), TypeError)]:
+        with pytest.raises(error, match=r"mask must (have shape|be a bool array of shape) \(4,\)"):
+            ctrl.reset(4, mask)
+        if isinstance(ctrl, CompiledController):
+            with pytest.raises(error, match=r"mask must (have shape|be a bool array of shape) \(4,\)"):
+                ctrl.act_where(obs, mask)
+    # A strided batch is read as the batch it is.
+    ctrl.reset(4)
+    a = ctrl.act(obs)
+    ctrl.reset(4)
+    np.testing.assert_array_equal(ctrl.act(np.repeat(obs, 2, axis=0)[::2]), a)

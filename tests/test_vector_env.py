@@ -4,6 +4,7 @@ autoreset modes, bad actions, reset masks and seeds, make_vec."""
 from __future__ import annotations
 
 import math
+import re
 
 import gymnasium as gym
 import numpy as np
@@ -248,7 +249,7 @@ def test_non_finite_action_in_a_batch_of_one():
 def test_action_shape_is_checked():
     vec = QuadAttitudeFaultVectorEnv(num_envs=N)
     vec.reset(seed=0)
-    with pytest.raises(ValueError, match=r"actions must have shape \(3, 4\), got \(4,\)"):
+    with pytest.raises(ValueError, match=r"actions must have shape \(3, 4\), .* got \(4,\)"):
         vec.step(np.zeros(4))
 
 
@@ -401,3 +402,71 @@ def test_the_vector_env_steps_only_after_a_reset_that_reset_every_sub_env():
     vec.reset(seed=1)
     obs, *_ = vec.step(np.zeros((2, 4)))
     assert np.isfinite(obs).all()
+
+
+# ---------------------------------------------------------------------------------------------
+# What crosses into the kernel is checked at the boundary (SimBatch.step, check_mask)
+# ---------------------------------------------------------------------------------------------
+def test_the_batch_interface_refuses_a_mask_of_the_wrong_length_dtype_or_type_and_changes_nothing():
+    """A mask shorter than the batch was read past its end by the compiled kernel (a 3-long
+    all-True mask on 4 envs stepped env 3 too), a longer one was accepted, and ``restart`` of the
+    wrong length raised a bare IndexError."""
+    vec = QuadAttitudeFaultVectorEnv(num_envs=4)
+    vec.reset(seed=0)
+    times, x = vec.times.copy(), vec.sim.x.copy()
+    act = np.full((4, 4), 0.3, np.float32)
+    for mask, error, match in [
+        (np.ones(3, bool), ValueError, r"mask must have shape \(4,\).*got \(3,\)"),
+        (np.ones(4000, bool), ValueError, r"mask must have shape \(4,\).*got \(4000,\)"),
+        (np.ones((4, 1), bool), ValueError, r"mask must have shape \(4,\)"),
+        (np.ones(4, np.int64), TypeError, r"mask must be a bool array .* got dtype int64"),
+        ([1, 1, 1, 1], TypeError, "got dtype int64"),
+    ]:
+        with pytest.raises(error, match=match):
+            vec.advance(act, mask)
+        with pytest.raises(error, match=match):
+            vec.restart(mask)
+        np.testing.assert_array_equal(vec.times, times)
+        np.testing.assert_array_equal(vec.sim.x, x)
+    with pytest.raises(ValueError, match=r"actions must have shape \(4, 4\)"):
+        vec.advance(np.zeros((3, 4)), np.ones(4, bool))
+    # A strided mask is read as the mask it is, not as the memory under it.
+    strided = np.zeros(8, bool)
+    strided[::2] = [True, False, True, False]
+    assert not strided[::2].flags.c_contiguous
+    vec.advance(act, strided[::2])
+    assert (vec.times > times).tolist() == [True, False, True, False]
+
+
+def test_reset_mask_must_be_one_bool_per_sub_env():
+    vec = QuadAttitudeFaultVectorEnv(num_envs=N)
+    vec.reset(seed=0)
+    with pytest.raises(TypeError, match=r"reset_mask must be a bool array .* got dtype int64"):
+        vec.reset(options={"reset_mask": np.array([0, 1, 0])})
+    vec.reset(options={"reset_mask": [False, True, False]})  # a list of bools is a bool array
+
+
+@pytest.mark.parametrize("num_envs", [2.7, 2.0, "4", True, 0, -1, None])
+def test_num_envs_must_be_a_whole_number_of_at_least_one(num_envs):
+    with pytest.raises(ValueError, match=rf"num_envs must be a whole number >= 1, got {re.escape(repr(num_envs))}"):
+        QuadAttitudeFaultVectorEnv(num_envs=num_envs)
+    with pytest.raises(ValueError, match="num_envs must be a whole number"):
+        gym.make_vec("QuadAttitudeFault-v0", num_envs=num_envs)
+
+
+def test_num_envs_may_be_a_numpy_integer():
+    assert QuadAttitudeFaultVectorEnv(num_envs=np.int64(2)).num_envs == 2
+
+
+@pytest.mark.parametrize("bad", [np.zeros((N, 4), complex), np.zeros((N, 4), bool), np.full((N, 4), "0.1")])
+def test_an_action_that_is_not_real_numbers_is_refused_and_changes_nothing(bad):
+    """A complex action was accepted with only numpy's ComplexWarning (its imaginary part dropped)."""
+    vec = QuadAttitudeFaultVectorEnv(num_envs=N)
+    vec.reset(seed=0)
+    x = vec.sim.x.copy()
+    with pytest.raises(TypeError, match=f"actions must be real numbers .* got dtype {bad.dtype}"):
+        vec.step(bad)
+    with pytest.raises(TypeError, match="actions must be real numbers"):
+        vec.advance(bad, np.ones(N, bool))
+    np.testing.assert_array_equal(vec.sim.x, x)
+    vec.step(np.zeros((N, 4), np.int32))  # integers are real numbers

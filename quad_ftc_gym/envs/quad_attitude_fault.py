@@ -69,7 +69,9 @@ class QuadAttitudeFaultEnv(gym.Env[np.ndarray, np.ndarray]):
     setting; the action is clipped to the box first) or applied as given (ideal setting, where
     actions outside the box are allowed). Float64 actions are used at full precision. An action
     of any other shape than ``(4,)`` raises ``ValueError`` (numpy would broadcast a scalar or a
-    ``(1,)`` array to all four channels); a NaN or inf action raises and changes nothing.
+    ``(1,)`` array to all four channels); one that is not real numbers (complex, bool, strings)
+    raises ``TypeError``; a NaN or inf action raises and changes nothing. The vector env's
+    ``advance`` and ``restart`` take a bool mask of one flag per sub-env, nothing else.
 
     ## Observation Space
 

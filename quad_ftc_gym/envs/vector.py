@@ -110,6 +110,8 @@ class QuadAttitudeFaultVectorEnv(VectorEnv):
             raise ValueError(f"autoreset_mode {mode} is not supported; use NEXT_STEP or SAME_STEP")
         self.metadata = {**self.metadata, "autoreset_mode": mode}
         self.autoreset_mode = mode
+        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
+            raise ValueError(f"num_envs must be a whole number >= 1, got {num_envs!r}")
         self.num_envs = int(num_envs)
         self.scenario = with_effects(make_scenario(scenario, setting), delay=delay, rotor=rotor, sensor=sensor)
         self._sim = SimBatch(self.num_envs, self.scenario, parallel, limit=max_episode_steps)
@@ -177,9 +179,7 @@ class QuadAttitudeFaultVectorEnv(VectorEnv):
     def reset(self, *, seed: int | Sequence[int | None] | None = None, options: dict[str, Any] | None = None):
         self._detach()
         opts = dict(options or {})
-        mask = np.asarray(opts.pop("reset_mask", np.ones(self.num_envs, dtype=np.bool_)), dtype=np.bool_)
-        if mask.shape != (self.num_envs,):
-            raise ValueError(f"reset_mask must have shape ({self.num_envs},), got {mask.shape}")
+        mask = self._sim.check_mask(opts.pop("reset_mask", self._all), "reset_mask")
         if not self._started and not mask.all():
             raise ValueError("the first reset() must reset every sub-env: leave out reset_mask, or set it all True")
         if seed is None:
@@ -255,6 +255,7 @@ class QuadAttitudeFaultVectorEnv(VectorEnv):
         """Batch interface: start the next episode of every sub-env where ``mask``, each from its own
         generator (as autoreset does); their reset infos are merged, in the batched form, into
         ``infos`` (a new dict if None), which is returned."""
+        mask = self._sim.check_mask(mask)
         self._detach()
         return self._restart(mask, infos)
 
@@ -271,9 +272,6 @@ class QuadAttitudeFaultVectorEnv(VectorEnv):
 
     def step(self, actions: np.ndarray):
         self._check_reset()
-        actions = np.asarray(actions)
-        if actions.shape != (self.num_envs, 4):
-            raise ValueError(f"actions must have shape ({self.num_envs}, 4), got {actions.shape}")
         sim = self._sim
         resetting = self._autoreset if self.autoreset_mode == AutoresetMode.NEXT_STEP else self._none
         any_reset = bool(resetting.any())
