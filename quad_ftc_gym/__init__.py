@@ -51,10 +51,15 @@ __all__ = [
 
 ENV_ID = "QuadAttitudeFault-v0"
 RESIDUAL_ENV_ID = "QuadAttitudeFaultResidual-v0"
-# The env counts its scenario's horizon itself (docs/design.md): no max_episode_steps.
+# The env counts its scenario's horizon itself (docs/design.md): no max_episode_steps. gym.make
+# adds no PassiveEnvChecker (disable_env_checker=True): Gymnasium 1.4's checker breaks the first
+# step after a first reset that raised, and this env raises on every bad reset option
+# (docs/design.md, "Upstream"); tests/test_env.py runs Gymnasium's full env checker instead.
 for _id, _entry, _vector in (
     (ENV_ID, "quad_ftc_gym.envs:QuadAttitudeFaultEnv", "quad_ftc_gym.envs:QuadAttitudeFaultVectorEnv"),
     (RESIDUAL_ENV_ID, "quad_ftc_gym.residual:make_residual_env", "quad_ftc_gym.residual:ResidualVectorEnv"),
 ):
     if _id not in registry:
-        register(id=_id, entry_point=_entry, vector_entry_point=_vector, max_episode_steps=None)
+        register(
+            id=_id, entry_point=_entry, vector_entry_point=_vector, max_episode_steps=None, disable_env_checker=True
+        )

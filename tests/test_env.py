@@ -128,6 +128,43 @@ def test_gymnasium_env_checker_passes():
     env.close()
 
 
+@pytest.mark.parametrize("env_id", ["QuadAttitudeFault-v0", "QuadAttitudeFaultResidual-v0"])
+def test_a_first_reset_that_raised_leaves_a_gym_make_env_that_resets_and_steps(env_id):
+    """Through gym.make's wrappers, a first reset with a bad option raised, and the next reset and
+    step then failed inside Gymnasium 1.4's passive checker (TypeError: cannot unpack
+    non-iterable NoneType object). The registration leaves that checker out (docs/design.md,
+    "Upstream"); test_gymnasium_env_checker_passes runs Gymnasium's full checker instead."""
+    env = gym.make(env_id)
+    with pytest.raises(ValueError, match="unknown reset option"):
+        env.reset(seed=0, options={"bogus": 1})
+    obs, _ = env.reset(seed=0)
+    for _ in range(2):
+        obs, reward, *_ = env.step(np.zeros(env.action_space.shape, np.float32))
+    assert np.isfinite(obs).all() and math.isfinite(reward)
+    env.close()
+
+
+@pytest.mark.xfail(strict=True, raises=TypeError, reason="Gymnasium's PassiveEnvChecker after a failed first reset")
+def test_gymnasiums_passive_checker_still_breaks_after_a_first_reset_that_raised():
+    """The upstream bug behind the registration's disable_env_checker=True: when this starts to
+    pass (a Gymnasium that fixed it), put the checker back (quad_ftc_gym/__init__.py)."""
+    env = gym.make("QuadAttitudeFault-v0", disable_env_checker=False)
+    with pytest.raises(ValueError):
+        env.reset(seed=0, options={"bogus": 1})
+    env.reset(seed=0)
+    env.step(np.zeros(4, np.float32))
+
+
+def test_an_action_that_is_not_real_numbers_is_refused():
+    """A complex action was accepted with numpy's ComplexWarning only (the imaginary part dropped)."""
+    env = QuadAttitudeFaultEnv()
+    env.reset(seed=0)
+    x = env.state
+    with pytest.raises(TypeError, match=r"actions must be real numbers .* got dtype complex128"):
+        env.step(np.array([0.1 + 0.5j, 0, 0, 0]))
+    np.testing.assert_array_equal(env.state, x)
+
+
 def test_stable_baselines3_env_checker_passes():
     sb3_checker = pytest.importorskip("stable_baselines3.common.env_checker")
     sb3_checker.check_env(QuadAttitudeFaultEnv(), warn=True)
