@@ -501,10 +501,8 @@ class SimBatch:
         broadcast a row to every episode, or drop the imaginary part of a complex action."""
         a = np.asarray(actions)
         if a.dtype.kind not in "iuf":
-            raise TypeError(
-                f"actions must be real numbers (a float or integer array), got dtype {a.dtype}; "
-                "pass the real part explicitly if that is what is meant"
-            )
+            hint = "; pass the real part explicitly if that is what is meant" if a.dtype.kind == "c" else ""
+            raise TypeError(f"actions must be real numbers (a float or integer array), got dtype {a.dtype}{hint}")
         if a.shape != (self.n, 4) and not (self.n == 1 and a.shape == (4,)):
             raise ValueError(
                 f"actions must have shape ({self.n}, 4), one row (z, phi, theta, psi) per env, got {a.shape}"

@@ -207,10 +207,12 @@ def simulate(
     opts_list = (
         [dict(options or {})] * n if options is None or isinstance(options, Mapping) else [dict(o) for o in options]
     )
+    if n == 0 or not all(isinstance(sd, (int, np.integer)) and not isinstance(sd, bool) and sd >= 0 for sd in seed_list):
+        raise ValueError(f"seeds must be one or more whole numbers >= 0 (one per episode), got {seeds!r}")
     if len(opts_list) != n:
         raise ValueError(f"got {len(opts_list)} option sets for {n} seeds")
-    if record_every < 1:
-        raise ValueError(f"record_every must be >= 1, got {record_every}")
+    if isinstance(record_every, bool) or not isinstance(record_every, (int, np.integer)) or record_every < 1:
+        raise ValueError(f"record_every must be a whole number >= 1 (control steps), got {record_every!r}")
     sim = SimBatch(n, scen)  # multi-core kernel from 64 episodes
     for i, (sd, op) in enumerate(zip(seed_list, opts_list)):
         sim.reset_one(i, np.random.default_rng(sd), op)

@@ -166,3 +166,24 @@ def test_an_indexed_initial_state_source_of_ones_own_takes_initial_index():
     env = QuadAttitudeFaultEnv(make_scenario("nominal").replace(initial_state=Grid()))
     _, info = env.reset(seed=0, options={"initial_index": 1})
     np.testing.assert_array_equal(info["initial_state"], Grid.states[1])
+
+
+def test_bad_seeds_record_steps_and_policy_outputs_are_refused_by_name(short_scenario):
+    """Seeds and record_every got numpy's own errors (``expected non-negative integer``,
+    ``SeedSequence expects int``, ``'float' object cannot be interpreted as an integer``) or, for
+    no seeds, one about a "number of envs"; a policy's complex actions lost their imaginary part."""
+    scen = short_scenario("nominal", 0.02)
+    pid = CONTROLLERS["pid"].for_scenario(scen)
+    for seeds in ([], -1, [0, -3], [1.5], True):
+        with pytest.raises(ValueError, match=r"seeds must be one or more whole numbers >= 0"):
+            simulate(pid, scen, seeds=seeds)
+    for every in (0, 1.5, True):
+        with pytest.raises(ValueError, match=r"record_every must be a whole number >= 1"):
+            simulate(pid, scen, record_every=every)
+    for out, error, match in [
+        (lambda o: np.zeros((len(o), 4), complex), TypeError, "got dtype complex128; pass the real part"),
+        (lambda o: None, TypeError, "got dtype object"),
+        (lambda o: np.zeros((3, 4)), ValueError, r"actions must have shape \(2, 4\)"),
+    ]:
+        with pytest.raises(error, match=match):
+            simulate(pid, scen, seeds=[0, 1], policy=out)
