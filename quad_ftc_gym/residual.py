@@ -69,7 +69,7 @@ def validate_beta(beta: Sequence[float]) -> np.ndarray:
 
 
 def validate_agent_period(agent_period: int) -> int:
-    if not (isinstance(agent_period, (int, np.integer)) and agent_period >= 1):
+    if isinstance(agent_period, bool) or not (isinstance(agent_period, (int, np.integer)) and agent_period >= 1):
         raise ValueError(f"agent_period must be an integer >= 1 control steps, got {agent_period!r}")
     return int(agent_period)
 
@@ -96,7 +96,10 @@ def env_action(base_action: np.ndarray, beta: np.ndarray, residual: np.ndarray, 
 
 
 def _residual(action: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
-    a = np.asarray(action, dtype=np.float64)
+    a = np.asarray(action)
+    if a.dtype.kind not in "iuf":
+        raise TypeError(f"residual action must be real numbers (a float or integer array), got dtype {a.dtype}")
+    a = a.astype(np.float64, copy=False)
     if a.shape != shape:
         raise ValueError(f"residual action must have shape {shape}, got {a.shape}")
     if not np.all(np.isfinite(a)):

@@ -207,7 +207,9 @@ def simulate(
     opts_list = (
         [dict(options or {})] * n if options is None or isinstance(options, Mapping) else [dict(o) for o in options]
     )
-    if n == 0 or not all(isinstance(sd, (int, np.integer)) and not isinstance(sd, bool) and sd >= 0 for sd in seed_list):
+    if n == 0 or not all(
+        isinstance(sd, (int, np.integer)) and not isinstance(sd, bool) and sd >= 0 for sd in seed_list
+    ):
         raise ValueError(f"seeds must be one or more whole numbers >= 0 (one per episode), got {seeds!r}")
     if len(opts_list) != n:
         raise ValueError(f"got {len(opts_list)} option sets for {n} seeds")

@@ -73,7 +73,12 @@ def test_the_agent_reward_is_the_sum_over_its_period():
 
 @pytest.mark.parametrize(
     ("kwargs", "match"),
-    [({"beta": (0.1, 0.1, 0.1)}, "beta"), ({"beta": (0, 1, 1, 1)}, "beta"), ({"agent_period": 0}, "agent_period")],
+    [
+        ({"beta": (0.1, 0.1, 0.1)}, "beta"),
+        ({"beta": (0, 1, 1, 1)}, "beta"),
+        ({"agent_period": 0}, "agent_period"),
+        ({"agent_period": True}, "agent_period"),  # was taken as 1
+    ],
 )
 def test_bad_arguments_are_rejected(kwargs, match):
     env = gym.make("QuadAttitudeFault-v0")
@@ -167,6 +172,8 @@ def test_vector_residual_env_rejects_bad_input():
         venv.step(np.array([[0, 0, 0, 0], [0, np.inf, 0, 0]]))
     with pytest.raises(ValueError, match="shape"):
         venv.step(np.zeros(4))
+    with pytest.raises(TypeError, match=r"residual action must be real numbers .* got dtype complex128"):
+        venv.step(np.zeros((2, 4), complex))  # was accepted, its imaginary part dropped with a warning
     with pytest.raises(ValueError, match="unknown base controller 'lqr'"):
         ResidualVectorEnv(2, "lqr")
 
