@@ -176,14 +176,14 @@ def test_bad_seeds_record_steps_and_policy_outputs_are_refused_by_name(short_sce
     pid = CONTROLLERS["pid"].for_scenario(scen)
     for seeds in ([], -1, [0, -3], [1.5], True):
         with pytest.raises(ValueError, match=r"seeds must be one or more whole numbers >= 0"):
-            simulate(pid, scen, seeds=seeds)
+            simulate(pid, scen, seeds=seeds)  # type: ignore[arg-type]
     for every in (0, 1.5, True):
         with pytest.raises(ValueError, match=r"record_every must be a whole number >= 1"):
-            simulate(pid, scen, record_every=every)
+            simulate(pid, scen, record_every=every)  # type: ignore[arg-type]
     for out, error, match in [
         (lambda o: np.zeros((len(o), 4), complex), TypeError, "got dtype complex128; pass the real part"),
         (lambda o: None, TypeError, "got dtype object"),
         (lambda o: np.zeros((3, 4)), ValueError, r"actions must have shape \(2, 4\)"),
     ]:
         with pytest.raises(error, match=match):
-            simulate(pid, scen, seeds=[0, 1], policy=out)
+            simulate(pid, scen, seeds=[0, 1], policy=out)  # type: ignore[arg-type]

@@ -423,9 +423,9 @@ def test_the_batch_interface_refuses_a_mask_of_the_wrong_length_dtype_or_type_an
         ([1, 1, 1, 1], TypeError, "got dtype int64"),
     ]:
         with pytest.raises(error, match=match):
-            vec.advance(act, mask)
+            vec.advance(act, mask)  # type: ignore[arg-type]
         with pytest.raises(error, match=match):
-            vec.restart(mask)
+            vec.restart(mask)  # type: ignore[arg-type]
         np.testing.assert_array_equal(vec.times, times)
         np.testing.assert_array_equal(vec.sim.x, x)
     with pytest.raises(ValueError, match=r"actions must have shape \(4, 4\)"):
@@ -455,7 +455,7 @@ def test_num_envs_must_be_a_whole_number_of_at_least_one(num_envs):
 
 
 def test_num_envs_may_be_a_numpy_integer():
-    assert QuadAttitudeFaultVectorEnv(num_envs=np.int64(2)).num_envs == 2
+    assert QuadAttitudeFaultVectorEnv(num_envs=np.int64(2)).num_envs == 2  # type: ignore[arg-type]
 
 
 @pytest.mark.parametrize("bad", [np.zeros((N, 4), complex), np.zeros((N, 4), bool), np.full((N, 4), "0.1")])
