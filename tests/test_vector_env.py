@@ -265,6 +265,10 @@ def test_seed_list_and_int_seed_agree():
     assert np.array_equal(obs[1], obs[2])
     with pytest.raises(ValueError, match="got 2 seeds for 3 envs"):
         a.reset(seed=[1, 2])
+    assert np.array_equal(a.reset(seed=np.array([20, 21, 22]))[0], b.reset(seed=20)[0])
+    for bad in (1.5, "abc", True):  # a float raised "'float' object is not iterable"; a string was a list of seeds
+        with pytest.raises(TypeError, match="seed must be a whole number"):
+            a.reset(seed=bad)  # type: ignore[arg-type]
 
 
 def test_reset_mask_resets_only_the_chosen_sub_envs():

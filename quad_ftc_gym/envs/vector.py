@@ -27,6 +27,12 @@ def _readonly(arr: np.ndarray) -> np.ndarray:
     return view
 
 
+def _whole(value: Any) -> Any:
+    """A numpy integer seed as the Python int Gymnasium's seeding takes; anything else as it is
+    (seeding names what it refuses)."""
+    return int(value) if isinstance(value, np.integer) else value
+
+
 def _holders(arrays: tuple[np.ndarray, ...]) -> int:
     """The most references any of ``arrays`` has (a view of an array is one more of its base)."""
     return max(sys.getrefcount(a) for a in arrays)
@@ -176,7 +182,9 @@ class QuadAttitudeFaultVectorEnv(VectorEnv):
             sim.use_outputs(arrays)
             self._returned = False
 
-    def reset(self, *, seed: int | Sequence[int | None] | None = None, options: dict[str, Any] | None = None):
+    def reset(
+        self, *, seed: int | Sequence[int | None] | np.ndarray | None = None, options: dict[str, Any] | None = None
+    ):
         self._detach()
         opts = dict(options or {})
         mask = self._sim.check_mask(opts.pop("reset_mask", self._all), "reset_mask")
@@ -184,12 +192,17 @@ class QuadAttitudeFaultVectorEnv(VectorEnv):
             raise ValueError("the first reset() must reset every sub-env: leave out reset_mask, or set it all True")
         if seed is None:
             seeds: list[int | None] = [None] * self.num_envs
-        elif isinstance(seed, (int, np.integer)):
+        elif isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
             seeds = [int(seed) + i for i in range(self.num_envs)]
-        else:
-            seeds = list(seed)
+        elif isinstance(seed, (Sequence, np.ndarray)) and not isinstance(seed, str):
+            seeds = [_whole(s) for s in seed]
             if len(seeds) != self.num_envs:
                 raise ValueError(f"got {len(seeds)} seeds for {self.num_envs} envs")
+        else:
+            raise TypeError(
+                f"seed must be a whole number (sub-env i takes seed + i), one seed or None per sub-env, or None; "
+                f"got {seed!r}"
+            )
         info: dict[str, Any] = {}
         resets = []
         self._needs_reset = True
