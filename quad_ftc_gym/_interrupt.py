@@ -1,6 +1,7 @@
 """A kill (SIGTERM: a cluster scheduler's time limit, ``kill``, a sweep stopping a trial) handled
 like Ctrl-C by the commands, so that they clean up: ``python -m train`` saves its checkpoint,
-``python -m eval`` removes its unfinished run folder and stops its workers."""
+``python -m eval`` removes its unfinished run folder and stops its workers. A SIGKILL runs no
+handler: ``quad_ftc_gym._orphan`` is how the children end then."""
 
 from __future__ import annotations
 
