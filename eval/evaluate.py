@@ -28,7 +28,10 @@ and ``results.json`` (one row per policy x scenario x setting x episode x channe
 (Table I's layout, the paper's numbers beside ours) and the figures. The folder is assembled under
 a hidden temporary name and renamed when complete, so an interrupted run never leaves a partial
 folder under a real name and never touches an earlier run; the hidden name claims the real one, so
-runs started in the same second get different names (``-1``, ``-2``, ...).
+runs started in the same second get different names (``-1``, ``-2``, ...). A run killed by SIGKILL
+(``kill -9``, the out-of-memory killer), which no clean-up sees, leaves its hidden folder behind;
+its ``owner.json`` names the process, and the next run in the same ``--out`` removes it once that
+process has ended on this machine, and says so. (Its worker processes end with it.)
 
 Ideal setting: ``paper-tracking`` runs the env's fixed 10 us step (within 0.001 % of continuous
 time there, docs/integration.md); ``paper-regulation`` (Fig. 2, initial errors up to 1 rad and
@@ -69,6 +72,7 @@ from eval.runs import (
 from eval.scores import scores_record, scores_table
 from eval.tables import monte_carlo, residual_vs_base, table_i, table_i_extended
 from quad_ftc_gym._interrupt import sigterm_as_interrupt
+from quad_ftc_gym._orphan import process_gone, process_token
 from quad_ftc_gym._ray import require_ray
 from quad_ftc_gym.benchmark import make_task, task_names
 from quad_ftc_gym.controllers import CONTROLLERS
@@ -252,20 +256,47 @@ def new_run_folder(out: Path, tag: str) -> tuple[Path, Path]:
     stamp = time.strftime("%Y%m%d-%H%M%S", time.gmtime())
     name = stamp + (f"-{tag}" if tag else "")
     out.mkdir(parents=True, exist_ok=True)
+    remove_abandoned(out)
     final = out / name
     k = 1
     while True:
         tmp = out / f".incomplete-{final.name}"
         try:
             tmp.mkdir()
-        except FileExistsError:  # another run's, or one that was killed
+        except FileExistsError:  # another run's
             pass
         else:
             if not final.exists():
+                (tmp / OWNER).write_text(json.dumps(process_token()))
                 return tmp, final
             tmp.rmdir()
         final = out / f"{name}-{k}"
         k += 1
+
+
+#: The file of a run's temporary folder that names the process filling it (``process_token``).
+OWNER = "owner.json"
+
+
+def remove_abandoned(out: Path) -> None:
+    """Remove the temporary folders in ``out`` of runs that were killed before they finished
+    (``owner.json``: a process of this machine that has ended), saying so. A folder without one
+    (an earlier version's, or one kept by a run whose final rename failed: its results are whole)
+    or of another machine is left alone, with a note."""
+    for tmp in sorted(out.glob(".incomplete-*")):
+        try:
+            owner = json.loads((tmp / OWNER).read_text())
+            gone = process_gone(owner)
+        except (OSError, ValueError, KeyError, TypeError, AttributeError):
+            owner, gone = None, None
+        if gone:
+            shutil.rmtree(tmp, ignore_errors=True)
+            print(f"removed {tmp}: the unfinished folder of a run that was killed (pid {owner['pid']}, "
+                  f"started {owner.get('started')})")  # fmt: skip
+        elif gone is None and tmp.is_dir():
+            who = f"pid {owner.get('pid')} on {owner.get('host')}" if isinstance(owner, dict) else "an unknown process"
+            print(f"note: {tmp} is the unfinished folder of a run of {who}, which this run cannot check; it is never "
+                  "read as a result: delete it if that run has ended")  # fmt: skip
 
 
 def main(argv: list[str] | None = None) -> Path:
@@ -327,6 +358,7 @@ def main(argv: list[str] | None = None) -> Path:
         except BaseException:
             shutil.rmtree(tmp, ignore_errors=True)
             raise
+        (tmp / OWNER).unlink()  # finished: never removed as a killed run's, even if the rename fails
         tmp.rename(final)  # outside the clean-up: should it fail, the finished results stay in tmp
     print(table)
     if mc:

@@ -13,6 +13,7 @@ from __future__ import annotations
 import json
 import os
 import shutil
+import signal
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
@@ -23,6 +24,7 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from eval.external import ExternalPolicy, is_external, load_external
+from quad_ftc_gym._orphan import die_with_parent
 from quad_ftc_gym.benchmark import make_task
 from quad_ftc_gym.channels import CHANNELS
 from quad_ftc_gym.continuous import simulate_continuous
@@ -317,7 +319,10 @@ def metric_rows(run: Run, first_episode: int = 0) -> list[dict[str, Any]]:
 PARALLEL_FROM = 8
 
 
-def _init_worker() -> None:
+def _init_worker(parent: int | None = None) -> None:
+    """A worker's set-up; ``parent``: the pool's process, whose death (even by SIGKILL) ends the
+    worker (``die_with_parent``) instead of leaving it blocked on the pool's pipe for ever."""
+    die_with_parent(parent, signal.SIGKILL)  # nothing to save: its results went with the parent
     try:
         import torch
 
@@ -348,7 +353,8 @@ def run_all(
 
     ``engine="local"``: on ``processes`` worker processes (0: one per core for PARALLEL_FROM jobs
     or more, else 1; a progress bar counts finished jobs). Workers are spawned, not forked: the
-    parent may hold torch threads. ``engine="ray"``: every job's episodes in shards of ``shard``,
+    parent may hold torch threads; they end when this process does, even by SIGKILL
+    (``_init_worker``). ``engine="ray"``: every job's episodes in shards of ``shard``,
     one Ray task each (one CPU), on the cluster at ``address`` or a Ray started here
     (``quad_ftc_gym._ray.init_ray``), joined by ``merge_runs``: the same numbers as a local run,
     since every episode is simulated from its own seed and options alone. Policies given by path
@@ -365,7 +371,8 @@ def run_all(
 
     order = pool_order(jobs)
     results: list[Run | None] = [None] * len(jobs)
-    pool = ProcessPoolExecutor(n, mp_context=mp.get_context("spawn"), initializer=_init_worker)
+    pool = ProcessPoolExecutor(n, mp_context=mp.get_context("spawn"), initializer=_init_worker,
+                               initargs=(os.getpid(),))  # fmt: skip
     try:
         futures = {pool.submit(run_one, *_args(jobs[i], seeds, heldout)): i for i in order}
         for fut in tqdm(as_completed(futures), total=len(jobs), desc=f"evaluating ({n} processes)", unit="run"):

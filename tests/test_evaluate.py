@@ -1,5 +1,6 @@
 """The evaluation command: outputs, errors and the never-overwrite guarantee."""
 
+import contextlib
 import csv
 import importlib.util
 import itertools
@@ -119,6 +120,96 @@ def test_a_killed_run_stops_its_workers_at_once_and_leaves_no_folder(tmp_path):
     assert not out.exists() or not list(out.iterdir())  # neither a run folder nor a .incomplete-* one
     time.sleep(1.0)
     assert not [w for w in workers if Path(f"/proc/{w}").exists() and _cmdline(w)], "a worker outlived the run"
+
+
+# A policy slow enough that the workers are mid-job when the run is killed.
+SLOW_POLICY = """
+import time
+import numpy as np
+
+class Slow:
+    name = "slow"
+
+    def act(self, obs):
+        time.sleep(0.01)
+        return np.zeros(obs.shape[:-1] + (4,))
+
+def make():
+    return Slow()
+"""
+
+
+def _children(pid: int) -> set[int]:
+    return {int(c) for t in Path(f"/proc/{pid}/task").glob("*") for c in (t / "children").read_text().split()}
+
+
+def _alive(pid: int) -> bool:
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return False
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not Path("/proc").is_dir(), reason="finds the worker processes through /proc")
+def test_a_run_killed_by_sigkill_takes_its_workers_with_it_and_its_folder_is_cleared_later(tmp_path, capsys):
+    # kill -9 or the out-of-memory killer run no clean-up: the workers used to stay, reparented,
+    # one blocked for ever writing its result into the pool's pipe.
+    from eval.evaluate import new_run_folder
+
+    (tmp_path / "slowpol.py").write_text(SLOW_POLICY)
+    out = tmp_path / "runs"
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), str(tmp_path)])}
+    cmd = [sys.executable, "-m", "eval", "--policies", "slowpol:make", "npftc", "pid", "--tasks",
+           "heldout-faults-digital", "--jobs", "2", "--no-figures", "--out", str(out)]  # fmt: skip
+    proc = subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)  # fmt: skip
+    try:
+        children: set[int] = set()
+        deadline = time.monotonic() + 240
+        while len(children) < 3 and proc.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.5)  # two workers and multiprocessing's resource tracker
+            children = _children(proc.pid)
+        assert proc.poll() is None and len(children) >= 3, proc.stderr.read() if proc.stderr else ""
+        time.sleep(3.0)  # the workers are inside their first jobs
+        proc.kill()
+        proc.wait()
+        t0 = time.monotonic()
+        while any(_alive(c) for c in children) and time.monotonic() - t0 < 10:
+            time.sleep(0.2)
+        left = [f"{c}: {_cmdline(str(c))}" for c in children if _alive(c)]
+        assert not left, f"outlived the run: {left}"
+    finally:
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(proc.pid, signal.SIGKILL)  # whatever is left of the run's session
+    # Its hidden folder stays behind (nothing ran to remove it); the next run removes it and says so.
+    (left_behind,) = [p for p in out.iterdir() if p.name.startswith(".incomplete-")]
+    assert json.loads((left_behind / "owner.json").read_text())["pid"] == proc.pid
+    tmp, _ = new_run_folder(out, "next")
+    assert not left_behind.exists() and tmp.is_dir()
+    assert f"removed {left_behind}: the unfinished folder of a run that was killed" in capsys.readouterr().out
+
+
+def test_only_the_folders_of_runs_that_have_ended_are_removed(tmp_path, capsys):
+    from eval.evaluate import new_run_folder
+    from quad_ftc_gym._orphan import process_token
+
+    ended = subprocess.Popen([sys.executable, "-c", "pass"])
+    ended.wait()
+    folders = {"ended": {**process_token(), "pid": ended.pid}, "running": process_token(),
+               "elsewhere": {**process_token(), "host": "another-machine"}, "unowned": None}  # fmt: skip
+    for name, owner in folders.items():
+        (tmp_path / f".incomplete-{name}").mkdir()
+        if owner is not None:
+            (tmp_path / f".incomplete-{name}" / "owner.json").write_text(json.dumps(owner))
+    tmp, _ = new_run_folder(tmp_path, "")
+    assert json.loads((tmp / "owner.json").read_text())["pid"] == os.getpid()
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted([tmp.name, *(f".incomplete-{n}" for n in
+                                                                 ("running", "elsewhere", "unowned"))])  # fmt: skip
+    said = capsys.readouterr().out
+    assert "removed" in said and ".incomplete-ended" in said
+    assert "pid" in said and "another-machine" in said and "an unknown process" in said
+    assert "incomplete-running" not in said
 
 
 def _half_sent_result(started: str) -> None:
