@@ -6,6 +6,7 @@ Tiny budgets (a few hundred SAC steps on PID, one validation episode): these che
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import json
 import os
@@ -172,3 +173,31 @@ def test_a_killed_local_sweep_passes_the_kill_on_so_that_its_runs_save(tmp_path)
     assert proc.returncode != 0 and "Continue with the same command" in out
     assert all((r / "saved").is_file() for r in runs), "a run was not told to save"
     assert not (tmp_path / "fake" / "sac-pid-seed2").exists()  # nothing new started after the kill
+
+
+@pytest.mark.skipif(not Path("/proc").is_dir(), reason="finds the runs' processes through /proc")
+def test_a_local_sweep_killed_by_sigkill_still_stops_its_runs_and_they_save(tmp_path):
+    # kill -9 or the out-of-memory killer run no handler to pass the kill on: the runs used to
+    # train on as orphans. Each now gets SIGTERM when the sweep dies, and saves as on a kill.
+    root = Path(__file__).resolve().parents[1]
+    proc = subprocess.Popen([sys.executable, "-c", LOCAL_SWEEP, str(tmp_path), FAKE_TRAIN], cwd=root,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)  # fmt: skip
+    runs = [tmp_path / "fake" / f"sac-pid-seed{s}" for s in (0, 1)]
+    try:
+        deadline = time.monotonic() + 120
+        while not all((r / "started").is_file() for r in runs):
+            assert proc.poll() is None and time.monotonic() < deadline
+            time.sleep(0.2)
+        children = {int(c) for t in Path(f"/proc/{proc.pid}/task").glob("*")
+                    for c in (t / "children").read_text().split()}  # fmt: skip
+        assert len(children) == 2
+        proc.kill()
+        proc.wait()
+        t0 = time.monotonic()
+        while any(Path(f"/proc/{c}").exists() for c in children) and time.monotonic() - t0 < 10:
+            time.sleep(0.2)
+        assert not [c for c in children if Path(f"/proc/{c}").exists()], "a run outlived the sweep"
+    finally:
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(proc.pid, signal.SIGKILL)  # whatever is left of the sweep's session
+    assert all((r / "saved").is_file() for r in runs), "a run was not told to save"

@@ -289,3 +289,23 @@ def test_a_run_resumes_from_an_earlier_checkpoint_copied_over_latest(sac_run, tm
     main(["--resume", str(run), "--timesteps", "384", "--no-progress"])
     assert [int(r["step"]) for r in rows(run)] == [0, 128, 256, 384]  # the 256 of the first try dropped, redone
     assert json.loads((latest / "checkpoint.json").read_text())["train_state"]["base_itae"] == base_itae
+
+
+def test_a_run_whose_sweep_has_died_stops_before_it_starts(tmp_path):
+    # A sweep killed by SIGKILL before its run got going (the kernel's parent-death signal comes
+    # only for a parent that dies after it was asked for): the run sees it and stops as on SIGTERM.
+    import os
+    import signal
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    gone = subprocess.Popen([sys.executable, "-c", "pass"])
+    gone.wait()
+    root = Path(__file__).resolve().parents[1]
+    env = {**os.environ, "PYTHONPATH": str(root), "QUAD_FTC_GYM_PARENT_PID": str(gone.pid)}  # _orphan.child_env
+    cmd = [sys.executable, "-m", "train", "--algo", "ppo", "--base", "pid", "--timesteps", "256", "--out",
+           str(tmp_path), "--name", "r", *TINY]  # fmt: skip
+    proc = subprocess.run(cmd, cwd=root, env=env, capture_output=True, timeout=300, check=False)
+    assert proc.returncode == -signal.SIGTERM, proc.stderr.decode()[-2000:]
+    assert not (tmp_path / "r").exists()

@@ -37,6 +37,7 @@ import csv
 import json
 import math
 import shutil
+import signal
 import sys
 import time
 from collections.abc import Callable
@@ -49,6 +50,7 @@ from tqdm.auto import tqdm
 
 from agents.checkpoint import ResidualSpec, read_checkpoint
 from quad_ftc_gym._interrupt import sigterm_as_interrupt
+from quad_ftc_gym._orphan import die_with_parent, parent_from_env
 from quad_ftc_gym.residual import DEFAULT_AGENT_PERIOD, DEFAULT_BETA, VALIDATION_START, validation_metrics
 from quad_ftc_gym.settings import setting_names
 
@@ -503,7 +505,13 @@ def train(
     return run
 
 
+#: Seconds a run whose parent died (a sweep's, killed by SIGKILL) has to save before it ends anyway.
+ORPHAN_SAVE_TIME = 300.0
+
+
 def main(argv: list[str] | None = None) -> Path:
+    # Started by a sweep (train.sweep --engine local): save and stop, as on SIGTERM, if it dies.
+    die_with_parent(parent_from_env(), signal.SIGTERM, grace=ORPHAN_SAVE_TIME)
     cfg, resume = parse_args(argv)
     try:
         return train(cfg, resume)
