@@ -6,6 +6,9 @@ Ray is an optional dependency (the ``ray`` extra); nothing imports it at import 
 from __future__ import annotations
 
 import os
+import subprocess
+import sys
+from pathlib import Path
 from typing import Any
 
 __all__ = ["RAY_EXTRA", "init_ray", "require_ray"]
@@ -41,5 +44,44 @@ def init_ray(address: str | None = None, num_cpus: int | None = None, log_to_dri
         return
     if address is None:
         os.environ.setdefault("RAY_worker_niceness", "0")
-    ray.init(address=address or "local", num_cpus=None if address else (num_cpus or os.cpu_count()),
-             include_dashboard=False, log_to_driver=log_to_driver)  # fmt: skip
+    context = ray.init(address=address or "local", num_cpus=None if address else (num_cpus or os.cpu_count()),
+                       include_dashboard=False, log_to_driver=log_to_driver)  # fmt: skip
+    if address is None:
+        _reap_when_done(context.address_info["session_dir"])
+
+
+#: Kills, once its standard input ends (the driver has exited, however), every Ray process of this
+#: machine with a file open in the Ray session ``argv[1]`` (each writes its logs there): what is left.
+_REAPER = """
+import os, signal, sys, time
+signal.signal(signal.SIGINT, signal.SIG_IGN)  # a Ctrl-C reaches the whole process group
+sys.stdin.buffer.read()
+session = os.path.realpath(sys.argv[1]) + "/"
+for _ in range(3):
+    time.sleep(1.0)
+    for pid in filter(str.isdigit, os.listdir("/proc")):
+        try:
+            with open(f"/proc/{pid}/cmdline", "rb") as f:
+                cmd = f.read()
+            if not (cmd.startswith(b"ray::") or b"/ray/" in cmd) or int(pid) == os.getpid():
+                continue
+            fds = f"/proc/{pid}/fd"
+            if any(os.readlink(f"{fds}/{fd}").startswith(session) for fd in os.listdir(fds)):
+                os.kill(int(pid), signal.SIGKILL)
+        except OSError:
+            pass
+"""
+
+_REAPERS: list[subprocess.Popen[bytes]] = []  # kept open: their stdin's end is the driver's exit
+
+
+def _reap_when_done(session_dir: str) -> None:
+    """Ray shares the fate of the driver that started it: its GCS, raylet and workers get SIGKILL
+    when the driver dies. Not its agents (ray::DashboardAgent, ray::RuntimeEnvAgent, started by
+    the raylet: ray-project/ray#52385), which outlive a driver killed by SIGKILL by about a minute, ignoring
+    SIGTERM. A small process waits for the driver's end and kills what is left of its session
+    (Linux: it reads ``/proc``; elsewhere nothing is started)."""
+    if not Path("/proc/self/environ").is_file():
+        return
+    _REAPERS.append(subprocess.Popen([sys.executable, "-c", _REAPER, session_dir], stdin=subprocess.PIPE,
+                                     stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))  # fmt: skip
