@@ -436,11 +436,13 @@ def test_the_pool_starts_the_slow_jobs_first_and_the_two_kinds_of_compile_side_b
 
 def test_two_runs_started_in_the_same_second_keep_both_results(tmp_path, monkeypatch):
     """Both picked the same name: the second one's rename failed and its finished results were deleted."""
+    import eval.evaluate
     from eval.evaluate import new_run_folder
 
     now = time.gmtime()
     monkeypatch.setattr(time, "gmtime", lambda *args: now)
     monkeypatch.setattr(os, "getpid", itertools.count(1000).__next__)  # two processes
+    monkeypatch.setattr(eval.evaluate, "process_gone", lambda owner: False)  # both still running
     (first_tmp, first), (second_tmp, second) = new_run_folder(tmp_path, "t"), new_run_folder(tmp_path, "t")
     assert first != second
     (first_tmp / "table.md").write_text("first")
