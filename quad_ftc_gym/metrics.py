@@ -1,7 +1,11 @@
 """Tracking metrics as pure functions of sampled errors (Table I of the paper and more).
 
 All functions take times ``t`` (R,) [s] and errors ``e`` (..., R) on that grid (any leading axes,
-e.g. (episodes, channels)) and reduce the last axis.
+e.g. (episodes, channels)) and reduce the last axis. Every one has a value on a grid of any length,
+0 and 1 samples included (an episode that ends on its first step has one): an integral over no time
+span is 0, and a metric that has nothing to measure (no time span to average over, no samples
+before a fault's onset) is ``nan``, as each docstring says. A ``nan`` in ``e`` or ``u`` propagates
+to the integrals and is outside the error band.
 
 ``EPISODE_METRICS`` is the one table of per-episode, per-channel metrics: name -> function of an
 :class:`EpisodeSamples`. Evaluation (its ``results.csv`` columns) and training validation read
@@ -55,14 +59,15 @@ def convergence_time(t: np.ndarray, e: np.ndarray, band: float = BAND, until: fl
 
     Returns the time of the first sample of the final in-band stretch of ``[0, until)``: 0 if the
     error starts and stays in the band, ``nan`` if it is outside the band at the last sample
-    before ``until``.
+    before ``until`` (a ``nan`` error is outside it) or if no sample is before ``until`` (e.g. a
+    fault at the first sample).
     """
     t, e = _check(t, e)
     keep = t < until
     if not keep.any():
-        raise ValueError(f"no samples before until={until} (t starts at {t[0]}): nothing to measure")
+        return np.full(e.shape[:-1], np.nan)
     tt, ee = t[keep], np.abs(e[..., keep])
-    outside = ee > band
+    outside = ~(ee <= band)  # nan is outside
     # Index of the last sample outside the band (-1 if none).
     last_out = np.where(outside.any(axis=-1), tt.size - 1 - np.argmax(outside[..., ::-1], axis=-1), -1)
     result = np.where(last_out < 0, tt[0] if tt.size else np.nan, np.nan)
@@ -72,23 +77,24 @@ def convergence_time(t: np.ndarray, e: np.ndarray, band: float = BAND, until: fl
 
 
 def itae(t: np.ndarray, e: np.ndarray) -> np.ndarray:
-    """Integral of ``t abs(e)`` over the grid, trapezoid rule."""
+    """Integral of ``t abs(e)`` over the grid, trapezoid rule (0 on fewer than two samples)."""
     t, e = _check(t, e)
     return np.trapezoid(t * np.abs(e), t, axis=-1)
 
 
 def iae(t: np.ndarray, e: np.ndarray) -> np.ndarray:
-    """Integral of ``abs(e)`` over the grid, trapezoid rule."""
+    """Integral of ``abs(e)`` over the grid, trapezoid rule (0 on fewer than two samples)."""
     t, e = _check(t, e)
     return np.trapezoid(np.abs(e), t, axis=-1)
 
 
 def rmse(t: np.ndarray, e: np.ndarray) -> np.ndarray:
-    """Root mean square of ``e`` over the grid (time-weighted, trapezoid rule)."""
+    """Root mean square of ``e`` over the grid (time-weighted, trapezoid rule); ``nan`` on fewer
+    than two samples (no time span to average over)."""
     t, e = _check(t, e)
+    if t.size < 2:
+        return np.full(e.shape[:-1], np.nan)
     span = t[-1] - t[0]
-    if span <= 0:
-        raise ValueError("rmse needs at least two distinct times")
     return np.sqrt(np.trapezoid(e**2, t, axis=-1) / span)
 
 
@@ -106,16 +112,17 @@ def max_abs_within(t: np.ndarray, e: np.ndarray, windows: list[tuple[float, floa
 def recovery_time(t: np.ndarray, e: np.ndarray, onset: float, until: float = np.inf, band: float = BAND) -> np.ndarray:
     """Time from a fault ``onset`` until ``abs(e)`` is back in the band for good (up to ``until``,
     e.g. the next onset): ``convergence_time`` of the stretch [onset, until) minus the onset.
-    0 if the error never leaves the band; nan if it has not recovered by ``until``."""
+    0 if the error never leaves the band; nan if it has not recovered by ``until``, or if no
+    sample is in [onset, until) (an onset after the last sample)."""
     t, e = _check(t, e)
     keep = (t >= onset) & (t < until)
     if not keep.any():
-        raise ValueError(f"no samples in [{onset}, {until})")
+        return np.full(e.shape[:-1], np.nan)
     return convergence_time(t[keep], e[..., keep], band) - t[keep][0]
 
 
 def control_energy(t: np.ndarray, u: np.ndarray) -> np.ndarray:
-    """Integral of ``u^2`` over the grid, trapezoid rule (u in its physical unit)."""
+    """Integral of ``u^2`` over the grid, trapezoid rule (u in its physical unit; 0 on fewer than two samples)."""
     t, u = _check(t, u)
     return np.trapezoid(u**2, t, axis=-1)
 
@@ -123,11 +130,12 @@ def control_energy(t: np.ndarray, u: np.ndarray) -> np.ndarray:
 def total_variation_rate(t: np.ndarray, u: np.ndarray) -> np.ndarray:
     """Total variation of ``u`` per second, ``sum abs(u[k+1] - u[k]) / (t[-1] - t[0])``: how much
     the input moves, whatever its frequency (a bang-bang input between the limits every step has
-    ``2 u_max / dt``; a smooth one about ``4 A f`` for a sine of amplitude A and frequency f)."""
+    ``2 u_max / dt``; a smooth one about ``4 A f`` for a sine of amplitude A and frequency f).
+    ``nan`` on fewer than two samples (no time span)."""
     t, u = _check(t, u)
+    if t.size < 2:
+        return np.full(u.shape[:-1], np.nan)
     span = t[-1] - t[0]
-    if span <= 0:
-        raise ValueError("total_variation_rate needs at least two distinct times")
     return np.abs(np.diff(u, axis=-1)).sum(axis=-1) / span
 
 
@@ -139,10 +147,11 @@ def high_frequency_share(t: np.ndarray, u: np.ndarray, cutoff: float = HF_CUTOFF
     """Share of the power of ``u`` (its mean removed) at frequencies above ``cutoff`` [Hz], from
     the periodogram on the uniform grid ``t``: 0 for an input slower than ``cutoff``, near 1 for
     one that switches every sample. 0 for a constant input; nan if the grid's Nyquist frequency
-    is not above ``cutoff``."""
+    is not above ``cutoff`` or it has fewer than three samples (no spectrum to split). A grid
+    that is not uniform is refused (ValueError): the periodogram needs one."""
     t, u = _check(t, u)
     if t.size < 3:
-        raise ValueError("high_frequency_share needs at least three samples")
+        return np.full(u.shape[:-1], np.nan)
     dt = np.diff(t)
     if not np.allclose(dt, dt[0], rtol=1e-6, atol=0.0):
         raise ValueError("high_frequency_share needs a uniform time grid")
@@ -201,11 +210,12 @@ def _convergence(ep: EpisodeSamples) -> np.ndarray:
 
 
 def _recovery(ep: EpisodeSamples) -> np.ndarray:
-    """Worst recovery time over the fault onsets, per channel; nan if it never recovered (or no fault)."""
-    onsets = ep.onsets
-    recs = [
-        recovery_time(ep.t, ep.e, on, until=nxt) for on, nxt in zip(onsets, [*onsets[1:], math.inf]) if on < ep.t[-1]
-    ]
+    """Worst recovery time over the fault onsets before the episode's last sample, per channel;
+    nan if it never recovered (or no fault began before the end). Faults that begin together
+    are one onset."""
+    onsets = sorted(set(ep.onsets))
+    end = ep.t[-1] if ep.t.size else -math.inf
+    recs = [recovery_time(ep.t, ep.e, on, until=nxt) for on, nxt in zip(onsets, [*onsets[1:], math.inf]) if on < end]
     return np.array([max(r[ch] for r in recs) if recs else math.nan for ch in range(ep.e.shape[0])])
 
 

@@ -197,3 +197,62 @@ def test_the_saturation_metric_reads_the_kernels_flags():
     flags = tr.info[0, 1:, D.I_SAT]
     assert 0.0 < flags.mean() < 1.0  # NPFTC saturates on many steps, not all
     np.testing.assert_allclose(m, flags.mean())
+
+
+@pytest.mark.parametrize("samples", [0, 1, 2])
+def test_every_episode_metric_has_a_value_on_an_episode_of_any_length(samples):
+    """An episode whose policy's first action is not finite ends at t = 0 with one sample: rmse
+    raised after the simulation, and ``python -m eval`` lost every policy's results (issue 27).
+    A fault at the first sample and one after the end have nothing to measure either."""
+    t = np.arange(samples) * 1e-3
+    e = np.full((4, samples), 0.5)
+    ep = EpisodeSamples(t, e, np.ones((4, samples)), [(0.0, 1.0), (5.0, 6.0)], np.zeros(samples))
+    m = episode_metrics(ep)
+    assert list(m) == list(EPISODE_METRICS) and all(v.shape == (4,) for v in m.values())
+    span = 1e-3 if samples == 2 else 0.0
+    np.testing.assert_allclose(m["itae"], 0.5 * span**2 / 2)
+    np.testing.assert_allclose(m["iae"], 0.5 * span)
+    np.testing.assert_allclose(m["control_energy"], span)
+    if samples < 2:
+        assert np.isnan(m["rmse"]).all()
+    else:
+        np.testing.assert_allclose(m["rmse"], 0.5)
+    assert np.isnan(m["convergence_time"]).all()  # no sample before the first onset (t = 0)
+    assert np.isnan(m["recovery_time"]).all()  # outside the band since the onset
+    expected_in_faults = np.full(4, 0.5) if samples else np.full(4, np.nan)
+    np.testing.assert_array_equal(m["max_abs_in_faults"], expected_in_faults)
+    for name in ("input_tv_rate", "input_hf_share"):
+        assert np.isnan(m[name]).all(), name  # too few steps after the reset sample
+    expected_saturated = np.zeros(4) if samples == 2 else np.full(4, np.nan)  # one step, or none
+    np.testing.assert_array_equal(m["saturated_fraction"], expected_saturated)
+
+
+def test_degenerate_grids_and_signals_give_the_documented_values():
+    one, none = np.zeros(1), np.zeros(0)
+    assert np.isnan(rmse(one, np.ones(1))) and np.isnan(total_variation_rate(one, np.ones(1)))
+    assert np.isnan(high_frequency_share(np.arange(2) * 1e-3, np.ones(2)))
+    assert itae(none, none) == 0.0 and iae(one, np.ones(1)) == 0.0 and control_energy(one, np.ones(1)) == 0.0
+    assert np.isnan(convergence_time(none, none))
+    t = np.linspace(0.0, 1.0, 11)
+    assert np.isnan(convergence_time(t, np.zeros(11), until=0.0))  # a fault at the first sample
+    assert np.isnan(recovery_time(t, np.zeros(11), onset=2.0))  # a fault after the end
+    # A nan error is outside the band: it is not a converged (or recovered) one.
+    blown = np.where(t < 0.5, 0.0, np.nan)
+    assert np.isnan(convergence_time(t, blown)) and np.isnan(recovery_time(t, blown, onset=0.2))
+    assert np.isnan(itae(t, blown)) and np.isnan(max_abs_within(t, blown, [(0.0, 1.0)]))
+    assert np.isinf(itae(t, np.where(t < 0.5, 0.0, np.inf)))
+    # A constant error: in the band from the start, or never.
+    assert convergence_time(t, np.full(11, 0.005)) == 0.0 and np.isnan(convergence_time(t, np.full(11, 0.5)))
+    # A non-uniform grid: the integrals take it; the periodogram refuses it by name.
+    uneven = np.array([0.0, 0.1, 0.3, 0.35])
+    assert itae(uneven, np.ones(4)) == pytest.approx(0.35**2 / 2)
+    assert rmse(uneven, np.full(4, 2.0)) == pytest.approx(2.0)
+    with pytest.raises(ValueError, match="uniform time grid"):
+        high_frequency_share(uneven, np.ones(4))
+
+
+def test_faults_that_begin_together_are_one_onset_for_the_recovery_time():
+    """Two faults with the same onset made an empty stretch between them, and recovery_time raised."""
+    ep = synthetic_episode()
+    both = EpisodeSamples(ep.t, ep.e, ep.u, [(6.0, 7.0), (6.0, 8.0)])
+    np.testing.assert_array_equal(episode_metrics(both)["recovery_time"], episode_metrics(ep)["recovery_time"])
