@@ -216,7 +216,7 @@ def _recovery(ep: EpisodeSamples) -> np.ndarray:
     onsets = sorted(set(ep.onsets))
     end = ep.t[-1] if ep.t.size else -math.inf
     recs = [recovery_time(ep.t, ep.e, on, until=nxt) for on, nxt in zip(onsets, [*onsets[1:], math.inf]) if on < end]
-    return np.array([max(r[ch] for r in recs) if recs else math.nan for ch in range(ep.e.shape[0])])
+    return np.max(recs, axis=0) if recs else np.full(ep.e.shape[0], math.nan)  # nan (not recovered) wins
 
 
 def _energy(ep: EpisodeSamples) -> np.ndarray:

@@ -256,3 +256,14 @@ def test_faults_that_begin_together_are_one_onset_for_the_recovery_time():
     ep = synthetic_episode()
     both = EpisodeSamples(ep.t, ep.e, ep.u, [(6.0, 7.0), (6.0, 8.0)])
     np.testing.assert_array_equal(episode_metrics(both)["recovery_time"], episode_metrics(ep)["recovery_time"])
+
+
+def test_the_worst_recovery_is_not_recovered_whichever_fault_it_follows():
+    """Python's max of (0.5, nan) is 0.5: a channel that recovered from the first fault and never
+    from the second read as recovered in 0.5 s."""
+    ep = synthetic_episode()  # channel 0 leaves the band at 6 s and is back at 6.5 s
+    e = ep.e.copy()
+    e[0, ep.t >= 8.0] = 0.05  # ... and leaves it for good at the second fault, 8 s
+    m = episode_metrics(EpisodeSamples(ep.t, e, ep.u, [(6.0, 7.0), (8.0, 9.0)]), ["recovery_time"])
+    assert np.isnan(m["recovery_time"][0])
+    np.testing.assert_allclose(m["recovery_time"][1:], 0.0)
