@@ -31,7 +31,11 @@ folder under a real name and never touches an earlier run; the hidden name claim
 runs started in the same second get different names (``-1``, ``-2``, ...). A run killed by SIGKILL
 (``kill -9``, the out-of-memory killer), which no clean-up sees, leaves its hidden folder behind;
 its ``owner.json`` names the process, and the next run in the same ``--out`` removes it once that
-process has ended on this machine, and says so. (Its worker processes end with it.)
+process has ended on this machine, and says so. (Its worker processes end with it.) An episode
+that ends early (it crashed, or its policy's action was not finite, even on its first step) is a
+failed row with its reason; should an episode's metrics raise (a bug), its rows are failed ones
+with the reason ``metrics_error: ...``, the folder is written with every other row, and the
+command exits with status 1.
 
 Ideal setting: ``paper-tracking`` runs the env's fixed 10 us step (within 0.001 % of continuous
 time there, docs/integration.md); ``paper-regulation`` (Fig. 2, initial errors up to 1 rad and
@@ -59,6 +63,7 @@ from eval.external import is_external
 from eval.paper import PAPER_TABLE_I
 from eval.runs import (
     METRICS,
+    METRICS_ERROR,
     SHARD,
     Run,
     load_external_policy,
@@ -381,6 +386,15 @@ def main(argv: list[str] | None = None) -> Path:
             reasons = ", ".join(f"{n} {why}" for why, n in Counter(r["reason"] for r in failed).most_common())
             print(f"FAILED: {policy} on {scenario} ({setting}): {len(failed)} episodes ({reasons})")
     print(f"wrote {final} ({sum(run.wall for run in runs):.1f} s of simulation)")
+    broken = sorted(
+        {f"{r['policy']} on {r['scenario']} ({r['setting']})" for r in rows if METRICS_ERROR in r["reason"]}
+    )
+    if broken:
+        raise SystemExit(
+            f"error: the metrics of some episodes of {', '.join(broken)} raised (a bug: please report it); their "
+            f"rows in {final / 'results.csv'} are failed ones with the reason {METRICS_ERROR}: <the error>, and "
+            "every other row is complete"
+        )
     return final
 
 

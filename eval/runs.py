@@ -36,6 +36,7 @@ from quad_ftc_gym.settings import make_setting
 
 __all__ = [
     "METRICS",
+    "METRICS_ERROR",
     "Run",
     "episodes",
     "load_policy_checkpoint",
@@ -294,23 +295,38 @@ def merge_runs(parts: Sequence[Run]) -> Run:
                    wall=sum(p.wall for p in parts), rows=rows)  # fmt: skip
 
 
+#: Start of the ``reason`` of an episode whose metrics raised (``metric_rows``): a bug, not a result.
+METRICS_ERROR = "metrics_error"
+
+
 def metric_rows(run: Run, first_episode: int = 0) -> list[dict[str, Any]]:
     """One row per episode and channel: ``EPISODE_METRICS`` on the episode's grid up to its end
-    (episodes numbered from ``first_episode``); a run without traces has its rows already."""
+    (episodes numbered from ``first_episode``); a run without traces has its rows already.
+
+    Every metric has a value on an episode of any length (``quad_ftc_gym.metrics``); should one
+    raise anyway, that episode's rows are failed ones with ``nan`` metrics and the reason
+    ``metrics_error: <the exception>`` (after the episode's own reason, if it had one), so that
+    the other episodes and policies keep their rows; ``python -m eval`` then writes its run
+    folder and exits with status 1."""
     if run.rows is not None:
         return run.rows
     rows = []
     for k, (seed, opts) in enumerate(run.episodes):
         end = run.end_time[k]
         sat = run.saturated[k] if np.isfinite(run.saturated[k]).all() else None
-        vals = episode_metrics(episode_samples(run.t, run.error[k], run.u[k], end, run.windows[k], sat))
+        reason = run.reason[k]
+        try:
+            vals = episode_metrics(episode_samples(run.t, run.error[k], run.u[k], end, run.windows[k], sat))
+        except Exception as e:  # reported in the rows and by the command's exit status
+            vals = {m: np.full(len(CHANNELS), np.nan) for m in METRICS}
+            reason = "; ".join(filter(None, [reason, f"{METRICS_ERROR}: {type(e).__name__}: {e}"]))
         for ch, name in enumerate(CHANNELS):
             rows.append({
                 "policy": run.policy, "task": run.task, "scenario": run.scenario, "setting": run.setting, "seed": seed,
                 "episode": first_episode + k, "options": json.dumps(opts), "channel": name,
                 **{m: float(vals[m][ch]) for m in METRICS},
-                "failed": bool(run.reason[k]),
-                "reason": run.reason[k], "end_time": float(end),
+                "failed": bool(reason),
+                "reason": reason, "end_time": float(end),
             })  # fmt: skip
     return rows
 

@@ -451,3 +451,74 @@ def test_two_runs_started_in_the_same_second_keep_both_results(tmp_path, monkeyp
     first_tmp.rename(first)
     assert (first / "table.md").read_text() == "first" and (second / "table.md").read_text() == "second"
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted([first.name, second.name])
+
+
+NAN_POLICY = '''
+import numpy as np
+
+
+class NanPolicy:
+    name = "nan-policy"
+
+    def act(self, obs):
+        return np.full(obs.shape[:-1] + (4,), np.nan)
+
+
+def make_policy():
+    return NanPolicy()
+'''
+
+
+def _with_nan_policy(tmp_path, monkeypatch):
+    """Makes ``nan_policy:make_policy`` importable: a policy whose every action is nan."""
+    (tmp_path / "nan_policy.py").write_text(NAN_POLICY)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    return "nan_policy:make_policy"
+
+
+def test_a_policy_that_fails_on_its_first_step_loses_no_other_policys_results(tmp_path, monkeypatch):
+    """Issue 27: an episode that ends on its first step has one sample, rmse raised after the
+    simulation, and the command wrote no run folder, losing every other policy's results too
+    (in a run of many episodes in chunks, as in heldout-faults-digital, on a later chunk's first step)."""
+    from eval import runs
+
+    bad = _with_nan_policy(tmp_path, monkeypatch)
+    monkeypatch.setattr(runs, "CHUNK", 2)  # three episodes in two chunks
+    argv = ["--scenarios", "paper-regulation", "heldout-faults", "--settings", "digital", "--heldout", "3",
+            "--no-figures", "--out", str(tmp_path / "runs")]  # fmt: skip
+    good = main(["--policies", "pid", "npftc", *argv])
+    mixed = main(["--policies", "pid", bad, "npftc", *argv])
+    lines = (mixed / "results.csv").read_text().splitlines()
+    assert [ln for ln in lines if not ln.startswith("nan-policy,")] == (good / "results.csv").read_text().splitlines()
+    rows = [r for r in csv.DictReader((mixed / "results.csv").open()) if r["policy"] == "nan-policy"]
+    assert len(rows) == (6 + 3) * 4  # six regulation starts and three held-out schedules, per channel
+    assert all((r["failed"], r["reason"], r["end_time"]) == ("True", "non_finite_action", "0.0") for r in rows)
+    mc = (mixed / "montecarlo.md").read_text()
+    assert "| heldout-faults | digital | nan-policy | z | 3 | 3 | all failed |" in mc
+
+
+def test_metrics_that_raise_anyway_keep_the_other_rows_and_fail_the_command(tmp_path, monkeypatch, capsys):
+    """Should a metric raise on some episode (a bug), the run folder still holds every other row,
+    those episodes are failed rows that say why, and the command's status is 1."""
+    import quad_ftc_gym.metrics
+
+    bad = _with_nan_policy(tmp_path, monkeypatch)
+
+    def fragile_rmse(ep):
+        if ep.t.size < 2:
+            raise ValueError("rmse needs at least two distinct times")
+        return quad_ftc_gym.metrics.rmse(ep.t, ep.e)
+
+    monkeypatch.setitem(quad_ftc_gym.metrics.EPISODE_METRICS, "rmse", fragile_rmse)
+    out = tmp_path / "runs"
+    with pytest.raises(SystemExit, match=r"the metrics of some episodes of nan-policy on heldout-faults \(digital\)"):
+        main(["--policies", "pid", bad, "--scenarios", "heldout-faults", "--settings", "digital", "--heldout", "2",
+              "--no-figures", "--out", str(out)])  # fmt: skip
+    (folder,) = out.iterdir()
+    rows = list(csv.DictReader((folder / "results.csv").open()))
+    assert {r["policy"] for r in rows} == {"pid", "nan-policy"} and len(rows) == 2 * 2 * 4
+    broken = [r for r in rows if r["policy"] == "nan-policy"]
+    reason = "non_finite_action; metrics_error: ValueError: rmse needs at least two distinct times"
+    assert all(r["reason"] == reason and r["failed"] == "True" and r["itae"] == "nan" for r in broken)
+    assert all(r["failed"] == "False" for r in rows if r["policy"] == "pid")
+    assert (folder / "table.md").is_file() and "wrote " in capsys.readouterr().out
