@@ -149,24 +149,43 @@ def parse_args(argv: list[str] | None = None) -> EvalConfig:
         prog="python -m eval", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
     p.add_argument("--policies", nargs="+", default=d.policies, metavar="NAME_OR_CHECKPOINT")
-    p.add_argument("--scenarios", nargs="+", default=d.scenarios, metavar="NAME")
-    p.add_argument("--settings", nargs="+", default=d.settings, choices=setting_names())
-    p.add_argument("--seeds", nargs="+", type=int, default=d.seeds)
-    p.add_argument("--heldout", type=int, default=d.heldout, help="number of held-out schedules (heldout-faults)")
+    # None: not given (--tasks refuses them, since each task fixes its scenario, setting and episodes)
+    p.add_argument("--scenarios", nargs="+", default=None, metavar="NAME", help=f"default: {' '.join(d.scenarios)}")
+    p.add_argument("--settings", nargs="+", default=None, choices=setting_names(),
+                   help=f"default: {' '.join(d.settings)}")  # fmt: skip
+    p.add_argument("--seeds", nargs="+", type=int, default=None, help=f"default: {' '.join(map(str, d.seeds))}")
+    p.add_argument("--heldout", type=int, default=None, metavar="N",
+                   help="heldout-faults: its held-out schedules 0..N-1, 1 <= N <= 900 (default: one per seed)")  # fmt: skip
     p.add_argument("--out", type=Path, default=d.out)
     p.add_argument("--tag", default=d.tag)
     p.add_argument("--no-figures", action="store_true")
-    p.add_argument("--jobs", type=int, default=d.jobs, help="worker processes (default: one per core for large runs)")
+    p.add_argument("--jobs", type=int, default=None,
+                   help="worker processes (--engine local; default: one per core for large runs)")  # fmt: skip
     p.add_argument("--tasks", nargs="+", default=[], metavar="TASK",
                    help=f"benchmark tasks instead of scenarios ('all', or of {task_names()})")  # fmt: skip
     p.add_argument("--engine", choices=["local", "ray"], default=d.engine,
                    help="local: worker processes here; ray: episodes in shards as Ray tasks (pip install -e '.[ray]')")  # fmt: skip
-    p.add_argument("--shard", type=int, default=d.shard, help="episodes per Ray task (--engine ray)")
+    p.add_argument("--shard", type=int, default=None, help=f"episodes per Ray task (--engine ray; default {d.shard})")
     p.add_argument("--address", default=None, help="--engine ray: a Ray cluster's address ('auto': this machine's)")
     a = p.parse_args(argv)
+    given = [f"--{name}" for name in ("scenarios", "settings", "seeds", "heldout") if getattr(a, name) is not None]
+    if a.tasks and given:
+        p.error(f"--tasks fixes each task's scenario, setting and episodes: leave out {', '.join(given)}")
+    if a.heldout is not None and not 1 <= a.heldout <= 900:
+        p.error(f"--heldout must be in [1, 900] held-out schedules (900-999 are the training validation set; leave it "
+                f"out for one schedule per seed), got {a.heldout}")  # fmt: skip
+    if a.heldout is not None and a.seeds is not None and set(a.scenarios or d.scenarios) == {"heldout-faults"}:
+        p.error("--heldout picks heldout-faults' schedules instead of --seeds: give one of them")
+    if a.shard is not None and a.engine != "ray":
+        p.error("--shard needs --engine ray (a local run takes whole jobs: --jobs sets its worker processes)")
+    if a.jobs is not None and a.engine == "ray":
+        p.error(
+            "--jobs sets a local run's worker processes; with --engine ray, Ray places the shards: leave out --jobs"
+        )
     tasks = task_names() if a.tasks == ["all"] else a.tasks
-    cfg = EvalConfig(a.policies, a.scenarios, a.settings, a.seeds, a.heldout, a.out, a.tag, not a.no_figures, a.jobs,
-                     tasks, a.engine, a.shard, a.address)  # fmt: skip
+    cfg = EvalConfig(a.policies, a.scenarios or d.scenarios, a.settings or d.settings, a.seeds or d.seeds,
+                     a.heldout or d.heldout, a.out, a.tag, not a.no_figures, d.jobs if a.jobs is None else a.jobs,
+                     tasks, a.engine, d.shard if a.shard is None else a.shard, a.address)  # fmt: skip
     validate(cfg, p)
     return cfg
 
@@ -224,6 +243,25 @@ def validate(cfg: EvalConfig, parser: argparse.ArgumentParser | None = None) -> 
         fail("--address needs --engine ray")
     if not 0 <= cfg.heldout <= 900:
         fail(f"--heldout must be in [0, 900] (schedules 900-999 are the training validation set), got {cfg.heldout}")
+    if cfg.heldout and not cfg.tasks and "heldout-faults" not in cfg.scenarios:
+        fail(f"--heldout picks heldout-faults' schedules, and --scenarios {' '.join(cfg.scenarios)} has none: "
+             "add heldout-faults to --scenarios or leave out --heldout")  # fmt: skip
+    if not cfg.seeds:
+        fail("--seeds must name at least one seed")
+    if len(set(cfg.seeds)) < len(cfg.seeds):
+        fail(f"--seeds {' '.join(map(str, cfg.seeds))} repeats a seed (the same episode twice): give each once")
+    labels: dict[str, str] = {}
+    for name in cfg.policies:
+        if (label := policy_label(name)) in labels:
+            fail(f"--policies {labels[label]!r} and {name!r} are both {label!r} in the results (the same policy, "
+                 "or two of the same name): give each once, or rename one")  # fmt: skip
+        labels[label] = name
+    if any(c in cfg.tag for c in ("/", os.sep, os.altsep or "/", "\0")):
+        fail(
+            f"--tag {cfg.tag!r} must be a plain name (the run folder's suffix), without {os.sep!r}: use --out for the folder"
+        )
+    if (why := _unwritable(cfg.out)) is not None:
+        fail(f"--out {cfg.out}: {why}; pass a folder (made if missing) where the run folder can be written")
     if any(s < 0 for s in cfg.seeds):
         fail(f"--seeds must be >= 0, got {min(cfg.seeds)}")
     if "heldout-faults" in cfg.scenarios and cfg.heldout == 0 and cfg.seeds and max(cfg.seeds) >= VALIDATION_START:
@@ -234,6 +272,16 @@ def validate(cfg: EvalConfig, parser: argparse.ArgumentParser | None = None) -> 
     skips = [(job[0], skip_reason(*job[:3])) for job in run_jobs(cfg)]
     if all(reason is not None for _, reason in skips):
         fail("nothing to evaluate: " + "; ".join(f"{p}: {reason}" for p, reason in dict.fromkeys(skips)))
+
+
+def _unwritable(out: Path) -> str | None:
+    """Why no run folder can be made under ``out`` (None: it can, as far as can be told before trying)."""
+    existing = next(p for p in [out.absolute(), *out.absolute().parents] if p.exists())
+    if not existing.is_dir():
+        return f"{existing} is a file, not a folder"
+    if not os.access(existing, os.W_OK | os.X_OK):
+        return f"{existing} is not writable"
+    return None
 
 
 def run_jobs(cfg: EvalConfig) -> list[tuple[str, ...]]:
@@ -312,7 +360,10 @@ def main(argv: list[str] | None = None) -> Path:
         except ImportError:
             sys.exit("figures need matplotlib: pip install -e '.[plot]' (or pass --no-figures)")
     with sigterm_as_interrupt():  # a kill cleans up like Ctrl-C
-        tmp, final = new_run_folder(cfg.out, cfg.tag)
+        try:
+            tmp, final = new_run_folder(cfg.out, cfg.tag)
+        except OSError as e:  # what validate cannot foresee: a read-only file system, a full disk, ...
+            raise SystemExit(f"python -m eval: error: cannot make a run folder in --out {cfg.out}: {e}") from None
         try:
             jobs = run_jobs(cfg)
             runs: list[Run] = []

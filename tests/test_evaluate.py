@@ -265,12 +265,43 @@ def _cmdline(pid: str) -> str:
             ["--scenarios", "heldout-faults", "--seeds", "3", "950"],
             r"schedules 900-999 are the training validation set\), got 950",
         ),
+        # Issue 27: options that did nothing, silently.
+        (
+            ["--tasks", "all", "--seeds", "1"],
+            r"--tasks fixes each task's scenario, setting and episodes: leave out --seeds",
+        ),
+        (
+            ["--tasks", "paper-tracking-digital", "--scenarios", "nominal", "--settings", "ideal", "--heldout", "3"],
+            r"leave out --scenarios, --settings, --heldout$",
+        ),
+        (["--scenarios", "heldout-faults", "--heldout", "0"], r"--heldout must be in \[1, 900\].* got 0$"),
+        (["--scenarios", "heldout-faults", "--heldout", "3", "--seeds", "4"], r"instead of --seeds: give one of them"),
+        (
+            ["--heldout", "3"],
+            r"--scenarios paper-tracking paper-regulation has none: add heldout-faults to --scenarios",
+        ),
+        (["--seeds", "1", "2", "1"], r"--seeds 1 2 1 repeats a seed"),
+        (["--policies", "pid", "npftc", "pid"], r"--policies 'pid' and 'pid' are both 'pid' in the results"),
+        (["--tag", "a/b"], r"--tag 'a/b' must be a plain name"),  # it ran, then lost its results to a failed rename
+        (["--shard", "5"], r"--shard needs --engine ray"),
     ],
 )
 def test_bad_input_names_the_valid_choices(argv, match, capsys):
     with pytest.raises(SystemExit):
         parse_args(argv)
     assert __import__("re").search(match, capsys.readouterr().err)
+
+
+def test_an_out_that_cannot_hold_a_run_folder_is_refused_before_anything_runs(tmp_path, capsys):
+    """Issue 27: a raw FileExistsError or NotADirectoryError traceback instead (root ignores
+    permission bits, so the unwritable case here is a folder whose parent is a file)."""
+    file = tmp_path / "results.csv"
+    file.write_text("x")
+    for out in (file, file / "runs"):
+        with pytest.raises(SystemExit):
+            main(["--policies", "pid", "--scenarios", "nominal", "--out", str(out), "--no-figures"])
+        assert f"--out {out}: {file} is a file, not a folder; pass a folder" in capsys.readouterr().err
+    assert [p.name for p in tmp_path.iterdir()] == ["results.csv"]
 
 
 def test_a_run_where_every_job_would_be_skipped_is_refused_before_it_starts(tmp_path, capsys):
@@ -453,7 +484,7 @@ def test_two_runs_started_in_the_same_second_keep_both_results(tmp_path, monkeyp
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted([first.name, second.name])
 
 
-NAN_POLICY = '''
+NAN_POLICY = """
 import numpy as np
 
 
@@ -466,7 +497,7 @@ class NanPolicy:
 
 def make_policy():
     return NanPolicy()
-'''
+"""
 
 
 def _with_nan_policy(tmp_path, monkeypatch):
