@@ -14,6 +14,7 @@ current one are left out and counted.
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import math
 import os
@@ -26,7 +27,7 @@ from typing import Any
 from eval.scores import SCORES_FORMAT, SCORES_VERSION, fmt_score
 from quad_ftc_gym.benchmark import TASKS
 
-__all__ = ["LEADERBOARD", "RESULTS_DIR", "load_results", "read_scores", "render"]
+__all__ = ["LEADERBOARD", "RESULTS_DIR", "digest", "load_results", "read_scores", "render"]
 
 REPO = Path(__file__).resolve().parents[1]
 RESULTS_DIR = REPO / "docs" / "leaderboard"
@@ -73,6 +74,13 @@ def _score_row(row: Any) -> bool:
         return False
     flown = [*(row.get(n) for n in _ROW_FLOWN), *itae]
     return all(_number(row.get(n)) for n in _ROW_SCORES) and all(v is None or _number(v) for v in flown)
+
+
+def digest(rec: dict[str, Any]) -> str:
+    """SHA-256 of a scores record's content (whatever its file's name or layout): the same scores
+    copied under another run folder's name have the same digest."""
+    content = {k: v for k, v in rec.items() if k != "file"}
+    return hashlib.sha256(json.dumps(content, sort_keys=True).encode()).hexdigest()
 
 
 def load_results(folder: Path) -> list[dict[str, Any]]:
@@ -163,18 +171,35 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--out", type=Path, default=LEADERBOARD)
     p.add_argument("--check", action="store_true", help="exit 1 if the file would change")
     a = p.parse_args(argv)
+    if a.check and a.add:
+        p.error("--check only compares docs/leaderboard.md with its files: leave out --add (or add, then check)")
+    if a.results.exists() and not a.results.is_dir():
+        p.error(f"--results {a.results} is a file: pass the folder of scores files")
+    if not a.results.is_dir() and not a.add:
+        p.error(f"--results {a.results} does not exist: pass the folder of scores files (--add makes it)")
+    if a.out.is_dir() or not a.out.parent.is_dir():
+        gone = "does not exist" if not a.out.parent.exists() else "is not a folder"
+        where = "is a folder" if a.out.is_dir() else f"is in {a.out.parent}, which {gone}"
+        p.error(f"--out {a.out} {where}: pass the path of the markdown file to write")
     evaluate = "evaluate with --tasks (python -m eval --tasks all --policies ...)"
+    try:
+        known = {digest(rec): a.results / rec["file"] for rec in load_results(a.results)} if a.add else {}
+    except ValueError as e:
+        p.error(str(e))
     copies: dict[Path, Path] = {}  # every run is checked before any is copied in
     for run in a.add:
         src, dest = run / "scores.json", a.results / f"{run.name}.json"
         if not src.is_file():
             p.error(f"{run} has no scores.json: {evaluate}")
         try:
-            read_scores(src, fix=f"{evaluate} again")
+            rec = read_scores(src, fix=f"{evaluate} again")
         except ValueError as e:
             p.error(str(e))
         if dest.exists() or dest in copies:
             p.error(f"{dest} exists already; to replace it, remove it first (or add the run under another folder name)")
+        if (same := known.get(digest(rec))) is not None:
+            p.error(f"{src} holds the same scores as {same} (a copy of its run folder?): each result is added once")
+        known[digest(rec)] = src
         copies[dest] = src
     for dest, src in copies.items():
         dest.parent.mkdir(parents=True, exist_ok=True)

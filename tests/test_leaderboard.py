@@ -122,3 +122,50 @@ def test_add_never_replaces_a_file_of_the_same_name(tmp_path, capsys):
     assert f"{board / 'new.json'} exists already; to replace it, remove it first" in capsys.readouterr().err
     assert (board / "new.json").read_text() == first
     main(["--results", str(board), "--out", str(out), "--check"])
+
+
+def test_add_refuses_the_same_scores_under_another_run_name(tmp_path, capsys):
+    """Issue 27: a run folder copied under another name was added a second time, and its rows
+    listed as superseded by themselves."""
+    import shutil
+
+    run, board = _run(tmp_path, "new")
+    out = tmp_path / "board.md"
+    main(["--add", str(run), "--results", str(board), "--out", str(out)])
+    copy = run.with_name("new-copy")
+    shutil.copytree(run, copy)
+    with pytest.raises(SystemExit):
+        main(["--add", str(copy), "--results", str(board), "--out", str(out)])
+    err = capsys.readouterr().err
+    assert f"{copy / 'scores.json'} holds the same scores as {board / 'new.json'} (a copy of its run folder?)" in err
+    other = run.with_name("other")
+    shutil.copytree(run, other)
+    with pytest.raises(SystemExit):  # twice in one --add
+        main(["--add", str(other), str(other.with_name("new-copy")), "--results", str(board), "--out", str(out)])
+    assert "holds the same scores as" in capsys.readouterr().err
+    assert sorted(p.name for p in board.iterdir()) == ["new.json", "old.json"]
+
+
+@pytest.mark.parametrize(
+    ("args", "match"),
+    [
+        (["--results", "{file}"], r"--results {file} is a file: pass the folder of scores files"),
+        (["--results", "{tmp}/missing"], r"--results {tmp}/missing does not exist: pass the folder"),
+        (["--out", "{tmp}"], r"--out {tmp} is a folder: pass the path of the markdown file"),
+        (["--out", "{tmp}/no/board.md"], r"--out {tmp}/no/board.md is in {tmp}/no, which does not exist"),
+        (["--add", "{tmp}", "--check"], r"--check only compares .* leave out --add"),
+    ],
+)
+def test_bad_paths_are_refused_before_anything_is_written(args, match, tmp_path, capsys):
+    """An empty --results (a file, a typo) rendered "No results yet" over the leaderboard; an --out
+    that is a folder was a raw IsADirectoryError."""
+    _, board = _run(tmp_path, "new")
+    (tmp_path / "file.json").write_text("{}")
+    fill = {"tmp": str(tmp_path), "file": str(tmp_path / "file.json")}
+    default = {"--results": str(board), "--out": str(tmp_path / "board.md")}
+    argv = [a.format(**fill) for a in args]
+    argv += [x for k, v in default.items() if k not in argv for x in (k, v)]
+    with pytest.raises(SystemExit):
+        main(argv)
+    assert __import__("re").search(match.format(**fill), capsys.readouterr().err)
+    assert not (tmp_path / "board.md").exists() and sorted(p.name for p in board.iterdir()) == ["old.json"]
