@@ -248,6 +248,11 @@ def validate(cfg: EvalConfig, parser: argparse.ArgumentParser | None = None) -> 
              "add heldout-faults to --scenarios or leave out --heldout")  # fmt: skip
     if not cfg.seeds:
         fail("--seeds must name at least one seed")
+    for option, names in (("--scenarios", cfg.scenarios), ("--settings", cfg.settings),
+                          ("--tasks", [make_task(t).id for t in cfg.tasks])):  # fmt: skip
+        if len(set(names)) < len(names):
+            twice = sorted({n for n in names if names.count(n) > 1})
+            fail(f"{option} names {', '.join(twice)} twice (its episodes would be evaluated twice): give each once")
     if len(set(cfg.seeds)) < len(cfg.seeds):
         fail(f"--seeds {' '.join(map(str, cfg.seeds))} repeats a seed (the same episode twice): give each once")
     labels: dict[str, str] = {}

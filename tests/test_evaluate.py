@@ -284,6 +284,11 @@ def _cmdline(pid: str) -> str:
         (["--policies", "pid", "npftc", "pid"], r"--policies 'pid' and 'pid' are both 'pid' in the results"),
         (["--tag", "a/b"], r"--tag 'a/b' must be a plain name"),  # it ran, then lost its results to a failed rename
         (["--shard", "5"], r"--shard needs --engine ray"),
+        (
+            ["--tasks", "paper-tracking-digital", "paper-tracking-digital-v1"],
+            r"--tasks names paper-tracking-digital-v1 twice \(its episodes would be evaluated twice\)",
+        ),
+        (["--scenarios", "nominal", "nominal"], r"--scenarios names nominal twice"),
     ],
 )
 def test_bad_input_names_the_valid_choices(argv, match, capsys):
