@@ -35,7 +35,8 @@ process has ended on this machine, and says so. (Its worker processes end with i
 that ends early (it crashed, or its policy's action was not finite, even on its first step) is a
 failed row with its reason; should an episode's metrics raise (a bug), its rows are failed ones
 with the reason ``metrics_error: ...``, the folder is written with every other row, and the
-command exits with status 1.
+command exits with status 1. So does a run whose simulation raises (an external policy's own
+bug): it has no rows, its traceback is in ``errors.txt``, and every other run keeps its rows.
 
 Ideal setting: ``paper-tracking`` runs the env's fixed 10 us step (within 0.001 % of continuous
 time there, docs/integration.md); ``paper-regulation`` (Fig. 2, initial errors up to 1 rad and
@@ -65,6 +66,7 @@ from eval.runs import (
     METRICS,
     METRICS_ERROR,
     SHARD,
+    JobError,
     Run,
     load_external_policy,
     load_policy_spec,
@@ -373,10 +375,13 @@ def main(argv: list[str] | None = None) -> Path:
             jobs = run_jobs(cfg)
             runs: list[Run] = []
             skipped: dict[tuple[str, str, str | None], list[str]] = {}  # (scenario, setting, reason) -> policies
-            for job, run in zip(
-                jobs, run_all(jobs, cfg.seeds, cfg.heldout, cfg.jobs, cfg.engine, cfg.shard, cfg.address)
-            ):
+            errors: list[JobError] = []  # jobs that raised (a policy's bug): reported, the others kept
+            results = run_all(jobs, cfg.seeds, cfg.heldout, cfg.jobs, cfg.engine, cfg.shard, cfg.address, errors)
+            raised = {e.job for e in errors}
+            for j, (job, run) in enumerate(zip(jobs, results)):
                 p, s, st = job[:3]
+                if j in raised:
+                    continue
                 if run is None:
                     skipped.setdefault((s, st, skip_reason(p, s, st)), []).append(policy_label(p))
                 else:
@@ -391,6 +396,8 @@ def main(argv: list[str] | None = None) -> Path:
             (tmp / "config.json").write_text(
                 json.dumps({**asdict(cfg), "out": str(cfg.out), "command": command}, indent=1)
             )
+            if errors:
+                (tmp / "errors.txt").write_text("\n".join(f"{_job_name(e)}\n{e.trace}" for e in errors))
             write_csv(tmp / "results.csv", rows)
             (tmp / "results.json").write_text(json.dumps(rows, indent=1))
             table = table_i(rows)
@@ -445,6 +452,13 @@ def main(argv: list[str] | None = None) -> Path:
     broken = sorted(
         {f"{r['policy']} on {r['scenario']} ({r['setting']})" for r in rows if METRICS_ERROR in r["reason"]}
     )
+    if errors:
+        for err in errors:
+            print(f"ERROR: {_job_name(err)} raised {err.error}", file=sys.stderr)
+        raise SystemExit(
+            f"error: {len(errors)} of {len(jobs)} runs raised (see above; tracebacks in {final / 'errors.txt'}): "
+            f"they have no rows, every other run's are in {final / 'results.csv'}"
+        )
     if broken:
         raise SystemExit(
             f"error: the metrics of some episodes of {', '.join(broken)} raised (a bug: please report it); their "
@@ -452,6 +466,10 @@ def main(argv: list[str] | None = None) -> Path:
             "every other row is complete"
         )
     return final
+
+
+def _job_name(e: JobError) -> str:
+    return f"{policy_label(e.policy)} on {e.task or e.scenario} ({e.setting})"
 
 
 if __name__ == "__main__":

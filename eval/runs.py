@@ -15,6 +15,7 @@ import os
 import shutil
 import signal
 import time
+import traceback
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -37,6 +38,7 @@ from quad_ftc_gym.settings import make_setting
 __all__ = [
     "METRICS",
     "METRICS_ERROR",
+    "JobError",
     "Run",
     "episodes",
     "load_policy_checkpoint",
@@ -186,6 +188,31 @@ def job_episodes(
     if task:
         return [(s, dict(o)) for s, o in make_task(task).episodes]
     return episodes(scenario, seeds, heldout)
+
+
+@dataclass(frozen=True)
+class JobError:
+    """A job whose simulation raised (most often an external policy's own bug): what
+    ``run_all(keep_going=True)`` returns in its place, so that the other jobs keep their results.
+    ``error``: the exception in one line; ``trace``: its traceback."""
+
+    policy: str
+    scenario: str
+    setting: str
+    task: str
+    error: str
+    trace: str
+    job: int = -1  # its index among run_all's jobs
+
+
+def _run_guarded(*args: Any, **kwargs: Any) -> Run | JobError | None:
+    """``run_one``, with an ``Exception`` it raises returned as a :class:`JobError`."""
+    try:
+        return run_one(*args, **kwargs)
+    except Exception as e:
+        policy, scenario, setting = (str(a) for a in args[:3])
+        task = str(args[5]) if len(args) > 5 else ""
+        return JobError(policy, scenario, setting, task, f"{type(e).__name__}: {e}", traceback.format_exc())
 
 
 def run_one(
@@ -364,6 +391,7 @@ def run_all(
     engine: str = "local",
     shard: int = SHARD,
     address: str | None = None,
+    errors: list[JobError] | None = None,
 ) -> list[Run | None]:
     """``run_one`` for every (policy, scenario, setting[, task]) job, in job order.
 
@@ -374,23 +402,38 @@ def run_all(
     one Ray task each (one CPU), on the cluster at ``address`` or a Ray started here
     (``quad_ftc_gym._ray.init_ray``), joined by ``merge_runs``: the same numbers as a local run,
     since every episode is simulated from its own seed and options alone. Policies given by path
-    travel to the workers as bytes (``_pack``); import-path policies must be importable there."""
+    travel to the workers as bytes (``_pack``); import-path policies must be importable there.
+    ``errors``: a list, to keep going past a job that raises an ``Exception``: its
+    :class:`JobError` is appended there, its result is None, and the other jobs run on (without
+    one, the first error stops every job and is raised)."""
+    keep_going = errors is not None
     if engine == "ray":
-        return _run_on_ray(jobs, seeds, heldout, shard, address)
-    if engine != "local":
+        results = _run_on_ray(jobs, seeds, heldout, shard, address, keep_going)
+    elif engine != "local":
         raise ValueError(f"unknown engine {engine!r}; valid: local, ray")
+    else:
+        results = _run_local(jobs, seeds, heldout, processes, keep_going)
+    if errors is not None:
+        errors += [replace(r, job=i) for i, r in enumerate(results) if isinstance(r, JobError)]
+    return [r if isinstance(r, Run) else None for r in results]
+
+
+def _run_local(
+    jobs: Sequence[tuple[str, ...]], seeds: Sequence[int], heldout: int, processes: int, keep_going: bool
+) -> list[Run | JobError | None]:
     n = processes or ((os.cpu_count() or 1) if len(jobs) >= PARALLEL_FROM else 1)
+    one = _run_guarded if keep_going else run_one
     if n <= 1:
-        return [run_one(*_args(job, seeds, heldout)) for job in tqdm(jobs, desc="evaluating", unit="run")]
+        return [one(*_args(job, seeds, heldout)) for job in tqdm(jobs, desc="evaluating", unit="run")]
     import multiprocessing as mp
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
     order = pool_order(jobs)
-    results: list[Run | None] = [None] * len(jobs)
+    results: list[Run | JobError | None] = [None] * len(jobs)
     pool = ProcessPoolExecutor(n, mp_context=mp.get_context("spawn"), initializer=_init_worker,
                                initargs=(os.getpid(),))  # fmt: skip
     try:
-        futures = {pool.submit(run_one, *_args(jobs[i], seeds, heldout)): i for i in order}
+        futures = {pool.submit(one, *_args(jobs[i], seeds, heldout)): i for i in order}
         for fut in tqdm(as_completed(futures), total=len(jobs), desc=f"evaluating ({n} processes)", unit="run"):
             results[futures[fut]] = fut.result()
     except BaseException:
@@ -490,16 +533,25 @@ def _unpack(pack: dict[str, Any]) -> str:
 
 
 def _run_shard(
-    args: tuple[str, str, str, list[int], int, str], part: tuple[int, int], pack: dict[str, Any] | None, label: str
-) -> Run | None:
+    args: tuple[str, str, str, list[int], int, str],
+    part: tuple[int, int],
+    pack: dict[str, Any] | None,
+    label: str,
+    keep_going: bool = False,
+) -> Run | JobError | None:
     _init_worker()
     policy = _unpack(pack) if pack is not None else args[0]
-    return run_one(policy, *args[1:], part=part, label=label)
+    return (_run_guarded if keep_going else run_one)(policy, *args[1:], part=part, label=label)
 
 
 def _run_on_ray(
-    jobs: Sequence[tuple[str, ...]], seeds: Sequence[int], heldout: int, shard: int, address: str | None
-) -> list[Run | None]:
+    jobs: Sequence[tuple[str, ...]],
+    seeds: Sequence[int],
+    heldout: int,
+    shard: int,
+    address: str | None,
+    keep_going: bool = False,
+) -> list[Run | JobError | None]:
     from quad_ftc_gym._ray import init_ray, require_ray
 
     if shard < 1:
@@ -514,8 +566,8 @@ def _run_on_ray(
         n = len(job_episodes(args[1], args[3], args[4], args[5]))
         for k, start in enumerate(range(0, n, shard)):
             part = (start, min(n, start + shard))
-            pending[remote.remote(args, part, packs[job[0]], policy_label(job[0]))] = (j, k)
-    parts: dict[int, dict[int, Run | None]] = {j: {} for j in range(len(jobs))}
+            pending[remote.remote(args, part, packs[job[0]], policy_label(job[0]), keep_going)] = (j, k)
+    parts: dict[int, dict[int, Run | JobError | None]] = {j: {} for j in range(len(jobs))}
     with tqdm(total=len(pending), desc="evaluating (Ray tasks)", unit="shard") as bar:
         waiting = list(pending)
         while waiting:
@@ -523,8 +575,14 @@ def _run_on_ray(
             j, k = pending[done[0]]
             parts[j][k] = ray.get(done[0])
             bar.update()
-    results: list[Run | None] = []
+    results: list[Run | JobError | None] = []
     for j in range(len(jobs)):
         runs = [parts[j][k] for k in sorted(parts[j])]
-        results.append(None if any(r is None for r in runs) else merge_runs([r for r in runs if r is not None]))
+        errors = [r for r in runs if isinstance(r, JobError)]
+        if errors:
+            results.append(errors[0])
+        else:
+            results.append(
+                None if any(r is None for r in runs) else merge_runs([r for r in runs if isinstance(r, Run)])
+            )
     return results

@@ -533,6 +533,50 @@ def test_a_policy_that_fails_on_its_first_step_loses_no_other_policys_results(tm
     assert "| heldout-faults | digital | nan-policy | z | 3 | 3 | all failed |" in mc
 
 
+RAISING_POLICY = """
+import numpy as np
+
+
+class Raising:
+    name = "raising"
+
+    def __init__(self):
+        self.calls = 0
+
+    def act(self, obs):
+        self.calls += 1
+        if self.calls > 3:  # after the batch probe and a step or two
+            raise RuntimeError("the policy's own bug")
+        return np.zeros(obs.shape[:-1] + (4,))
+
+
+def make_policy():
+    return Raising()
+"""
+
+
+@pytest.mark.parametrize("jobs", [1, 2])
+def test_a_policy_that_raises_loses_no_other_policys_results(tmp_path, monkeypatch, capsys, jobs):
+    """A policy whose act raised ended the whole command without a run folder, losing the other
+    policies' results; now its runs have no rows, the folder keeps every other run's, errors.txt
+    holds the traceback and the command's status is 1 (on one process and on a pool alike)."""
+    (tmp_path / "raising_policy.py").write_text(RAISING_POLICY)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    monkeypatch.setenv("PYTHONPATH", str(tmp_path))  # for the pool's spawned workers
+    out = tmp_path / "runs"
+    argv = ["--scenarios", "paper-regulation", "--settings", "digital", "--no-figures", "--jobs", str(jobs),
+            "--out", str(out)]  # fmt: skip
+    good = main(["--policies", "pid", *argv])
+    with pytest.raises(SystemExit, match=r"1 of 2 runs raised .* every other run's are in"):
+        main(["--policies", "raising_policy:make_policy", "pid", *argv])
+    (mixed,) = (p for p in out.iterdir() if p != good)
+    assert (mixed / "results.csv").read_text() == (good / "results.csv").read_text()
+    assert "RuntimeError: the policy's own bug" in (mixed / "errors.txt").read_text()
+    assert "ERROR: raising on paper-regulation (digital) raised RuntimeError: the policy's own bug" in (
+        capsys.readouterr().err
+    )
+
+
 def test_metrics_that_raise_anyway_keep_the_other_rows_and_fail_the_command(tmp_path, monkeypatch, capsys):
     """Should a metric raise on some episode (a bug), the run folder still holds every other row,
     those episodes are failed rows that say why, and the command's status is 1."""
