@@ -74,7 +74,10 @@ class ExternalPolicy:
         out = self._fn(obs)
         if isinstance(out, tuple):  # predict's (actions, state)
             out = out[0]
-        return np.asarray(out, dtype=np.float64)
+        a = np.asarray(out)
+        if a.dtype.kind not in "iuf":  # numpy would drop a complex action's imaginary part with a warning
+            raise TypeError(f"policy {self.name!r} returned actions of dtype {a.dtype}; actions must be real numbers")
+        return a.astype(np.float64, copy=False)
 
     def act(self, obs: np.ndarray) -> np.ndarray:
         o = np.asarray(obs, dtype=np.float32)

@@ -154,6 +154,13 @@ def test_predict_style_and_wrong_outputs():
     with pytest.raises(TypeError, match="neither act"):
         ExternalPolicy(object(), "x")
 
+    class Complex:  # was taken with numpy's ComplexWarning, the imaginary part dropped
+        def act(self, obs):
+            return np.zeros((obs.shape[0], 4), complex)
+
+    with pytest.raises(TypeError, match="policy 'c' returned actions of dtype complex128; actions must be real"):
+        ExternalPolicy(Complex(), "c").act(np.zeros((2, 30)))
+
 
 @pytest.mark.parametrize(
     "name, match",
