@@ -113,6 +113,39 @@ def test_bad_input_is_refused_before_the_run_folder_is_made(args, match, tmp_pat
     assert match in capsys.readouterr().err
 
 
+@pytest.mark.parametrize(
+    ("line", "match"),
+    [('batch_size: "big"', "batch_size = 'big' must be an integer >= 1"),
+     ("batch_size: 2.5", "batch_size = 2.5 must be an integer >= 1"),
+     ("bacth_size: 32", "bacth_size is not an argument of SAC nor a Zoo key; did you mean 'batch_size'?"),
+     ('policy_kwargs: "dict(net_arch=[16, 16]"', "policy_kwargs: 'dict(net_arch=[16, 16]' is not a Python expression")],
+)  # fmt: skip
+def test_a_bad_hyperparameter_is_refused_before_the_run_folder_is_made(line, match, tmp_path, capsys):
+    """A SAC run shorter than learning_starts never reaches a gradient step: it used to train,
+    exit 0 and record batch_size "big" (a longer one failed at its first update, without the key)."""
+    out = tmp_path / "runs"
+    out.mkdir()
+    hp = tmp_path / "bad.yml"
+    hp.write_text("QuadAttitudeFaultResidual-v0:\n  n_envs: 2\n  buffer_size: 1000\n  learning_starts: 1000\n"
+                  f"  {line}\n")  # fmt: skip
+    with pytest.raises(SystemExit) as e:
+        main(
+            ["--algo", "sac", "--base", "pid", "--timesteps", "64", "--out", str(out), *TINY, "--hyperparams", str(hp)]
+        )
+    assert f"hyperparameter file {hp}: {match}" in str(e.value.code)
+    assert list(out.iterdir()) == []
+
+
+def test_hyperparameters_sb3_refuses_together_are_refused_before_the_run_folder_is_made(tmp_path):
+    """Each value fits, the pair does not (PPO's n_steps * n_envs > 1): SB3's own assertion, as a message."""
+    hp = tmp_path / "bad.yml"
+    hp.write_text("QuadAttitudeFaultResidual-v0:\n  n_steps: 1\n  batch_size: 2\n")
+    with pytest.raises(SystemExit, match=f"stable-baselines3 refuses the hyperparameters of {hp} .*n_steps"):
+        main(["--algo", "ppo", "--base", "pid", "--out", str(tmp_path / "runs"), *TINY, "--n-envs", "1",
+              "--hyperparams", str(hp)])  # fmt: skip
+    assert not (tmp_path / "runs").exists()
+
+
 def test_resume_of_a_folder_that_is_not_a_run(tmp_path):
     with pytest.raises(SystemExit, match="not a training run folder"):
         main(["--resume", str(tmp_path)])

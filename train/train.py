@@ -436,7 +436,13 @@ def train(
     env = make_train_env(spec, n_envs, hp.get("normalize", {}))
 
     if resume is None:  # the folder is made only once the agent is: bad input leaves nothing behind
-        model = build_agent(cfg.algo, env, hp, seed=cfg.seed, tensorboard_log=str(run / "tb"))
+        try:  # what load_hyperparams cannot see: values that are wrong together (SB3's own checks)
+            model = build_agent(cfg.algo, env, hp, seed=cfg.seed, tensorboard_log=str(run / "tb"))
+        except (TypeError, ValueError, AssertionError) as e:
+            raise ValueError(
+                f"stable-baselines3 refuses the hyperparameters of {cfg.hyperparams or f'agents/hyperparams/{cfg.algo}.yml'} "
+                f"({type(e).__name__}: {e})"
+            ) from e
         run.mkdir(parents=True, exist_ok=run_dir is not None)
         cfg.n_envs, cfg.timesteps = n_envs, total
         (run / "config.json").write_text(json.dumps(
