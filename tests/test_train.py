@@ -136,6 +136,38 @@ def test_a_bad_hyperparameter_is_refused_before_the_run_folder_is_made(line, mat
     assert list(out.iterdir()) == []
 
 
+def test_resume_below_the_steps_done_is_refused_and_changes_nothing(run, tmp_path):
+    run = shutil.copytree(run, tmp_path / "r")
+    done = json.loads((run / "summary.json").read_text())["timesteps"]
+    before = {p: p.read_bytes() for p in run.rglob("*") if p.is_file()}
+    with pytest.raises(SystemExit, match=f"it has trained {done} already .*give --timesteps above {done}"):
+        main(["--resume", str(run), "--timesteps", str(done // 2), "--no-progress"])
+    assert {p: p.read_bytes() for p in run.rglob("*") if p.is_file()} == before
+
+
+def test_resume_of_a_finished_run_to_its_own_total_leaves_its_summary_alone(run, tmp_path, capsys):
+    run = shutil.copytree(run, tmp_path / "r")
+    summary = (run / "summary.json").read_text()
+    done = json.loads(summary)["timesteps"]
+    for extra in ([], ["--timesteps", str(done)]):  # the run's total (it may have been resumed past it), and N = done
+        main(["--resume", str(run), *extra, "--no-progress"])
+        assert "nothing to do" in capsys.readouterr().out
+        assert (run / "summary.json").read_text() == summary
+
+
+def test_resume_of_a_run_cut_off_after_its_last_step_finishes_it(run, tmp_path):
+    """latest at the total but no summary.json (killed while saving final/): the resume trains
+    nothing and writes the summary with the throughput the run trained at, not 0."""
+    run = shutil.copytree(run, tmp_path / "r")
+    done = json.loads((run / "summary.json").read_text())["timesteps"]
+    (run / "summary.json").unlink()
+    main(["--resume", str(run), "--timesteps", str(done), "--no-progress"])
+    summary = json.loads((run / "summary.json").read_text())
+    assert (
+        summary["timesteps"] == done and summary["agent_steps_per_s"] == float(rows(run)[-1]["agent_steps_per_s"]) > 0
+    )
+
+
 def test_hyperparameters_sb3_refuses_together_are_refused_before_the_run_folder_is_made(tmp_path):
     """Each value fits, the pair does not (PPO's n_steps * n_envs > 1): SB3's own assertion, as a message."""
     hp = tmp_path / "bad.yml"

@@ -376,6 +376,16 @@ def _resume_hint(run: Path, algo: str) -> str:
     )
 
 
+def _last_throughput(run: Path) -> float:
+    """The training throughput of ``run``'s last validation (``evaluations.csv``), 0 if none."""
+    try:
+        with (run / "evaluations.csv").open(newline="") as f:
+            last = list(csv.DictReader(f))[-1]
+        return float(last["agent_steps_per_s"])
+    except (FileNotFoundError, IndexError, KeyError, ValueError):
+        return 0.0
+
+
 def _run_folder(cfg: TrainConfig, run_dir: Path | None = None) -> Path:
     """A new run's folder, refused if it holds a run; :func:`train` makes it once the agent is built."""
     if run_dir is not None:  # a folder made for the run (a Ray Tune trial's): fine unless it holds a run
@@ -405,6 +415,7 @@ def train(
     from agents.hyperparams import load_hyperparams
     from agents.residual import ALGOS, build_agent, make_train_env, save_checkpoint
 
+    asked = cfg.timesteps  # with resume: a new total, or None (the run's own)
     if resume is not None:
         config_file = resume / "config.json"
         if not config_file.is_file():
@@ -469,6 +480,18 @@ def train(
                 raise ValueError(f"{latest} is an agent of {latest_spec}, but the run's config.json trains {spec}")
         except (FileNotFoundError, ValueError) as e:
             raise ValueError(f"cannot resume {run}: {e}. {_resume_hint(run, cfg.algo)}") from None
+        done = int(meta["num_timesteps"])
+        if not asked:  # the run's total, or the steps done if an earlier --resume --timesteps went past it
+            total = max(total, done)
+        if total < done:  # before anything is written: the run is left as it is
+            raise ValueError(
+                f"cannot resume {run} to {total} steps: it has trained {done} already (--timesteps is the new "
+                f"total, not the steps to add); give --timesteps above {done}"
+            )
+        if total == done and (run / "summary.json").is_file():
+            print(f"{run} has trained its {total} steps already (summary.json); nothing to do. "
+                  f"To train on, give a larger total: --resume {run} --timesteps N (N > {total})")  # fmt: skip
+            return run
         file = "vecnormalize.pkl"  # the file that fails to load is named (a pickle the hashes do not cover)
         try:
             env = VecNormalize.load(str(latest / file), env.venv)
@@ -485,7 +508,8 @@ def train(
         state = _reconcile(run, dict(meta["train_state"]), int(model.num_timesteps))
         print(f"resuming {run} at step {model.num_timesteps} of {total}")
     callback = _callback(run, cfg, spec, state, total, on_validation)
-    remaining = max(0, total - int(model.num_timesteps))
+    start = int(model.num_timesteps)
+    remaining = max(0, total - start)
     try:
         with sigterm_as_interrupt():  # a kill saves like Ctrl-C
             model.learn(remaining, callback=callback, reset_num_timesteps=resume is None, tb_log_name="run")
@@ -495,6 +519,8 @@ def train(
         raise
     callback.save_latest()
     fps = callback.throughput()
+    if model.num_timesteps == start and resume is not None:  # a run cut off after its last step: finish it with
+        fps = _last_throughput(run)  # the throughput it trained at, not the 0 of this call, which trained nothing
     state["wall_time"] += callback.elapsed()
     save_checkpoint(run / "final", model, env, spec)
     summary = {
