@@ -168,6 +168,17 @@ def test_resume_of_a_run_cut_off_after_its_last_step_finishes_it(run, tmp_path):
     )
 
 
+@pytest.mark.parametrize(
+    ("args", "match"),
+    [(["--seed", "3"], "--seed cannot change it"), (["--algo", "ppo", "--n-envs", "4"], "--algo, --n-envs cannot"),
+     (["--timesteps", "0"], "--timesteps must be >= 1, got 0"), (["--timesteps", "-5"], "--timesteps must be >= 1")],
+)  # fmt: skip
+def test_resume_refuses_options_it_would_ignore(args, match, tmp_path, capsys):
+    with pytest.raises(SystemExit):
+        main(["--resume", str(tmp_path), *args])
+    assert match in capsys.readouterr().err
+
+
 def test_hyperparameters_sb3_refuses_together_are_refused_before_the_run_folder_is_made(tmp_path):
     """Each value fits, the pair does not (PPO's n_steps * n_envs > 1): SB3's own assertion, as a message."""
     hp = tmp_path / "bad.yml"

@@ -170,9 +170,17 @@ def parse_args(argv: list[str] | None = None) -> tuple[TrainConfig, Path | None]
     p.add_argument("--no-progress", action="store_true")
     p.add_argument("--resume", type=Path, default=None, metavar="RUN_DIR",
                    help="continue the run in RUN_DIR from checkpoints/latest with the run's own config.json "
-                        "(other options are ignored, except --timesteps: a new total, and --no-progress)")  # fmt: skip
+                        "(no other options but --timesteps, a new total, and --no-progress)")  # fmt: skip
     a = p.parse_args(argv)
     if a.resume is not None:  # the run's own config; --timesteps may raise the total
+        for action in p._actions:  # which options were given, whatever their values
+            action.default = argparse.SUPPRESS
+        ignored = sorted(set(vars(p.parse_args(argv))) - {"resume", "timesteps", "no_progress"})
+        if ignored:
+            p.error(f"--resume continues a run with its own config.json; {', '.join('--' + k.replace('_', '-') for k in ignored)} "
+                    "cannot change it (only --timesteps, a new total, and --no-progress can be given with --resume)")  # fmt: skip
+        if a.timesteps is not None and a.timesteps < 1:
+            p.error(f"--timesteps must be >= 1, got {a.timesteps}")
         return TrainConfig(timesteps=a.timesteps, progress=not a.no_progress), a.resume
     cfg = TrainConfig(
         a.algo, a.base, a.scenario, a.setting, a.timesteps, a.seed, a.n_envs, a.agent_period, tuple(a.beta),
