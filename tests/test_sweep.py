@@ -19,7 +19,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from train.sweep import SweepSpec, load_sweep, main
+from train.sweep import SweepSpec, load_sweep, main, run_local
 
 TRAIN = {"algo": "sac", "base": "pid", "n_envs": 2, "eval_freq": 200, "eval_episodes": 1, "checkpoint_freq": 10**6}
 HP = {"sac": {"learning_starts": 100, "buffer_size": 4000, "batch_size": 32}}
@@ -201,3 +201,45 @@ def test_a_local_sweep_killed_by_sigkill_still_stops_its_runs_and_they_save(tmp_
         with contextlib.suppress(ProcessLookupError):
             os.killpg(proc.pid, signal.SIGKILL)  # whatever is left of the sweep's session
     assert all((r / "saved").is_file() for r in runs), "a run was not told to save"
+
+
+@pytest.mark.parametrize(
+    ("content", "match"),
+    [({"hyperparams": {"sac": {"batch_size": "big"}}}, r"trial \{'seed': 0\}: sac.yml with the sweep's hyperparams "
+                                                      r"\{'batch_size': 'big'\}: batch_size = 'big' must be an integer"),
+     ({"search": {"seed": [0, 0]}}, r"search.seed = \[0, 0\] lists a value twice"),
+     ({"search": {"seed": [-1]}}, r"trial \{'seed': -1\}: --seed must be in \[0, 2\*\*32 - 1\], got -1"),
+     ({"search": {"seed": ["a"]}}, "--seed must be an integer, got 'a'"),
+     ({"budget": 1e-9}, "--timesteps must be >= 1, got 0"),
+     ({"train": {"algo": "sac", "base": "pid", "eval_freq": 0}}, "--eval-freq must be >= 1, got 0"),
+     ({"search": {"seed": [0], "hyperparams.gamma": {"uniform": [0.9, 1.5]}}}, r"gamma = 1.5 must be in \[0, 1\]"),
+     ({"search": {"seed": [0], "hyperparams.tau": {"uniform": [0.5, 0.1]}}}, r"uniform takes \[low, high\] with low < "
+                                                                            "high"),
+     ({"resources": {"cpu": 1, "gpu": 1}}, r"resources has \['gpu'\]"),
+     ({"num_samples": True}, "num_samples must be an integer >= 1, got True")],
+)  # fmt: skip
+def test_every_trial_of_a_sweep_file_is_checked_before_anything_runs(tmp_path, content, match):
+    """A bad trial used to fail only when its turn came: after the sweep's folder, its log and the
+    trials before it (with Ray, inside a trial)."""
+    path = tmp_path / "bad.yml"
+    path.write_text(yaml.safe_dump({"search": {"seed": [0]}, "train": {"algo": "sac", "base": "pid"}, **content}))
+    with pytest.raises(ValueError, match=match):
+        load_sweep(path)
+
+
+@pytest.mark.parametrize(
+    ("args", "match"),
+    [(["--engine", "local", "--jobs", "0"], "--jobs must be >= 1, got 0"),
+     (["--num-cpus", "0"], "--num-cpus must be >= 1, got 0"), (["--max-concurrent", "-1"], "--max-concurrent must be"),
+     (["--engine", "local", "--num-cpus", "2"], "--num-cpus needs --engine ray"),
+     (["--engine", "local", "--max-concurrent", "1"], "--max-concurrent needs --engine ray"),
+     (["--jobs", "3"], "--jobs is for --engine local"),
+     (["--address", "auto", "--num-cpus", "2"], "a cluster (--address) has its own CPUs")],
+)  # fmt: skip
+def test_sweep_options_that_would_hang_or_be_ignored_are_refused(tmp_path, args, match, capsys):
+    with pytest.raises(SystemExit):
+        main([str(sweep_file(tmp_path, "opts", 400)), "--storage", str(tmp_path / "store"), *args])
+    assert match in capsys.readouterr().err
+    assert not (tmp_path / "store").exists()
+    with pytest.raises(ValueError, match=r"jobs .* must be an integer >= 1, got 0"):  # it waited for ever
+        run_local(load_sweep(sweep_file(tmp_path, "opts", 400)), str(tmp_path / "store"), jobs=0)

@@ -143,7 +143,7 @@ class SweepSpec:
         for algo in self.hyperparams:
             if algo not in ALGOS or not isinstance(self.hyperparams[algo], dict):
                 fail(f"hyperparams must map an algorithm ({list(ALGOS)}) to entries, got {algo!r}")
-        if not (isinstance(self.num_samples, int) and self.num_samples >= 1):
+        if not (isinstance(self.num_samples, int) and not isinstance(self.num_samples, bool) and self.num_samples >= 1):
             fail(f"num_samples must be an integer >= 1, got {self.num_samples!r}")
         if not (isinstance(self.budget, (int, float)) and 0 < self.budget < math.inf):
             fail(f"budget must be > 0, got {self.budget!r}")
@@ -154,8 +154,45 @@ class SweepSpec:
         self.mode = self.mode or METRICS[self.metric]
         if self.mode not in ("min", "max"):
             fail(f"mode must be min or max, got {self.mode!r}")
-        if not float(self.resources.get("cpu", 1)) > 0:
-            fail(f"resources.cpu must be > 0, got {self.resources.get('cpu')!r}")
+        if unknown := set(self.resources) - {"cpu"}:
+            fail(f"resources has {sorted(unknown)}; a trial asks only for cpu (resources: {{cpu: 1}})")
+        cpu = self.resources.get("cpu", 1)
+        if not (isinstance(cpu, (int, float)) and not isinstance(cpu, bool) and 0 < cpu < math.inf):
+            fail(f"resources.cpu must be a number > 0, got {cpu!r}")
+        self._check_trials(fail)
+
+    def _check_trials(self, fail: Any) -> None:
+        """Every trial's ``TrainConfig`` and hyperparameters, as ``_train_config`` builds them
+        (a sampled value at the ends of its range), checked now: a bad one used to fail only when
+        its turn came, after the sweep's folder and the trials before it."""
+        from agents.hyperparams import ENV_ID, hyperparams_entry
+        from train.train import TrainConfig
+
+        axes: dict[str, list[Any]] = {}
+        for key, value in self.search.items():
+            if isinstance(value, list):
+                if len({json.dumps(v, sort_keys=True, default=str) for v in value}) < len(value):
+                    fail(f"search.{key} = {value!r} lists a value twice: its trials would train the same run")
+                axes[key] = value
+            else:
+                ((kind, arg),) = value.items()
+                if kind != "choice" and not (len(arg) == 2 and all(isinstance(a, (int, float)) for a in arg)
+                                             and arg[0] < arg[1]):  # fmt: skip
+                    fail(f"search.{key}: {kind} takes [low, high] with low < high, got {arg!r}")
+                axes[key] = arg if kind == "choice" else [arg[0], arg[1] - 1] if kind == "randint" else list(arg)
+        for values in itertools.product(*axes.values()):
+            config = dict(zip(axes, values))
+            kw, hp = self.trial_settings(config)
+            algo, base = kw["algo"], kw["base"]
+            file = hyperparams_file(algo, {"baseline": "pid"}.get(base, base))
+            where = f"{file.name} with the sweep's hyperparams {hp}" if hp else f"{file.name}"
+            try:
+                checked = hyperparams_entry(algo, {**yaml.safe_load(file.read_text())[ENV_ID], **hp}, where)
+                kw.setdefault("timesteps", round(float(checked.get("n_timesteps", 100_000)) * self.budget))
+                kw["beta"] = tuple(kw["beta"]) if isinstance(kw.get("beta"), list) else kw.get("beta", TrainConfig.beta)
+                TrainConfig(**kw).validate()
+            except (TypeError, ValueError) as e:
+                fail(f"trial {config}: {e}")
 
     def _values(self, key: str) -> list[Any]:
         value = self.search.get(key, [self.train.get(key)])
@@ -551,6 +588,8 @@ def run_local(spec: SweepSpec, storage: str = "runs/sweeps", jobs: int = 2) -> P
         raise ValueError(f"sweep {spec.name!r} samples or schedules trials: run it with --engine ray ({RAY_EXTRA})")
     if not spec.named_by_run:
         raise ValueError(f"sweep {spec.name!r} searches hyperparameters: run it with --engine ray ({RAY_EXTRA})")
+    if not (isinstance(jobs, int) and jobs >= 1):  # 0 started nothing and waited for ever
+        raise ValueError(f"jobs (runs at a time) must be an integer >= 1, got {jobs!r}")
     path = Path(storage) / spec.name
     path.mkdir(parents=True, exist_ok=True)
     todo = [c for c in spec.grid() if not (path / spec.folder_name(c) / "summary.json").is_file()]
@@ -620,11 +659,22 @@ def main(argv: list[str] | None = None) -> Path | str:
     p.add_argument("--max-concurrent", type=int, default=0, help="trials at once (0: as many as the CPUs allow)")
     p.add_argument("--jobs", type=int, default=2, help="--engine local: runs at a time")
     a = p.parse_args(argv)
+    for action in p._actions:  # which options were given, whatever their values
+        action.default = argparse.SUPPRESS
+    given = set(vars(p.parse_args(argv)))
+    ray_only = sorted(given & {"address", "num_cpus", "max_concurrent"})
+    if a.engine == "local" and ray_only:
+        p.error(f"{', '.join('--' + k.replace('_', '-') for k in ray_only)} needs --engine ray")
+    if a.engine == "ray" and "jobs" in given:
+        p.error("--jobs is for --engine local; with Ray, --max-concurrent caps the trials at once")
+    if a.address and "num_cpus" in given:
+        p.error("--num-cpus sizes a Ray started here; a cluster (--address) has its own CPUs")
+    for key, low in (("jobs", 1), ("num_cpus", 1), ("max_concurrent", 0)):
+        if getattr(a, key) is not None and getattr(a, key) < low:
+            p.error(f"--{key.replace('_', '-')} must be >= {low}, got {getattr(a, key)}")
     try:
         spec = load_sweep(a.config)
         if a.engine == "local":
-            if a.address:
-                p.error("--address needs --engine ray")
             return run_local(spec, a.storage, a.jobs)
         return run_sweep(spec, a.storage, a.address, a.num_cpus, a.max_concurrent)
     except (FileNotFoundError, ValueError, ImportError, RuntimeError) as e:
