@@ -385,3 +385,47 @@ def test_a_run_whose_sweep_has_died_stops_before_it_starts(tmp_path):
     proc = subprocess.run(cmd, cwd=root, env=env, capture_output=True, timeout=300, check=False)
     assert proc.returncode == -signal.SIGTERM, proc.stderr.decode()[-2000:]
     assert not (tmp_path / "r").exists()
+
+
+@pytest.mark.parametrize(
+    ("args", "match"),
+    [(["--budget", "inf"], "--budget must be > 0 and finite, got inf"),
+     (["--out", "."], "--out . names no folder of its own"),
+     (["--jobs", "0"], "--jobs must be >= 1, got 0"),  # it started nothing and waited for ever
+     (["--engine", "ray", "--jobs", "3"], "--jobs is for --engine local"),
+     (["--ship", "--reselect"], "--ship and --reselect are two steps"),
+     (["--ship", "--seeds", "0"], "--ship works on every run in --out; --seeds would be ignored"),
+     (["--reselect", "--budget", "5"], "--reselect works on every run in --out; --budget would be ignored")],
+)  # fmt: skip
+def test_experiment_options_that_would_crash_hang_or_be_ignored_are_refused(args, match, tmp_path, capsys):
+    from train.experiment import main as experiment_main
+
+    with pytest.raises(SystemExit):
+        experiment_main(["--out", str(tmp_path / "exp"), *args])
+    assert match in capsys.readouterr().err
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize(
+    ("args", "match"),
+    [(["--seeds", "-1"], r"trial \{'algo': 'sac', 'base': 'pid', 'seed': -1\}: --seed must be in"),
+     (["--seeds", "0", "0"], r"search.seed = \[0, 0\] lists a value twice"),
+     (["--budget", "1e-9"], "--timesteps must be >= 1, got 0")],
+)  # fmt: skip
+def test_an_experiment_with_a_bad_trial_is_refused_before_its_folder_is_made(args, match, tmp_path):
+    from train.experiment import main as experiment_main
+
+    with pytest.raises(SystemExit, match=match):
+        experiment_main(["--algos", "sac", "--bases", "pid", "--out", str(tmp_path / "exp"), *args])
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_config_from_a_caller_or_a_sweep_file_is_type_checked():
+    from train.train import TrainConfig
+
+    for kw, match in (({"seed": "0"}, "--seed must be an integer, got '0'"), ({"eval_freq": 1.5}, "--eval-freq must"),
+                      ({"timesteps": True}, "--timesteps must be an integer, got True"),
+                      ({"energy_margin": "0.1"}, "--energy-margin must be a number"),
+                      ({"base": 3}, "--base must be a name, got 3")):  # fmt: skip
+        with pytest.raises(ValueError, match=match):
+            TrainConfig(**kw).validate()

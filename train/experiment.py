@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import shutil
 import sys
 from pathlib import Path
@@ -210,8 +211,20 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--reselect", action="store_true",
                    help="only re-validate the saved checkpoints of the from-scratch runs in --out and reselect best")  # fmt: skip
     a = p.parse_args(argv)
+    for action in p._actions:  # which options were given, whatever their values
+        action.default = argparse.SUPPRESS
+    given = set(vars(p.parse_args(argv)))
     if a.learns_below is not None and not a.ship:
         p.error("--learns-below chooses what --ship copies; pass it with --ship")
+    if a.ship and a.reselect:
+        p.error("--ship and --reselect are two steps; run --reselect first, then --ship")
+    if (a.ship or a.reselect) and (unused := sorted(given & {"algos", "bases", "seeds", "budget", "jobs", "engine"})):
+        p.error(f"{'--ship' if a.ship else '--reselect'} works on every run in --out; "
+                f"{', '.join('--' + k for k in unused)} would be ignored")  # fmt: skip
+    if "jobs" in given and a.engine == "ray":
+        p.error("--jobs is for --engine local; Ray runs as many trials as the CPUs allow")
+    if a.jobs < 1:
+        p.error(f"--jobs must be >= 1, got {a.jobs}")
     if a.reselect:
         for summary in sorted(a.out.glob("*/summary.json")):
             reselect(summary.parent)
@@ -224,10 +237,12 @@ def main(argv: list[str] | None = None) -> None:
         for target in ship(a.out, learns_below=a.learns_below):
             print(f"shipped {target}")
         return
-    if not a.budget > 0:
-        p.error(f"--budget must be > 0, got {a.budget}")
-    spec = experiment_sweep(a.out, a.algos, a.bases, a.seeds, a.budget)
+    if not 0 < a.budget < math.inf:
+        p.error(f"--budget must be > 0 and finite, got {a.budget}")
+    if not a.out.name:
+        p.error(f"--out {a.out} names no folder of its own (the experiment's runs go into <out>/<run>): give one")
     try:
+        spec = experiment_sweep(a.out, a.algos, a.bases, a.seeds, a.budget)
         if a.engine == "ray":
             run_sweep(spec, str(a.out.parent))
         else:

@@ -104,6 +104,16 @@ class TrainConfig:
         from quad_ftc_gym.controllers import BASES
         from quad_ftc_gym.scenarios import scenario_names
 
+        ints = ("seed", "eval_freq", "eval_episodes", "checkpoint_freq", "threads", "agent_period", "n_substeps")
+        for key in (*ints, "timesteps", "n_envs"):  # argparse gives ints; a sweep file or a caller may not
+            value = getattr(self, key)
+            if (isinstance(value, bool) or not isinstance(value, int)) and not (value is None and key not in ints):
+                raise ValueError(f"--{key.replace('_', '-')} must be an integer, got {value!r}")
+        if not (isinstance(self.energy_margin, (int, float)) and not isinstance(self.energy_margin, bool)):
+            raise ValueError(f"--energy-margin must be a number, got {self.energy_margin!r}")
+        for key in ("algo", "base", "scenario", "setting"):
+            if not isinstance(getattr(self, key), str):
+                raise ValueError(f"--{key} must be a name, got {getattr(self, key)!r}")
         if self.algo not in ALGOS:
             raise ValueError(f"unknown algorithm {self.algo!r}; valid: {sorted(ALGOS)}")
         if self.base == "baseline":
