@@ -31,6 +31,7 @@ from typing import Any
 
 import numpy as np
 
+from quad_ftc_gym._checks import real_array
 from quad_ftc_gym.dynamics import OBS_DIM
 
 __all__ = ["ExternalPolicy", "is_external", "load_external"]
@@ -74,10 +75,7 @@ class ExternalPolicy:
         out = self._fn(obs)
         if isinstance(out, tuple):  # predict's (actions, state)
             out = out[0]
-        a = np.asarray(out)
-        if a.dtype.kind not in "iuf":  # numpy would drop a complex action's imaginary part with a warning
-            raise TypeError(f"policy {self.name!r} returned actions of dtype {a.dtype}; actions must be real numbers")
-        return a.astype(np.float64, copy=False)
+        return real_array(out, f"the actions policy {self.name!r} returned").astype(np.float64, copy=False)
 
     def act(self, obs: np.ndarray) -> np.ndarray:
         o = np.asarray(obs, dtype=np.float32)

@@ -193,7 +193,7 @@ def job_episodes(
 @dataclass(frozen=True)
 class JobError:
     """A job whose simulation raised (most often an external policy's own bug): what
-    ``run_all(keep_going=True)`` returns in its place, so that the other jobs keep their results.
+    ``run_all(errors=[...])`` collects in its place, so that the other jobs keep their results.
     ``error``: the exception in one line; ``trace``: its traceback."""
 
     policy: str
@@ -414,7 +414,8 @@ def run_all(
     else:
         results = _run_local(jobs, seeds, heldout, processes, keep_going)
     if errors is not None:
-        errors += [replace(r, job=i) for i, r in enumerate(results) if isinstance(r, JobError)]
+        # The job's own policy: a Ray worker's is the copy it unpacked (a temporary path).
+        errors += [replace(r, job=i, policy=jobs[i][0]) for i, r in enumerate(results) if isinstance(r, JobError)]
     return [r if isinstance(r, Run) else None for r in results]
 
 

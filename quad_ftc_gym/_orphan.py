@@ -11,8 +11,8 @@ So each child watches its parent itself:
   it, for a parent that died before. Everywhere, a daemon thread polls ``os.getppid()`` and sends
   ``sig`` itself where the kernel cannot, then ends the process ``grace`` seconds later if ``sig``
   has not (a run still saving after that is cut short).
-- ``parent_death_signal(sig)``: a ``subprocess.Popen`` ``preexec_fn`` that sets the same signal in
-  a child command before it starts, whatever that command is (Linux; None elsewhere).
+- ``child_env()`` and ``parent_from_env()``: the parent's pid for a child command (a sweep's
+  ``python -m train``), which calls ``die_with_parent`` with it at its start.
 - ``process_token()`` and ``process_gone(token)``: who made a folder, and whether that process has
   ended, so a later run can tell an abandoned folder from one still being written.
 
@@ -30,11 +30,10 @@ import socket
 import sys
 import threading
 import time
-from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-__all__ = ["PARENT_PID_ENV", "child_env", "die_with_parent", "parent_death_signal", "parent_from_env",
+__all__ = ["PARENT_PID_ENV", "child_env", "die_with_parent", "parent_from_env",
            "process_gone", "process_token"]  # fmt: skip
 
 #: The environment variable that gives a child command its parent's pid (``child_env``).
@@ -83,22 +82,6 @@ def _watch(parent: int, sig: int, sent: bool, grace: float, poll: float) -> None
     os._exit(128 + sig)
 
 
-def parent_death_signal(sig: int = signal.SIGTERM) -> Callable[[], None] | None:
-    """A ``preexec_fn`` for ``subprocess.Popen`` (Linux; None elsewhere): the child command gets
-    ``sig`` when this process dies, or exits at once if this process died while it was forked."""
-    prctl = _prctl()
-    if prctl is None:
-        return None
-    parent = os.getpid()
-
-    def preexec() -> None:  # in the forked child, before exec: system calls only
-        prctl(_PR_SET_PDEATHSIG, int(sig), 0, 0, 0)
-        if os.getppid() != parent:
-            os._exit(128 + sig)
-
-    return preexec
-
-
 def child_env() -> dict[str, str]:
     """This process's environment with ``PARENT_PID_ENV`` set to its pid, for a child command that
     calls ``die_with_parent(parent_from_env(), ...)``."""
@@ -131,7 +114,8 @@ def process_token() -> dict[str, Any]:
         pidns: str | None = os.readlink("/proc/self/ns/pid")
     except OSError:
         pidns = None
-    return {"pid": os.getpid(), "host": socket.gethostname(), "boot": _read("/proc/sys/kernel/random/boot_id"),
+    return {"pid": os.getpid(), "host": socket.gethostname(), "machine": _read("/etc/machine-id"),
+            "boot": _read("/proc/sys/kernel/random/boot_id"),
             "pidns": pidns, "start": _start_time(os.getpid()),
             "started": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}  # fmt: skip
 
@@ -140,8 +124,8 @@ def process_gone(token: dict[str, Any]) -> bool | None:
     """Whether the process of a ``process_token`` has ended: True, False, or None where this process
     cannot tell (another machine, another container's pids)."""
     mine = process_token()
-    if token.get("host") != mine["host"]:
-        return None
+    if token.get("host") != mine["host"] or token.get("machine") != mine["machine"]:
+        return None  # another machine (two can share a host name, and a folder on a network disk)
     if token.get("pidns") and mine["pidns"] and token["pidns"] != mine["pidns"]:
         return None
     if token.get("boot") and mine["boot"] and token["boot"] != mine["boot"]:

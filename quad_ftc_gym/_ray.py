@@ -52,18 +52,24 @@ def init_ray(address: str | None = None, num_cpus: int | None = None, log_to_dri
 
 #: Kills, once its standard input ends (the driver has exited, however), every Ray process of this
 #: machine with a file open in the Ray session ``argv[1]`` (each writes its logs there): what is left.
+#: A Ray process is one whose title starts with ``ray::`` or whose command runs from Ray's package
+#: folder ``argv[2]``; a user's ``tail -f`` of a session log is neither.
 _REAPER = """
 import os, signal, sys, time
-signal.signal(signal.SIGINT, signal.SIG_IGN)  # a Ctrl-C reaches the whole process group
+# A Ctrl-C or a scheduler's SIGTERM reaches the whole process group: the reaper outlives the
+# driver's clean-up, and ends by itself a few seconds after the driver.
+signal.signal(signal.SIGINT, signal.SIG_IGN)
+signal.signal(signal.SIGTERM, signal.SIG_IGN)
 sys.stdin.buffer.read()
 session = os.path.realpath(sys.argv[1]) + "/"
+package = os.fsencode(os.path.realpath(sys.argv[2]) + "/")
 for _ in range(3):
     time.sleep(1.0)
     for pid in filter(str.isdigit, os.listdir("/proc")):
         try:
             with open(f"/proc/{pid}/cmdline", "rb") as f:
                 cmd = f.read()
-            if not (cmd.startswith(b"ray::") or b"/ray/" in cmd) or int(pid) == os.getpid():
+            if not (cmd.startswith(b"ray::") or package in cmd) or int(pid) == os.getpid():
                 continue
             fds = f"/proc/{pid}/fd"
             if any(os.readlink(f"{fds}/{fd}").startswith(session) for fd in os.listdir(fds)):
@@ -83,5 +89,8 @@ def _reap_when_done(session_dir: str) -> None:
     (Linux: it reads ``/proc``; elsewhere nothing is started)."""
     if not Path("/proc/self/environ").is_file():
         return
-    _REAPERS.append(subprocess.Popen([sys.executable, "-c", _REAPER, session_dir], stdin=subprocess.PIPE,
+    import ray
+
+    package = str(Path(ray.__file__).resolve().parent)
+    _REAPERS.append(subprocess.Popen([sys.executable, "-c", _REAPER, session_dir, package], stdin=subprocess.PIPE,
                                      stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))  # fmt: skip

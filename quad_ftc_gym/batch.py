@@ -22,6 +22,7 @@ from gymnasium import spaces
 
 from quad_ftc_gym import dynamics as D
 from quad_ftc_gym._cache import compiled_for
+from quad_ftc_gym._checks import is_whole, real_array
 from quad_ftc_gym.actuators import ActionMap, RotorDynamics
 from quad_ftc_gym.disturbances import Disturbance, make_disturbance
 from quad_ftc_gym.faults import FaultSchedule, RandomFaults, make_fault_source
@@ -213,7 +214,7 @@ class SimBatch:
     """
 
     def __init__(self, n: int, scenario: Scenario, parallel: bool | None = None, limit: int | None = None) -> None:
-        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
+        if not is_whole(n):
             raise ValueError(f"number of envs must be a whole number >= 1, got {n!r}")
         n = int(n)
         if limit is not None and not (isinstance(limit, (int, np.integer)) and limit >= 1):
@@ -450,6 +451,7 @@ class SimBatch:
         outputs: tuple[np.ndarray, ...] | None = None,
         *,
         refuse: bool = True,
+        single: bool = False,
     ) -> bool:
         """Advance the active episodes by one control period (results in obs, rew, info, reason,
         terminated and truncated; the episodes outside ``active`` read as neither; ``n_ended``
@@ -459,13 +461,17 @@ class SimBatch:
         ValueError naming it, else the step returns False with those episodes' ``reason`` at
         ``R_BAD_ACTION`` (what the compiled closed loop reads from the kernel).
 
+        ``actions``: real numbers (N, 4), or one env's (4,) where ``single`` (``check_actions``).
+        ``active``: a C-contiguous bool (N,) array (callers with a user's mask check it with
+        ``quad_ftc_gym._checks.bool_mask``; the kernel reads it as it is).
+
         ``outputs``: new arrays of ``STEP_OUTPUTS`` (obs, rew, info and the flags), shaped and typed as
         the current ones, to step into: they become this batch's, with the rows of the envs outside
         ``active`` copied from the current ones. The vector env steps into new arrays so that it
         returns them without copying them out of the other core's cache afterwards.
         """
-        self.actions[...] = self.check_actions(actions)
-        act = self.active if active is None else self.check_mask(active)
+        self.actions[...] = self.check_actions(actions, single)
+        act = self.active if active is None else active
         if outputs is not None:
             before = tuple(getattr(self, name) for name in STEP_OUTPUTS)
             if not act.all():
@@ -495,33 +501,22 @@ class SimBatch:
         self.n_ended = ended
         return True
 
-    def check_actions(self, actions: Any) -> np.ndarray:
+    def check_actions(self, actions: Any, single: bool = False) -> np.ndarray:
         """``actions`` as an array the kernel may read: real numbers, one row of four per episode
-        ((N, 4); a batch of one also takes one env's (4,)). Raises instead of letting numpy
-        broadcast a row to every episode, or drop the imaginary part of a complex action."""
-        a = np.asarray(actions)
-        if a.dtype.kind not in "iuf":
-            hint = "; pass the real part explicitly if that is what is meant" if a.dtype.kind == "c" else ""
-            raise TypeError(f"actions must be real numbers (a float or integer array), got dtype {a.dtype}{hint}")
-        if a.shape != (self.n, 4) and not (self.n == 1 and a.shape == (4,)):
+        (N, 4), or one env's (4,) where ``single`` (a batch of one behind the single env). Raises
+        instead of letting numpy broadcast a row to every episode, or drop the imaginary part of a
+        complex action."""
+        a = real_array(actions, "actions")
+        if single:
+            if a.shape != (4,):  # numpy would broadcast a scalar or a (1,) action to all four channels
+                raise ValueError(
+                    f"action must have shape (4,) (z, phi, theta, psi, each in [-1, 1]), got shape {a.shape}"
+                )
+        elif a.shape != (self.n, 4):
             raise ValueError(
                 f"actions must have shape ({self.n}, 4), one row (z, phi, theta, psi) per env, got {a.shape}"
             )
         return a
-
-    def check_mask(self, mask: Any, name: str = "mask") -> np.ndarray:
-        """``mask`` as the kernel reads a mask: a C-contiguous bool array of shape (N,). Anything else
-        raises: the kernel would read past a short mask's end, and another dtype or layout would
-        compile another kernel."""
-        if not isinstance(mask, np.ndarray):
-            mask = np.asarray(mask)
-        if mask.dtype != np.bool_:
-            raise TypeError(
-                f"{name} must be a bool array of shape ({self.n},), one flag per env, got dtype {mask.dtype}"
-            )
-        if mask.shape != (self.n,):
-            raise ValueError(f"{name} must have shape ({self.n},), one flag per env, got {mask.shape}")
-        return mask if mask.flags.c_contiguous else np.ascontiguousarray(mask)
 
     def __getstate__(self) -> dict[str, Any]:
         # The compiled function of the direct call does not pickle; it is found again on the next step.

@@ -31,6 +31,7 @@ from gymnasium.vector import AutoresetMode, VectorWrapper
 from gymnasium.vector.utils import batch_space
 
 from quad_ftc_gym import dynamics as D
+from quad_ftc_gym._checks import is_whole, real_array
 from quad_ftc_gym.batch import action_space
 from quad_ftc_gym.controllers import BASES
 from quad_ftc_gym.controllers.base import Controller
@@ -69,7 +70,7 @@ def validate_beta(beta: Sequence[float]) -> np.ndarray:
 
 
 def validate_agent_period(agent_period: int) -> int:
-    if isinstance(agent_period, bool) or not (isinstance(agent_period, (int, np.integer)) and agent_period >= 1):
+    if not is_whole(agent_period):
         raise ValueError(f"agent_period must be an integer >= 1 control steps, got {agent_period!r}")
     return int(agent_period)
 
@@ -96,10 +97,7 @@ def env_action(base_action: np.ndarray, beta: np.ndarray, residual: np.ndarray, 
 
 
 def _residual(action: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
-    a = np.asarray(action)
-    if a.dtype.kind not in "iuf":
-        raise TypeError(f"residual action must be real numbers (a float or integer array), got dtype {a.dtype}")
-    a = a.astype(np.float64, copy=False)
+    a = real_array(action, "residual action").astype(np.float64, copy=False)
     if a.shape != shape:
         raise ValueError(f"residual action must have shape {shape}, got {a.shape}")
     if not np.all(np.isfinite(a)):

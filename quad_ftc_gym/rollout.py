@@ -21,6 +21,7 @@ from tqdm.auto import tqdm
 from quad_ftc_gym import dynamics as D
 from quad_ftc_gym._borrow import borrowed
 from quad_ftc_gym._cache import kernel, specialize
+from quad_ftc_gym._checks import is_whole
 from quad_ftc_gym.batch import SimBatch
 from quad_ftc_gym.controllers import COMPILED_LAWS, compiled_law_name
 from quad_ftc_gym.scenarios import Scenario, make_scenario
@@ -207,13 +208,11 @@ def simulate(
     opts_list = (
         [dict(options or {})] * n if options is None or isinstance(options, Mapping) else [dict(o) for o in options]
     )
-    if n == 0 or not all(
-        isinstance(sd, (int, np.integer)) and not isinstance(sd, bool) and sd >= 0 for sd in seed_list
-    ):
+    if n == 0 or not all(is_whole(sd, 0) for sd in seed_list):
         raise ValueError(f"seeds must be one or more whole numbers >= 0 (one per episode), got {seeds!r}")
     if len(opts_list) != n:
         raise ValueError(f"got {len(opts_list)} option sets for {n} seeds")
-    if isinstance(record_every, bool) or not isinstance(record_every, (int, np.integer)) or record_every < 1:
+    if not is_whole(record_every):
         raise ValueError(f"record_every must be a whole number >= 1 (control steps), got {record_every!r}")
     sim = SimBatch(n, scen)  # multi-core kernel from 64 episodes
     for i, (sd, op) in enumerate(zip(seed_list, opts_list)):
@@ -251,14 +250,15 @@ def simulate(
         r = 1
         for k in tqdm(range(n_steps), disable=not progress, desc=f"{scen.id}", unit="step", mininterval=0.5):
             a = act(sim.obs.view())  # a view: a policy cannot change the flags or shape of the batch's own
-            if not sim.step(a, refuse=False):
+            single = n == 1 and np.ndim(a) == 1  # a policy of one env's (4,)
+            if not sim.step(a, refuse=False, single=single):
                 # As in the compiled loop: the kernel refused a command that is not finite and stepped
                 # nothing; those episodes end here, after k steps, and the others take this step.
                 bad = sim.active & (sim.reason == D.R_BAD_ACTION)
                 end_step[bad] = k
                 end_reason[bad] = D.R_BAD_ACTION
                 sim.active[bad] = False
-                sim.step(a)
+                sim.step(a, single=single)
             ended = sim.active & (sim.terminated | sim.truncated)  # as the kernel decided
             if ended.any():
                 end_step[ended] = k + 1

@@ -78,20 +78,25 @@ def test_what_crosses_into_a_compiled_law_is_checked_where_it_enters(name):
     venv = gym.make_vec("QuadAttitudeFault-v0", num_envs=4)
     obs, _ = venv.reset(seed=0)
     ctrl = CONTROLLERS[name].for_env(venv)
-    for dtype in (complex, bool, object, np.int64):
-        with pytest.raises(TypeError, match=f"observations must be float32 or float64 .* got dtype {np.dtype(dtype)}"):
+    for dtype in (complex, bool, object):
+        with pytest.raises(TypeError, match=f"observations must be real numbers .* got dtype {np.dtype(dtype)}"):
             ctrl.act(obs.astype(dtype))
-        with pytest.raises(TypeError, match="observations must be float32 or float64"):
+        with pytest.raises(TypeError, match="observations must be real numbers"):
             ctrl.act_where(obs.astype(dtype), np.ones(4, bool))
     ctrl.reset(4)
-    for mask, error in [(np.ones(3, bool), ValueError), (np.ones(5, bool), ValueError), (np.ones(4, int), TypeError)]:
+    for mask, error in [(np.ones(3, bool), ValueError), (np.ones(5, bool), ValueError), (np.full(4, 2), TypeError)]:
         with pytest.raises(error, match=r"mask must (have shape|be a bool array of shape) \(4,\)"):
             ctrl.reset(4, mask)
         if isinstance(ctrl, CompiledController):
             with pytest.raises(error, match=r"mask must (have shape|be a bool array of shape) \(4,\)"):
                 ctrl.act_where(obs, mask)
-    # A strided batch is read as the batch it is.
+    # A strided batch is read as the batch it is; integers are numbers; 0/1 integers are flags.
     ctrl.reset(4)
     a = ctrl.act(obs)
     ctrl.reset(4)
     np.testing.assert_array_equal(ctrl.act(np.repeat(obs, 2, axis=0)[::2]), a)
+    whole = np.round(obs).astype(np.int64)
+    ctrl.reset(4)
+    a = ctrl.act(whole.astype(np.float64))
+    ctrl.reset(4, np.array([1, 1, 1, 1]))
+    np.testing.assert_array_equal(ctrl.act(whole), a)

@@ -17,6 +17,7 @@ from pathlib import Path
 from types import FrameType
 
 import pytest
+from processes import alive, children
 
 from eval.evaluate import PAPER_TABLE_I, main, parse_args
 from quad_ftc_gym.channels import CHANNELS
@@ -139,17 +140,6 @@ def make():
 """
 
 
-def _children(pid: int) -> set[int]:
-    return {int(c) for t in Path(f"/proc/{pid}/task").glob("*") for c in (t / "children").read_text().split()}
-
-
-def _alive(pid: int) -> bool:
-    try:
-        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
-    except OSError:
-        return False
-
-
 @pytest.mark.slow
 @pytest.mark.skipif(not Path("/proc").is_dir(), reason="finds the worker processes through /proc")
 def test_a_run_killed_by_sigkill_takes_its_workers_with_it_and_its_folder_is_cleared_later(tmp_path, capsys):
@@ -165,19 +155,19 @@ def test_a_run_killed_by_sigkill_takes_its_workers_with_it_and_its_folder_is_cle
     proc = subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
                             start_new_session=True)  # fmt: skip
     try:
-        children: set[int] = set()
+        workers: set[int] = set()
         deadline = time.monotonic() + 240
-        while len(children) < 3 and proc.poll() is None and time.monotonic() < deadline:
+        while len(workers) < 3 and proc.poll() is None and time.monotonic() < deadline:
             time.sleep(0.5)  # two workers and multiprocessing's resource tracker
-            children = _children(proc.pid)
-        assert proc.poll() is None and len(children) >= 3, proc.stderr.read() if proc.stderr else ""
+            workers = children(proc.pid)
+        assert proc.poll() is None and len(workers) >= 3, proc.stderr.read() if proc.stderr else ""
         time.sleep(3.0)  # the workers are inside their first jobs
         proc.kill()
         proc.wait()
         t0 = time.monotonic()
-        while any(_alive(c) for c in children) and time.monotonic() - t0 < 10:
+        while any(alive(c) for c in workers) and time.monotonic() - t0 < 10:
             time.sleep(0.2)
-        left = [f"{c}: {_cmdline(str(c))}" for c in children if _alive(c)]
+        left = [f"{c}: {_cmdline(str(c))}" for c in workers if alive(c)]
         assert not left, f"outlived the run: {left}"
     finally:
         with contextlib.suppress(ProcessLookupError):

@@ -158,7 +158,9 @@ def test_predict_style_and_wrong_outputs():
         def act(self, obs):
             return np.zeros((obs.shape[0], 4), complex)
 
-    with pytest.raises(TypeError, match="policy 'c' returned actions of dtype complex128; actions must be real"):
+    with pytest.raises(
+        TypeError, match=r"the actions policy .c. returned must be real numbers .* got dtype complex128"
+    ):
         ExternalPolicy(Complex(), "c").act(np.zeros((2, 30)))
 
 

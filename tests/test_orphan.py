@@ -11,6 +11,7 @@ import time
 from pathlib import Path
 
 import pytest
+from processes import alive
 
 from quad_ftc_gym._orphan import process_gone, process_token
 
@@ -41,14 +42,6 @@ time.sleep(60)
 """
 
 
-def _alive(pid: int) -> bool:
-    try:
-        stat = Path(f"/proc/{pid}/stat").read_text()
-    except OSError:
-        return False
-    return stat.rsplit(")", 1)[1].split()[0] != "Z"
-
-
 def _kill_parent_and_wait(args: list[str], within: float) -> float:
     """Seconds until the child of a parent killed by SIGKILL is gone (fails after ``within``)."""
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
@@ -60,7 +53,7 @@ def _kill_parent_and_wait(args: list[str], within: float) -> float:
         parent.kill()
         parent.wait()
         t0 = time.monotonic()
-        while _alive(child):
+        while alive(child):
             assert time.monotonic() - t0 < within, "the child outlived its parent"
             time.sleep(0.05)
         return time.monotonic() - t0

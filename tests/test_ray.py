@@ -11,6 +11,7 @@ import time
 from pathlib import Path
 
 import pytest
+from processes import alive, descendants
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -32,24 +33,6 @@ ray.get(refs)
 """
 
 
-def _descendants(pid: int) -> set[int]:
-    found, todo = set(), [pid]
-    while todo:
-        for task in Path(f"/proc/{todo.pop()}/task").glob("*"):
-            with contextlib.suppress(OSError):
-                kids = {int(c) for c in (task / "children").read_text().split()}
-                found |= kids
-                todo += kids
-    return found
-
-
-def _alive(pid: int) -> bool:
-    try:
-        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
-    except OSError:
-        return False
-
-
 @pytest.mark.long
 @pytest.mark.skipif(not Path("/proc").is_dir(), reason="finds Ray's processes through /proc")
 def test_a_ray_started_here_ends_when_its_driver_is_killed_by_sigkill():
@@ -61,15 +44,15 @@ def test_a_ray_started_here_ends_when_its_driver_is_killed_by_sigkill():
                             stderr=subprocess.DEVNULL, start_new_session=True)  # fmt: skip
     try:
         assert proc.stdout is not None and proc.stdout.readline() == b"ready\n"
-        ray = _descendants(proc.pid)
-        names = {Path(f"/proc/{p}/cmdline").read_bytes().split(b"\0")[0] for p in ray if _alive(p)}
+        ray = descendants(proc.pid)
+        names = {Path(f"/proc/{p}/cmdline").read_bytes().split(b"\0")[0] for p in ray if alive(p)}
         assert {b"ray::DashboardAgent", b"ray::RuntimeEnvAgent", b"ray::sleep"} <= names
         proc.kill()
         proc.wait()
         t0 = time.monotonic()
-        while any(_alive(p) for p in ray) and time.monotonic() - t0 < 15:
+        while any(alive(p) for p in ray) and time.monotonic() - t0 < 15:
             time.sleep(0.5)
-        left = [Path(f"/proc/{p}/cmdline").read_bytes().split(b"\0")[0] for p in ray if _alive(p)]
+        left = [Path(f"/proc/{p}/cmdline").read_bytes().split(b"\0")[0] for p in ray if alive(p)]
         assert not left, f"outlived the driver: {left}"
     finally:
         with contextlib.suppress(ProcessLookupError):

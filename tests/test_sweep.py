@@ -18,6 +18,7 @@ from pathlib import Path
 
 import pytest
 import yaml
+from processes import alive, children
 
 from train.sweep import SweepSpec, load_sweep, main, run_local
 
@@ -134,9 +135,12 @@ def test_the_shipped_sweep_files_are_valid():
         load_sweep(path)
 
 
-# A stand-in for `python -m train`: it saves (writes `saved`) when it gets SIGTERM, as train does.
+# A stand-in for `python -m train`: it saves (writes `saved`) when it gets SIGTERM, and watches
+# the sweep that started it, as train.main does.
 FAKE_TRAIN = """
 import pathlib, signal, sys, time
+from quad_ftc_gym._orphan import die_with_parent, parent_from_env
+die_with_parent(parent_from_env(), signal.SIGTERM, grace=60.0)
 run = pathlib.Path(sys.argv[1]); run.mkdir(parents=True, exist_ok=True)
 def stop(*args):
     (run / "saved").write_text("yes")
@@ -188,15 +192,14 @@ def test_a_local_sweep_killed_by_sigkill_still_stops_its_runs_and_they_save(tmp_
         while not all((r / "started").is_file() for r in runs):
             assert proc.poll() is None and time.monotonic() < deadline
             time.sleep(0.2)
-        children = {int(c) for t in Path(f"/proc/{proc.pid}/task").glob("*")
-                    for c in (t / "children").read_text().split()}  # fmt: skip
-        assert len(children) == 2
+        runs_pids = children(proc.pid)
+        assert len(runs_pids) == 2
         proc.kill()
         proc.wait()
         t0 = time.monotonic()
-        while any(Path(f"/proc/{c}").exists() for c in children) and time.monotonic() - t0 < 10:
+        while any(alive(c) for c in runs_pids) and time.monotonic() - t0 < 10:
             time.sleep(0.2)
-        assert not [c for c in children if Path(f"/proc/{c}").exists()], "a run outlived the sweep"
+        assert not [c for c in runs_pids if alive(c)], "a run outlived the sweep"
     finally:
         with contextlib.suppress(ProcessLookupError):
             os.killpg(proc.pid, signal.SIGKILL)  # whatever is left of the sweep's session

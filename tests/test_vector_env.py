@@ -251,6 +251,12 @@ def test_action_shape_is_checked():
     vec.reset(seed=0)
     with pytest.raises(ValueError, match=r"actions must have shape \(3, 4\), .* got \(4,\)"):
         vec.step(np.zeros(4))
+    one = QuadAttitudeFaultVectorEnv(num_envs=1)  # one env's (4,) is not a batch of one either
+    one.reset(seed=0)
+    with pytest.raises(ValueError, match=r"actions must have shape \(1, 4\), .* got \(4,\)"):
+        one.step(np.zeros(4))
+    with pytest.raises(ValueError, match=r"actions must have shape \(1, 4\), .* got \(4,\)"):
+        one.advance(np.zeros(4), np.ones(1, bool))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -423,13 +429,13 @@ def test_the_batch_interface_refuses_a_mask_of_the_wrong_length_dtype_or_type_an
         (np.ones(3, bool), ValueError, r"mask must have shape \(4,\).*got \(3,\)"),
         (np.ones(4000, bool), ValueError, r"mask must have shape \(4,\).*got \(4000,\)"),
         (np.ones((4, 1), bool), ValueError, r"mask must have shape \(4,\)"),
-        (np.ones(4, np.int64), TypeError, r"mask must be a bool array .* got dtype int64"),
-        ([1, 1, 1, 1], TypeError, "got dtype int64"),
+        (np.array([0, 2, 1, 0]), TypeError, r"mask must be a bool array .* got dtype int64"),
+        (np.ones(4), TypeError, "got dtype float64"),
     ]:
         with pytest.raises(error, match=match):
-            vec.advance(act, mask)  # type: ignore[arg-type]
+            vec.advance(act, mask)
         with pytest.raises(error, match=match):
-            vec.restart(mask)  # type: ignore[arg-type]
+            vec.restart(mask)
         np.testing.assert_array_equal(vec.times, times)
         np.testing.assert_array_equal(vec.sim.x, x)
     with pytest.raises(ValueError, match=r"actions must have shape \(4, 4\)"):
@@ -442,12 +448,13 @@ def test_the_batch_interface_refuses_a_mask_of_the_wrong_length_dtype_or_type_an
     assert (vec.times > times).tolist() == [True, False, True, False]
 
 
-def test_reset_mask_must_be_one_bool_per_sub_env():
+def test_reset_mask_must_be_one_flag_per_sub_env():
     vec = QuadAttitudeFaultVectorEnv(num_envs=N)
     vec.reset(seed=0)
     with pytest.raises(TypeError, match=r"reset_mask must be a bool array .* got dtype int64"):
-        vec.reset(options={"reset_mask": np.array([0, 1, 0])})
+        vec.reset(options={"reset_mask": np.array([0, 2, 0])})
     vec.reset(options={"reset_mask": [False, True, False]})  # a list of bools is a bool array
+    vec.reset(options={"reset_mask": np.array([0, 1, 0])})  # and 0/1 integers are flags
 
 
 @pytest.mark.parametrize("num_envs", [2.7, 2.0, "4", True, 0, -1, None])

@@ -61,7 +61,7 @@ from typing import Any
 import yaml
 
 from quad_ftc_gym._interrupt import Terminated, sigterm_as_interrupt
-from quad_ftc_gym._orphan import child_env, parent_death_signal
+from quad_ftc_gym._orphan import child_env
 from quad_ftc_gym._ray import RAY_EXTRA, init_ray, require_ray
 
 __all__ = ["EVAL_FREQ", "SweepSpec", "hyperparams_file", "load_sweep", "main", "run_name", "run_sweep"]
@@ -605,10 +605,9 @@ def run_local(spec: SweepSpec, storage: str = "runs/sweeps", jobs: int = 2) -> P
                     with (path / f"{name}.log").open("a") as log:
                         cmd = local_command(spec, config, path / name)
                         # A sweep killed by SIGKILL (no handler runs) still stops its runs: each
-                        # gets SIGTERM, saves and stops, as after a kill passed on (_stop_runs). The
-                        # preexec_fn makes one system call; no other thread of the sweep takes locks.
-                        proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, env=child_env(),
-                                                preexec_fn=parent_death_signal(signal.SIGTERM))  # noqa: PLW1509  # fmt: skip
+                        # is given the sweep's pid, watches it (train.main: die_with_parent) and
+                        # on its end saves and stops, as after a kill passed on (_stop_runs).
+                        proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, env=child_env())
                     running.append((name, proc, time.perf_counter()))
                     print(f"started {name}", flush=True)
                 time.sleep(2.0)

@@ -16,6 +16,7 @@ from typing import Any, NamedTuple
 import numpy as np
 from typing_extensions import Self
 
+from quad_ftc_gym._checks import bool_mask, real_array
 from quad_ftc_gym.actuators import ActionMap
 from quad_ftc_gym.dynamics import OBS_DIM
 from quad_ftc_gym.params import QuadParams
@@ -49,22 +50,12 @@ def check_channel_gains(owner: str, name: str, values: Sequence[object], unit: s
 
 def _observations(obs: Any) -> np.ndarray:
     """``obs`` as the compiled laws read it: a C-contiguous float32 or float64 array (the env's
-    observations are float32). Another dtype raises instead of compiling a law for it (an integer
-    one) or failing inside numba (complex, bool, object)."""
-    o = np.asarray(obs)
-    if o.dtype not in (np.float32, np.float64):
-        raise TypeError(f"observations must be float32 or float64 (the env's are float32), got dtype {o.dtype}")
+    observations are float32; integers are taken as float64, so that no law is compiled again for
+    them). Complex, bool or object observations raise instead of failing inside numba."""
+    o = real_array(obs, "observations")
+    if o.dtype.kind != "f" or o.dtype.itemsize < 4:
+        o = o.astype(np.float64)
     return o if o.flags.c_contiguous else np.ascontiguousarray(o)
-
-
-def _mask(mask: Any, n: int) -> np.ndarray:
-    """``mask`` as a bool array of one flag per episode, (n,), or a ValueError/TypeError naming it."""
-    m = np.asarray(mask)
-    if m.dtype != np.bool_:
-        raise TypeError(f"mask must be a bool array of shape ({n},), one flag per episode, got dtype {m.dtype}")
-    if m.shape != (n,):
-        raise ValueError(f"mask must have shape ({n},), one flag per episode, got {m.shape}")
-    return m
 
 
 class Controller(ABC):
@@ -103,7 +94,7 @@ class Controller(ABC):
             self.n_envs = n_envs
             self._reset_state(np.ones(n_envs, dtype=np.bool_), fresh=True)
         else:
-            self._reset_state(_mask(mask, n_envs), fresh=False)
+            self._reset_state(bool_mask(mask, n_envs), fresh=False)
 
     def act(self, obs: np.ndarray) -> np.ndarray:
         """Actions for observations (30,) -> (4,) or (N, 30) -> (N, 4)."""
@@ -122,7 +113,7 @@ class Controller(ABC):
         """Actions (N, 4) for a batch (N, 30) where ``mask`` is True, advancing only those
         episodes' internal state; rows elsewhere are zero. (Batched residual envs restart some
         episodes mid-batch and need the base command of the new ones alone.)"""
-        m = _mask(mask, np.shape(obs)[0] if np.ndim(obs) == 2 else 1)
+        m = bool_mask(mask, np.shape(obs)[0] if np.ndim(obs) == 2 else 1)
         if m.all():
             return self.act(obs)
         raise NotImplementedError(
@@ -220,7 +211,7 @@ class CompiledController(Controller):
         o = _observations(obs)
         if o.ndim != 2 or o.shape[1] != OBS_DIM:
             raise ValueError(f"act_where needs observations (N, 30) and a mask (N,), got observations {o.shape}")
-        m = _mask(mask, o.shape[0])
+        m = bool_mask(mask, o.shape[0])
         if self.n_envs != o.shape[0]:
             self.reset(o.shape[0])
         if m.all():

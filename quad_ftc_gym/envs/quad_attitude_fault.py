@@ -207,11 +207,8 @@ class QuadAttitudeFaultEnv(gym.Env[np.ndarray, np.ndarray]):
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         if self._needs_reset:
             raise RuntimeError("call reset() before step() (and after an episode ends)")
-        a = np.asarray(action)
-        if a.shape != (4,):  # numpy would broadcast a scalar or a (1,) action to all four channels
-            raise ValueError(f"action must have shape (4,) (z, phi, theta, psi, each in [-1, 1]), got shape {a.shape}")
         sim = self._sim
-        sim.step(a)
+        sim.step(action, single=True)  # checked there: real numbers, shape (4,)
         terminated, truncated = sim.terminated.item(0), sim.truncated.item(0)  # the kernel decides
         self._needs_reset = terminated or truncated
         return sim.obs[0].copy(), sim.rew.item(0, 3), terminated, truncated, step_info(sim, 0)

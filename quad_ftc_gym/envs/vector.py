@@ -12,6 +12,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from quad_ftc_gym import dynamics as D
+from quad_ftc_gym._checks import bool_mask, is_whole
 from quad_ftc_gym.actuators import RotorDynamics
 from quad_ftc_gym.batch import STEP_OUTPUTS, SimBatch, action_space, info_fields, observation_space, with_effects
 from quad_ftc_gym.envs.quad_attitude_fault import QuadAttitudeFaultEnv
@@ -116,7 +117,7 @@ class QuadAttitudeFaultVectorEnv(VectorEnv):
             raise ValueError(f"autoreset_mode {mode} is not supported; use NEXT_STEP or SAME_STEP")
         self.metadata = {**self.metadata, "autoreset_mode": mode}
         self.autoreset_mode = mode
-        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
+        if not is_whole(num_envs):
             raise ValueError(f"num_envs must be a whole number >= 1, got {num_envs!r}")
         self.num_envs = int(num_envs)
         self.scenario = with_effects(make_scenario(scenario, setting), delay=delay, rotor=rotor, sensor=sensor)
@@ -187,7 +188,7 @@ class QuadAttitudeFaultVectorEnv(VectorEnv):
     ):
         self._detach()
         opts = dict(options or {})
-        mask = self._sim.check_mask(opts.pop("reset_mask", self._all), "reset_mask")
+        mask = bool_mask(opts.pop("reset_mask", self._all), self.num_envs, "reset_mask")
         if not self._started and not mask.all():
             raise ValueError("the first reset() must reset every sub-env: leave out reset_mask, or set it all True")
         if seed is None:
@@ -259,6 +260,7 @@ class QuadAttitudeFaultVectorEnv(VectorEnv):
         info dicts (results in ``observations``, ``rewards``, ``times``, ``reasons``). Returns
         (terminated, truncated) as the kernel decided them, False outside ``mask``."""
         self._check_reset()
+        mask = bool_mask(mask, self.num_envs)
         self._detach()
         sim = self._sim
         sim.step(actions, mask)
@@ -268,7 +270,7 @@ class QuadAttitudeFaultVectorEnv(VectorEnv):
         """Batch interface: start the next episode of every sub-env where ``mask``, each from its own
         generator (as autoreset does); their reset infos are merged, in the batched form, into
         ``infos`` (a new dict if None), which is returned."""
-        mask = self._sim.check_mask(mask)
+        mask = bool_mask(mask, self.num_envs)
         self._detach()
         return self._restart(mask, infos)
 
