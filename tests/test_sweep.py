@@ -15,6 +15,7 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 import pytest
 import yaml
@@ -159,17 +160,25 @@ sweep.run_local(spec, storage=sys.argv[1], jobs=2)
 """
 
 
+def _start_fake_sweep(tmp_path: Path, **popen: Any) -> tuple[subprocess.Popen[str], list[Path]]:
+    """A local sweep of FAKE_TRAIN runs, two at a time, once both of its first runs have started."""
+    root = Path(__file__).resolve().parents[1]
+    proc = subprocess.Popen([sys.executable, "-c", LOCAL_SWEEP, str(tmp_path), FAKE_TRAIN], cwd=root, text=True,
+                            **popen)  # fmt: skip
+    runs = [tmp_path / "fake" / f"sac-pid-seed{s}" for s in (0, 1)]
+    deadline = time.monotonic() + 120
+    while not all((r / "started").is_file() for r in runs):
+        if proc.poll() is not None or time.monotonic() > deadline:
+            proc.kill()
+            raise AssertionError(proc.stdout.read() if proc.stdout else "the sweep ended before its runs started")
+        time.sleep(0.2)
+    return proc, runs
+
+
 def test_a_killed_local_sweep_passes_the_kill_on_so_that_its_runs_save(tmp_path):
     # Killing the local engine used to leave its `python -m train` processes running as orphans.
-    root = Path(__file__).resolve().parents[1]
-    proc = subprocess.Popen([sys.executable, "-c", LOCAL_SWEEP, str(tmp_path), FAKE_TRAIN], cwd=root,
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)  # fmt: skip
-    runs = [tmp_path / "fake" / f"sac-pid-seed{s}" for s in (0, 1)]
+    proc, runs = _start_fake_sweep(tmp_path, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
     try:
-        deadline = time.monotonic() + 120
-        while not all((r / "started").is_file() for r in runs):
-            assert proc.poll() is None and time.monotonic() < deadline, proc.stdout.read() if proc.stdout else ""
-            time.sleep(0.2)
         proc.send_signal(signal.SIGTERM)
         out, _ = proc.communicate(timeout=60)
     finally:
@@ -183,15 +192,9 @@ def test_a_killed_local_sweep_passes_the_kill_on_so_that_its_runs_save(tmp_path)
 def test_a_local_sweep_killed_by_sigkill_still_stops_its_runs_and_they_save(tmp_path):
     # kill -9 or the out-of-memory killer run no handler to pass the kill on: the runs used to
     # train on as orphans. Each now gets SIGTERM when the sweep dies, and saves as on a kill.
-    root = Path(__file__).resolve().parents[1]
-    proc = subprocess.Popen([sys.executable, "-c", LOCAL_SWEEP, str(tmp_path), FAKE_TRAIN], cwd=root,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)  # fmt: skip
-    runs = [tmp_path / "fake" / f"sac-pid-seed{s}" for s in (0, 1)]
+    proc, runs = _start_fake_sweep(tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                                   start_new_session=True)  # fmt: skip
     try:
-        deadline = time.monotonic() + 120
-        while not all((r / "started").is_file() for r in runs):
-            assert proc.poll() is None and time.monotonic() < deadline
-            time.sleep(0.2)
         runs_pids = children(proc.pid)
         assert len(runs_pids) == 2
         proc.kill()
