@@ -452,19 +452,22 @@ def main(argv: list[str] | None = None) -> Path:
     broken = sorted(
         {f"{r['policy']} on {r['scenario']} ({r['setting']})" for r in rows if METRICS_ERROR in r["reason"]}
     )
+    for err in errors:
+        print(f"ERROR: {_job_name(err)} raised {err.error}", file=sys.stderr)
+    problems: list[str] = []  # both kinds are reported, and either one fails the command
     if errors:
-        for err in errors:
-            print(f"ERROR: {_job_name(err)} raised {err.error}", file=sys.stderr)
-        raise SystemExit(
+        problems.append(
             f"error: {len(errors)} of {len(jobs)} runs raised (see above; tracebacks in {final / 'errors.txt'}): "
             f"they have no rows, every other run's are in {final / 'results.csv'}"
         )
     if broken:
-        raise SystemExit(
+        problems.append(
             f"error: the metrics of some episodes of {', '.join(broken)} raised (a bug: please report it); their "
             f"rows in {final / 'results.csv'} are failed ones with the reason {METRICS_ERROR}: <the error>, and "
             "every other row is complete"
         )
+    if problems:
+        raise SystemExit("\n".join(problems))
     return final
 
 

@@ -217,7 +217,7 @@ class SimBatch:
         if not is_whole(n):
             raise ValueError(f"number of envs must be a whole number >= 1, got {n!r}")
         n = int(n)
-        if limit is not None and not (isinstance(limit, (int, np.integer)) and limit >= 1):
+        if limit is not None and not is_whole(limit):
             raise ValueError(f"an episode step limit must be an integer >= 1, got {limit!r}")
         self.limit = limit
         self.n = n

@@ -212,6 +212,9 @@ def test_max_episode_steps_truncates_earlier():
         _, _, term, trunc, _ = vec.step(np.zeros((2, 4)))
         assert trunc.all() == (k == 7)
         assert not term.any()
+    for bad in (0, 2.5, True):  # True was taken as a limit of one step
+        with pytest.raises(ValueError, match="an episode step limit must be an integer >= 1"):
+            QuadAttitudeFaultVectorEnv(num_envs=2, max_episode_steps=bad)  # type: ignore[arg-type]
 
 
 # ---------------------------------------------------------------------------------------------

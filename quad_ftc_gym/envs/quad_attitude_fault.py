@@ -71,7 +71,7 @@ class QuadAttitudeFaultEnv(gym.Env[np.ndarray, np.ndarray]):
     of any other shape than ``(4,)`` raises ``ValueError`` (numpy would broadcast a scalar or a
     ``(1,)`` array to all four channels); one that is not real numbers (complex, bool, strings)
     raises ``TypeError``; a NaN or inf action raises and changes nothing. The vector env's
-    ``advance`` and ``restart`` take a bool mask of one flag per sub-env, nothing else.
+    ``advance`` and ``restart`` take a mask of one flag per sub-env (bools, or 0/1 integers).
 
     ## Observation Space
 

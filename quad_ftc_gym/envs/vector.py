@@ -28,7 +28,7 @@ def _readonly(arr: np.ndarray) -> np.ndarray:
     return view
 
 
-def _whole(value: Any) -> Any:
+def _python_int(value: Any) -> Any:
     """A numpy integer seed as the Python int Gymnasium's seeding takes; anything else as it is
     (seeding names what it refuses)."""
     return int(value) if isinstance(value, np.integer) else value
@@ -196,7 +196,7 @@ class QuadAttitudeFaultVectorEnv(VectorEnv):
         elif isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
             seeds = [int(seed) + i for i in range(self.num_envs)]
         elif isinstance(seed, (Sequence, np.ndarray)) and not isinstance(seed, str):
-            seeds = [_whole(s) for s in seed]
+            seeds = [_python_int(s) for s in seed]
             if len(seeds) != self.num_envs:
                 raise ValueError(f"got {len(seeds)} seeds for {self.num_envs} envs")
         else:
