@@ -50,6 +50,8 @@ __all__ = [
 ]
 
 ENV_ID = "QuadAttitudeFault-v0"
+#: The learning task (quad_ftc_gym.envs.learn): the same vehicle, an interface built for learning.
+LEARN_ENV_ID = "QuadAttitudeFault-v1"
 RESIDUAL_ENV_ID = "QuadAttitudeFaultResidual-v0"
 # The env counts its scenario's horizon itself (docs/design.md): no max_episode_steps. gym.make
 # adds no PassiveEnvChecker (disable_env_checker=True): Gymnasium 1.4's checker breaks the first
@@ -58,6 +60,7 @@ RESIDUAL_ENV_ID = "QuadAttitudeFaultResidual-v0"
 for _id, _entry, _vector in (
     (ENV_ID, "quad_ftc_gym.envs:QuadAttitudeFaultEnv", "quad_ftc_gym.envs:QuadAttitudeFaultVectorEnv"),
     (RESIDUAL_ENV_ID, "quad_ftc_gym.residual:make_residual_env", "quad_ftc_gym.residual:ResidualVectorEnv"),
+    (LEARN_ENV_ID, "quad_ftc_gym.envs.learn:LearnEnv", "quad_ftc_gym.envs.learn:LearnVectorEnv"),
 ):
     if _id not in registry:
         register(

@@ -381,8 +381,24 @@ class SimBatch:
         self.dist_off[i], self.dist_sin[i], _ = dist_rows
         self.ref_off[i], self.ref_sin[i], self.ref_step[i] = ref_rows
 
-    def reset_one(self, i: int, rng: np.random.Generator, options: Mapping[str, Any] | None = None) -> dict[str, Any]:
-        """Start episode ``i``: draw or take its scenario, faults, disturbance and initial state."""
+    def reset_one(
+        self,
+        i: int,
+        rng: np.random.Generator,
+        options: Mapping[str, Any] | None = None,
+        *,
+        start_step: int = 0,
+        window: int | None = None,
+        offset: np.ndarray | None = None,
+        z_min: float = -np.inf,
+    ) -> dict[str, Any]:
+        """Start episode ``i``: draw or take its scenario, faults, disturbance and initial state.
+
+        The learning envs' training episodes (``quad_ftc_gym.envs.learn``) start later and end
+        sooner: ``start_step`` (control steps) is the episode's time at its start, ``window``
+        (control steps) caps its length from there, and ``offset`` (8,) sets the initial state
+        to the reference at that time plus ``offset`` (instead of the scenario's initial state),
+        its altitude at least ``z_min``. The defaults are the benchmark's episodes."""
         opts = validate_options(options)
         scen = make_scenario(opts["scenario"]) if "scenario" in opts else self.base
         if not _EFFECT_SET.isdisjoint(opts):
@@ -401,7 +417,9 @@ class SimBatch:
         sched = fault_src.sample(rng, opts.get("fault_index"))
         dist_src = make_disturbance(opts["disturbance"]) if "disturbance" in opts else scen.disturbance
         dist = dist_src.sample(rng)
-        if "initial_state" in opts:
+        if offset is not None:
+            x0 = np.zeros(8)  # set once the reference is packed, below
+        elif "initial_state" in opts:
             x0 = _state8(opts["initial_state"], "options['initial_state']")
         else:
             if opts.get("initial_index") is not None and isinstance(scen.initial_state, UniformInitialState):
@@ -415,7 +433,14 @@ class SimBatch:
         self.scenarios[i] = scen
         self.schedules[i] = sched
         self.disturbances[i] = dist
-        self.steps[i] = 0
+        t0 = start_step * self.dt  # the kernel's time of a step, bit for bit
+        if offset is not None:
+            ref = D.eval_signal(self.ref_off[i], self.ref_sin[i], self.ref_step[i], t0)
+            x0 = np.concatenate([ref[:, 0], ref[:, 1]]) + offset
+            x0[0] = max(x0[0], z_min)
+        if window is not None:
+            self.max_steps[i] = min(self.max_steps[i], start_step + window)
+        self.steps[i] = start_step
         self.x[i] = x0
         self.reason[i] = 0
         # terminated, truncated and saturated keep saying how the last step went (the vector env
@@ -430,7 +455,7 @@ class SimBatch:
             self.sens[i, 0:3] = rng.normal(0.0, 1.0, 3) * sensor.gyro_bias  # turn-on bias
             self.sens[i, 3:6] = rng.normal(0.0, 1.0, 3) * sensor.attitude_drift  # stationary start
         j = slice(i, i + 1)
-        D.observe(self.x[j], np.zeros(1), self.ref_off[j], self.ref_sin[j], self.ref_step[j], np.zeros(1),
+        D.observe(self.x[j], np.full(1, t0), self.ref_off[j], self.ref_sin[j], self.ref_step[j], np.zeros(1),
                   self.obs[j], self.ebuf[j], self.sens[j], self.rng[j], self.cfg[j])  # fmt: skip
         rotor, sensor = self._scenario_rows(scen)[4]  # flat dicts, copied for each info
         return {
@@ -441,7 +466,7 @@ class SimBatch:
             "sensor": None if sensor is None else dict(sensor),
             "fault_schedule": sched.to_dict(),
             "initial_state": x0.copy(),
-            "t": 0.0,
+            "t": t0,
         }
 
     def step(
