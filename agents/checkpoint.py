@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from quad_ftc_gym.controllers import BASES
+from quad_ftc_gym.interface import Interface, make_interface
 from quad_ftc_gym.residual import (
     AGENT_OBS_DIM,
     DEFAULT_AGENT_PERIOD,
@@ -58,6 +59,9 @@ class ResidualSpec:
     scenario: str = "random-faults"
     setting: str = "digital"
     n_substeps: int = 1
+    interface: Interface | None = None
+    """From scratch on the learning interface (``quad_ftc_gym.interface``; base "none"), or None:
+    the residual task on ``QuadAttitudeFault-v0``'s action box."""
 
     def __post_init__(self) -> None:
         if self.algo not in ALGO_NAMES:
@@ -67,12 +71,25 @@ class ResidualSpec:
         validate_beta(self.beta)
         object.__setattr__(self, "beta", tuple(float(b) for b in self.beta))
         object.__setattr__(self, "agent_period", validate_agent_period(self.agent_period))
+        if self.interface is not None:
+            object.__setattr__(self, "interface", make_interface(self.interface))
+            if self.base != "none":
+                raise ValueError(
+                    f"an agent on the learning interface flies from scratch: base must be 'none', got {self.base!r}"
+                )
 
     def train_scenario(self) -> Scenario:
         return make_scenario(self.scenario, self.setting).replace(n_substeps=self.n_substeps)
 
     @property
+    def obs_dim(self) -> int:
+        """Length of the agent's observation."""
+        return AGENT_OBS_DIM if self.interface is None else self.interface.obs_dim
+
+    @property
     def label(self) -> str:
+        if self.interface is not None:
+            return f"{self.algo}+{self.interface.action_mode}"
         return f"{self.algo}+{self.base}"
 
 
@@ -102,8 +119,8 @@ def read_checkpoint(path: str | Path) -> tuple[Path, ResidualSpec, dict[str, Any
     try:
         spec = ResidualSpec(**{**meta["spec"], "beta": tuple(meta["spec"]["beta"])})
         norm = meta["obs_norm"]
-        if not (len(norm["mean"]) == len(norm["var"]) == AGENT_OBS_DIM):
-            raise ValueError(f"observation statistics of length {len(norm['mean'])}, expected {AGENT_OBS_DIM}")
+        if not (len(norm["mean"]) == len(norm["var"]) == spec.obs_dim):
+            raise ValueError(f"observation statistics of length {len(norm['mean'])}, expected {spec.obs_dim}")
         mean, var = [float(v) for v in norm["mean"]], [float(v) for v in norm["var"]]
         epsilon, clip_obs = float(norm["epsilon"]), float(norm["clip_obs"])
     except (KeyError, TypeError, ValueError) as e:

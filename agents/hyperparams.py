@@ -41,6 +41,8 @@ __all__ = [
 ]
 
 ENV_ID = "QuadAttitudeFaultResidual-v0"
+#: The tasks a hyperparameter file may have an entry for: the residual task, the learning task.
+ENV_IDS = (ENV_ID, "QuadAttitudeFault-v1")
 HYPERPARAMS_DIR = Path(__file__).with_name("hyperparams")
 #: Zoo's keys that are not SB3 constructor arguments.
 ZOO_KEYS = ("n_envs", "n_timesteps", "policy", "normalize")
@@ -137,11 +139,12 @@ def parse_expression(text: str) -> Any:
     return ev(tree.body)
 
 
-def load_hyperparams(algo: str, path: str | Path | None = None, env_id: str = ENV_ID) -> dict[str, Any]:
+def load_hyperparams(algo: str, path: str | Path | None = None, env_id: str | None = None) -> dict[str, Any]:
     """The entry for ``env_id`` in a Zoo hyperparameter file, expression strings parsed and every
     key and value checked against ``algo`` (:func:`check_hyperparams`).
 
-    ``path`` defaults to ``agents/hyperparams/<algo>.yml``.
+    ``path`` defaults to ``agents/hyperparams/<algo>.yml``; ``env_id`` to the file's entry for
+    one of ``ENV_IDS`` (the residual task, or the learning task ``QuadAttitudeFault-v1``).
     """
     file = Path(path) if path is not None else HYPERPARAMS_DIR / f"{algo}.yml"
     if not file.is_file():
@@ -153,6 +156,8 @@ def load_hyperparams(algo: str, path: str | Path | None = None, env_id: str = EN
         data = yaml.safe_load(file.read_text())
     except (yaml.YAMLError, UnicodeDecodeError) as e:
         raise ValueError(f"hyperparameter file {file} is not valid YAML: {e}") from None
+    if env_id is None and isinstance(data, dict):
+        env_id = next((e for e in ENV_IDS if e in data), ENV_ID)
     if not isinstance(data, dict) or env_id not in data:
         raise ValueError(
             f"{file} has no entry for {env_id!r} (found {sorted(map(str, data)) if isinstance(data, dict) else data!r})"

@@ -21,7 +21,7 @@ import shutil
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 import torch
@@ -33,10 +33,12 @@ from stable_baselines3.common.vec_env import VecEnv, VecMonitor, VecNormalize
 
 from agents.checkpoint import CHECKPOINT_FORMAT, CHECKPOINT_VERSION, ResidualSpec, read_checkpoint, sha256
 from agents.hyperparams import ZOO_KEYS
+from agents.policies import AsymmetricActorCriticPolicy
 from agents.vec_env import Sb3VecEnv
 from quad_ftc_gym.controllers import BASES
+from quad_ftc_gym.envs.learn import LearnVectorEnv
+from quad_ftc_gym.interface import Episodes, LearnedPolicy
 from quad_ftc_gym.residual import (
-    AGENT_OBS_DIM,
     ResidualPolicy,
     ResidualVectorEnv,
 )
@@ -70,18 +72,42 @@ class ResidualSAC(SAC):
         return super()._sample_action(0, action_noise, n_envs)
 
 
-ALGOS: dict[str, type[BaseAlgorithm]] = {"ppo": PPO, "sac": ResidualSAC}
+class AgentPPO(PPO):
+    """PPO that also knows ``policy: AsymmetricPolicy`` (``agents.policies``): the learning task's
+    asymmetric actor-critic, whose critic alone sees the privileged observation entries."""
+
+    policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {
+        **PPO.policy_aliases,
+        "AsymmetricPolicy": AsymmetricActorCriticPolicy,
+    }
+
+
+ALGOS: dict[str, type[BaseAlgorithm]] = {"ppo": AgentPPO, "sac": ResidualSAC}
 
 
 def make_train_env(
-    spec: ResidualSpec, n_envs: int, normalize: dict[str, Any] | bool | None = None, scenario: Scenario | None = None
+    spec: ResidualSpec,
+    n_envs: int,
+    normalize: dict[str, Any] | bool | None = None,
+    scenario: Scenario | None = None,
+    episodes: Episodes | str = "explore",
 ) -> VecNormalize:
-    """The residual task of ``spec`` as a monitored SB3 VecEnv of ``n_envs`` sub-envs, wrapped in
-    ``VecNormalize(**normalize)``; ``normalize=False`` (Zoo's "no normalisation") keeps the
-    wrapper with both normalisations off, so checkpoints have one layout."""
-    venv = ResidualVectorEnv(
-        n_envs, spec.base, scenario=scenario or spec.train_scenario(), beta=spec.beta, agent_period=spec.agent_period
-    )
+    """The task of ``spec`` (residual, or the learning interface's on ``episodes``) as a monitored
+    SB3 VecEnv of ``n_envs`` sub-envs, wrapped in ``VecNormalize(**normalize)``;
+    ``normalize=False`` (Zoo's "no normalisation") keeps the wrapper with both normalisations
+    off, so checkpoints have one layout."""
+    venv: Any
+    if spec.interface is not None:
+        venv = LearnVectorEnv(n_envs, scenario or spec.train_scenario(), interface=spec.interface, episodes=episodes,
+                              agent_period=spec.agent_period)  # fmt: skip
+    else:
+        venv = ResidualVectorEnv(
+            n_envs,
+            spec.base,
+            scenario=scenario or spec.train_scenario(),
+            beta=spec.beta,
+            agent_period=spec.agent_period,
+        )
     if normalize is False:
         kwargs: dict[str, Any] = {"norm_obs": False, "norm_reward": False}
     else:
@@ -114,13 +140,20 @@ def build_agent(
     seed: int | None = None,
     tensorboard_log: str | None = None,
     verbose: int = 0,
+    actor_dim: int | None = None,
 ) -> BaseAlgorithm:
-    """A fresh residual agent (``algo`` in ``ALGOS``) on ``env`` with Zoo-format ``hyperparams``."""
+    """A fresh residual agent (``algo`` in ``ALGOS``) on ``env`` with Zoo-format ``hyperparams``
+    (``actor_dim``: what an ``AsymmetricPolicy``'s actor sees, ``Interface.actor_dim``)."""
     if algo not in ALGOS:
         raise ValueError(f"unknown algorithm {algo!r}; valid: {sorted(ALGOS)}")
     kwargs = {k: v for k, v in hyperparams.items() if k not in ZOO_KEYS}
+    policy = hyperparams.get("policy", "MlpPolicy")
+    if policy == "AsymmetricPolicy":  # the actor sees all but the privileged entries
+        if actor_dim is None:
+            raise ValueError("policy AsymmetricPolicy is for the learning task with Interface(privileged=True)")
+        kwargs["policy_kwargs"] = {**kwargs.get("policy_kwargs", {}), "actor_dim": actor_dim}
     model = ALGOS[algo](
-        hyperparams.get("policy", "MlpPolicy"),
+        policy,
         env,
         seed=seed,
         device="cpu",
@@ -166,8 +199,8 @@ def save_checkpoint(
             model.save_replay_buffer(tmp / "replay_buffer.pkl")
             files.append("replay_buffer.pkl")
         # VecNormalize keeps no statistics with norm_obs=False: store the identity map.
-        mean = np.asarray(vecnorm.obs_rms.mean) if vecnorm.norm_obs else np.zeros(AGENT_OBS_DIM)
-        var = np.asarray(vecnorm.obs_rms.var) if vecnorm.norm_obs else np.ones(AGENT_OBS_DIM)
+        mean = np.asarray(vecnorm.obs_rms.mean) if vecnorm.norm_obs else np.zeros(spec.obs_dim)
+        var = np.asarray(vecnorm.obs_rms.var) if vecnorm.norm_obs else np.ones(spec.obs_dim)
         meta = {
             "format": CHECKPOINT_FORMAT,
             "version": CHECKPOINT_VERSION,
@@ -276,11 +309,12 @@ class Checkpoint:
         act = deterministic_actions(self.model.policy)  # nothing cached: a copy or a new model stays right
         return np.asarray(act(self.normalize(agent_obs)), dtype=np.float64)
 
-    def policy(self, scenario: Scenario | str, name: str | None = None) -> ResidualPolicy:
+    def policy(self, scenario: Scenario | str, name: str | None = None) -> ResidualPolicy | LearnedPolicy:
         """The agent on its base controller, built for ``scenario`` (its nominal model and rate)."""
         return residual_policy(
-            self.residual, self.spec, scenario, name or self.spec.label, where=str(self.path), setting=self.setting
-        )
+            self.residual, self.spec, scenario, name or self.spec.label, where=str(self.path), setting=self.setting,
+            asymmetric=isinstance(self.model.policy, AsymmetricActorCriticPolicy),
+        )  # fmt: skip
 
     @property
     def setting(self) -> dict[str, Any]:
@@ -296,8 +330,10 @@ def residual_policy(
     name: str,
     where: str = "the agent",
     setting: dict[str, Any] | None = None,
-) -> ResidualPolicy:
-    """``residual_fn`` (agent observations -> residuals) on ``spec``'s base, built for ``scenario``.
+    asymmetric: bool = False,
+) -> ResidualPolicy | LearnedPolicy:
+    """``residual_fn`` (agent observations -> residuals) on ``spec``'s base, built for ``scenario``
+    (an agent of the learning interface: its :class:`~quad_ftc_gym.interface.LearnedPolicy`).
 
     ``setting`` is the training setting's record (``Scenario.setting_record``; default: that of
     ``spec.train_scenario()``). A scenario whose record differs in anything is refused."""
@@ -314,13 +350,16 @@ def residual_policy(
             f"{where} was trained in the {trained.get('setting')!r} setting and runs only there; scenario {scen.id} "
             f"differs ({differs}). Evaluate it in the {trained.get('setting')} setting"
         )
+    if spec.interface is not None:
+        return LearnedPolicy(residual_fn, spec.interface, spec.agent_period, scen.nominal, scen.control_dt, name=name,
+                             actor_masks_privileged=asymmetric)  # fmt: skip
     base = BASES[spec.base].for_scenario(scen)
     return ResidualPolicy(residual_fn, base, spec.beta, spec.agent_period, clip=scen.actuator.limited, name=name)
 
 
 def live_policy(
     model: BaseAlgorithm, vecnorm: VecNormalize, spec: ResidualSpec, scenario: Scenario | str
-) -> ResidualPolicy:
+) -> ResidualPolicy | LearnedPolicy:
     """The agent being trained (a copy of its current weights, with ``RowwiseLinear`` layers like
     a loaded checkpoint's, and its normalisation statistics) as a policy."""
     with torch.random.fork_rng(devices=[]):  # building initialises weights: leave training's random stream alone
@@ -333,7 +372,9 @@ def live_policy(
     def residual(agent_obs: np.ndarray) -> np.ndarray:
         return np.asarray(act(vecnorm.normalize_obs(agent_obs)), dtype=np.float64)
 
-    return residual_policy(residual, spec, scenario, spec.label)
+    return residual_policy(
+        residual, spec, scenario, spec.label, asymmetric=isinstance(policy, AsymmetricActorCriticPolicy)
+    )
 
 
 def load_checkpoint(path: str | Path) -> Checkpoint:

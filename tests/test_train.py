@@ -82,6 +82,33 @@ def test_from_scratch_has_full_authority_and_is_measured_against_pid(tmp_path):
     assert float(rows(run)[0]["survival_s"]) < 5.0  # a fresh agent commands hover and falls over
 
 
+def test_from_scratch_on_the_learning_task_trains_saves_and_evaluates_its_interface(tmp_path):
+    """--interface ctbr: the agent trains on QuadAttitudeFault-v1's batch, its checkpoint records
+    the interface, and it evaluates as a LearnedPolicy with the scores validation gave it."""
+    from quad_ftc_gym.interface import Interface, LearnedPolicy
+    from quad_ftc_gym.residual import VALIDATION_START, validation_metrics
+    from quad_ftc_gym.scenarios import make_scenario
+
+    hp = tmp_path / "learn.yml"
+    hp.write_text(
+        "QuadAttitudeFault-v1:\n  n_envs: 4\n  policy: 'MlpPolicy'\n  normalize: true\n"
+        "  n_steps: 32\n  batch_size: 64\n  n_epochs: 1\n"
+        '  policy_kwargs: "dict(log_std_init=-1.0, net_arch=[16, 16])"\n'
+    )
+    run = main(["--algo", "ppo", "--base", "none", "--interface", "ctbr", "--timesteps", "128", "--out", str(tmp_path),
+                "--name", "l", *TINY, "--n-envs", "4", "--hyperparams", str(hp)])  # fmt: skip
+    ckpt = load_checkpoint(run / "best")
+    assert ckpt.spec.interface == Interface() and ckpt.spec.label == "ppo+ctbr"
+    assert len(ckpt.meta["obs_norm"]["mean"]) == Interface().obs_dim
+    scen = make_scenario("heldout-faults")
+    policy = ckpt.policy(scen)
+    assert isinstance(policy, LearnedPolicy)
+    agent = validation_metrics(policy, scen, [VALIDATION_START])
+    val = ckpt.meta["validation"]
+    assert val["survival"] == pytest.approx(agent["survival"], abs=0.01) and val["failures"] == agent["failures"]
+    assert json.loads((run / "config.json").read_text())["config"]["interface"] == "ctbr"
+
+
 def test_an_existing_run_folder_is_never_overwritten(run):
     with pytest.raises(SystemExit, match="exists; continue it with --resume"):
         main(["--algo", "ppo", "--base", "nsmpdc", "--out", str(run.parent), "--name", run.name, *TINY])

@@ -4,6 +4,7 @@
     python -m train.experiment --algos sac --bases npftc --seeds 0
     python -m train.experiment --bases none        # from scratch (agents/hyperparams/scratch/)
     python -m train.experiment --algos ppo --bases none --budget 5   # 5x the hyperparameter file's steps
+    python -m train.experiment --interface ctbr --seeds 0 1 2 3 4     # from scratch on QuadAttitudeFault-v1
 
 The experiment is a grid sweep (``train.sweep``, one mechanism for both): ``--engine local``
 (the default) runs ``python -m train`` for each combination, ``--engine ray`` the same trials on
@@ -39,16 +40,35 @@ from train.train import scratch_rank
 __all__ = ["EVAL_FREQ", "experiment_sweep", "hyperparams_file", "reselect", "run_name", "ship", "ship_name"]
 
 
-def experiment_sweep(out: Path, algos: list[str], bases: list[str], seeds: list[int], budget: float = 1.0) -> SweepSpec:
+#: Validation interval of the learning task's runs [agent steps]: PPO there trains 10-20x faster.
+LEARN_EVAL_FREQ = {"ppo": 1_000_000, "sac": 100_000}
+
+
+def experiment_sweep(
+    out: Path,
+    algos: list[str],
+    bases: list[str],
+    seeds: list[int],
+    budget: float = 1.0,
+    interface: str | None = None,
+    episodes: str | None = None,
+) -> SweepSpec:
     """The experiment as a grid sweep named after ``out``'s folder (``train.sweep``): its runs go
-    to ``out/<algo>-<base>-seed<seed>[-x<budget>]`` with either engine."""
-    return SweepSpec(out.name, {"algo": algos, "base": bases, "seed": seeds}, budget=budget,
-                     train={"eval_freq": {a: EVAL_FREQ[a] for a in algos}})  # fmt: skip
+    to ``out/<algo>-<base>-seed<seed>[-x<budget>]`` with either engine (``<algo>-<interface>-...``
+    on the learning task, where the base is ``none``)."""
+    train: dict[str, object] = {
+        "eval_freq": {a: (EVAL_FREQ if interface is None else LEARN_EVAL_FREQ)[a] for a in algos}
+    }
+    if interface is not None:
+        train.update(interface=interface, **({} if episodes is None else {"episodes": episodes}))
+    return SweepSpec(out.name, {"algo": algos, "base": bases, "seed": seeds}, budget=budget, train=train)
 
 
-def ship_name(algo: str, base: str, budget: float = 1.0) -> str:
-    """``checkpoints/`` folder of an algorithm x base (x budget): ``sac-npftc``, ``ppo-scratch-x5``."""
-    return f"{algo}-{'scratch' if base == 'none' else base}" + ("" if budget == 1.0 else f"-x{budget:g}")
+def ship_name(algo: str, base: str, budget: float = 1.0, interface: str | None = None) -> str:
+    """``checkpoints/`` folder of an algorithm x base (x budget): ``sac-npftc``, ``ppo-scratch-x5``,
+    and on the learning task ``ppo-ctbr``."""
+    task = interface if interface is not None else "scratch" if base == "none" else base
+    return f"{algo}-{task}" + ("" if budget == 1.0 else f"-x{budget:g}")
 
 
 SHIP_DIR = Path(__file__).resolve().parents[1] / "checkpoints"
@@ -125,7 +145,7 @@ def ship(out: Path, dest: Path = SHIP_DIR, learns_below: float | None = None) ->
     score (ITAE / base ITAE) is below this; an agent that does not is left out, and a copy shipped
     earlier under its name is removed with its row."""
     check_learns_below(learns_below)
-    groups: dict[tuple[str, str, float], list[tuple[tuple[float, ...], Path]]] = {}
+    groups: dict[tuple[str, str, float, str | None], list[tuple[tuple[float, ...], Path]]] = {}
     for summary in sorted(out.glob("*/summary.json")):
         run = summary.parent
         cfg = json.loads((run / "config.json").read_text())["config"]
@@ -141,7 +161,8 @@ def ship(out: Path, dest: Path = SHIP_DIR, learns_below: float | None = None) ->
         rank: tuple[float, ...] = (score,)
         if cfg["base"] == "none":
             rank = scratch_rank(val.get("failures", 0), val.get("survival", 0.0), score)
-        groups.setdefault((cfg["algo"], cfg["base"], _budget(run, cfg)), []).append((rank, run))
+        key = (cfg["algo"], cfg["base"], _budget(run, cfg), cfg.get("interface"))
+        groups.setdefault(key, []).append((rank, run))
     if not groups:
         raise SystemExit(f"no finished runs (summary.json) in {out}")
     rows: dict[str, list[str]] = {}
@@ -154,10 +175,10 @@ def ship(out: Path, dest: Path = SHIP_DIR, learns_below: float | None = None) ->
                     cells.insert(4, "-")
                 rows[cells[0].strip("`")] = cells
     shipped = []
-    for (algo, base, budget), runs in sorted(groups.items()):
+    for (algo, base, budget, interface), runs in sorted(groups.items(), key=lambda g: str(g[0])):
         rank, run = min(runs)
         score = rank[-1]  # the validation score, last in every rank
-        target = dest / ship_name(algo, base, budget)
+        target = dest / ship_name(algo, base, budget, interface)
         if learns_below is not None and base != "none" and not score < learns_below:
             print(f"not shipping {target.name}: its best seed ({run.name}) scores {score:.3f} on validation, "
                   f"not below {learns_below:g}: too close to {base} alone")  # fmt: skip
@@ -204,6 +225,9 @@ def main(argv: list[str] | None = None) -> None:
         default="local",
         help="local: python -m train processes; ray: a Ray Tune sweep (python -m train.sweep)",
     )
+    p.add_argument("--interface", default=None, help="from scratch on the learning task (ctbr, hover, raw; "
+                   "QuadAttitudeFault-v1; agents/hyperparams/learn/); --bases must then be none, its default")  # fmt: skip
+    p.add_argument("--episodes", default=None, help="with --interface: the training episodes (default explore)")
     p.add_argument("--out", type=Path, default=Path("runs/experiment"))
     p.add_argument("--ship", action="store_true", help="only copy the best checkpoints to checkpoints/")
     p.add_argument("--learns-below", type=float, metavar="SCORE",
@@ -218,7 +242,13 @@ def main(argv: list[str] | None = None) -> None:
         p.error("--learns-below chooses what --ship copies; pass it with --ship")
     if a.ship and a.reselect:
         p.error("--ship and --reselect are two steps; run --reselect first, then --ship")
-    if (a.ship or a.reselect) and (unused := sorted(given & {"algos", "bases", "seeds", "budget", "jobs", "engine"})):
+    if a.interface is not None and "bases" not in given:
+        a.bases = ["none"]
+    if a.episodes is not None and a.interface is None:
+        p.error("--episodes chooses the learning task's training episodes; pass it with --interface")
+    if (a.ship or a.reselect) and (
+        unused := sorted(given & {"algos", "bases", "seeds", "budget", "jobs", "engine", "interface", "episodes"})
+    ):
         p.error(f"{'--ship' if a.ship else '--reselect'} works on every run in --out; "
                 f"{', '.join('--' + k for k in unused)} would be ignored")  # fmt: skip
     if "jobs" in given and a.engine == "ray":
@@ -242,7 +272,7 @@ def main(argv: list[str] | None = None) -> None:
     if not a.out.name:
         p.error(f"--out {a.out} names no folder of its own (the experiment's runs go into <out>/<run>): give one")
     try:
-        spec = experiment_sweep(a.out, a.algos, a.bases, a.seeds, a.budget)
+        spec = experiment_sweep(a.out, a.algos, a.bases, a.seeds, a.budget, a.interface, a.episodes)
         if a.engine == "ray":
             run_sweep(spec, str(a.out.parent))
         else:

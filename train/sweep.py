@@ -77,13 +77,24 @@ SCHEDULERS = ("none", "asha", "median")
 METRICS = {"score": "min", "best_score": "min", "failures": "min", "survival_s": "max"}
 
 
-def hyperparams_file(algo: str, base: str) -> Path:
-    """The residual agents' file, or the from-scratch one for base ``none``."""
+def hyperparams_file(algo: str, base: str, interface: str | None = None) -> Path:
+    """The residual agents' file, the from-scratch one for base ``none``, or the learning task's
+    for an ``interface``."""
+    if interface is not None:
+        return HYPERPARAMS / "learn" / f"{algo}.yml"
     return HYPERPARAMS / ("scratch" if base == "none" else "") / f"{algo}.yml"
 
 
 def run_name(algo: str, base: str, seed: int, budget: float = 1.0) -> str:
+    """``<algo>-<base>-seed<seed>[-x<budget>]``; ``base`` is the interface's name for the learning task."""
     return f"{algo}-{base}-seed{seed}" + ("" if budget == 1.0 else f"-x{budget:g}")
+
+
+def _entry(data: dict[str, Any]) -> str:
+    """The task a hyperparameter file's entry is for (``agents.hyperparams.ENV_IDS``)."""
+    from agents.hyperparams import ENV_IDS
+
+    return next((e for e in ENV_IDS if e in data), ENV_IDS[0])
 
 
 @dataclass
@@ -165,7 +176,7 @@ class SweepSpec:
         """Every trial's ``TrainConfig`` and hyperparameters, as ``_train_config`` builds them
         (a sampled value at the ends of its range), checked now: a bad one used to fail only when
         its turn came, after the sweep's folder and the trials before it."""
-        from agents.hyperparams import ENV_ID, hyperparams_entry
+        from agents.hyperparams import hyperparams_entry
         from train.train import TrainConfig
 
         axes: dict[str, list[Any]] = {}
@@ -184,10 +195,11 @@ class SweepSpec:
             config = dict(zip(axes, values))
             kw, hp = self.trial_settings(config)
             algo, base = kw["algo"], kw["base"]
-            file = hyperparams_file(algo, {"baseline": "pid"}.get(base, base))
+            file = hyperparams_file(algo, {"baseline": "pid"}.get(base, base), kw.get("interface"))
             where = f"{file.name} with the sweep's hyperparams {hp}" if hp else f"{file.name}"
             try:
-                checked = hyperparams_entry(algo, {**yaml.safe_load(file.read_text())[ENV_ID], **hp}, where)
+                data = yaml.safe_load(file.read_text())
+                checked = hyperparams_entry(algo, {**data[_entry(data)], **hp}, where)
                 kw.setdefault("timesteps", round(float(checked.get("n_timesteps", 100_000)) * self.budget))
                 kw["beta"] = tuple(kw["beta"]) if isinstance(kw.get("beta"), list) else kw.get("beta", TrainConfig.beta)
                 TrainConfig(**kw).validate()
@@ -207,7 +219,7 @@ class SweepSpec:
     @property
     def named_by_run(self) -> bool:
         """Trials are told apart by algorithm, base and seed alone (folders ``<algo>-<base>-seed<seed>``)."""
-        return self.grid_only and set(self.search) <= {"algo", "base", "seed"}
+        return self.grid_only and set(self.search) <= {"algo", "base", "seed", "interface"}
 
     def grid(self) -> list[dict[str, Any]]:
         """The trials' configs of a grid sweep, in order."""
@@ -230,7 +242,7 @@ class SweepSpec:
 
     def folder_name(self, config: dict[str, Any], trial_id: str = "") -> str:
         kw, _ = self.trial_settings(config)
-        name = run_name(kw["algo"], kw["base"], int(kw["seed"]), float(self.budget))
+        name = run_name(kw["algo"], kw.get("interface") or kw["base"], int(kw["seed"]), float(self.budget))
         return name if self.named_by_run or not trial_id else f"{name}-{trial_id}"
 
     def to_dict(self) -> dict[str, Any]:
@@ -263,16 +275,16 @@ def load_sweep(path: str | Path) -> SweepSpec:
 # One trial: a training run in a given folder.
 
 
-def _hyperparams_for(out: Path, algo: str, base: str, overrides: dict[str, Any], given: str | None) -> str:
+def _hyperparams_for(
+    out: Path, algo: str, base: str, overrides: dict[str, Any], given: str | None, interface: str | None = None
+) -> str:
     """The hyperparameter file a trial trains with: the shipped one, or a copy with ``overrides``
     replaced, written to ``out`` (the run folder copies it as ``hyperparams.yml``)."""
-    from agents.hyperparams import ENV_ID
-
-    src = Path(given) if given else hyperparams_file(algo, base)
+    src = Path(given) if given else hyperparams_file(algo, base, interface)
     if not overrides:
         return str(src.resolve())
     data = yaml.safe_load(src.read_text())
-    data[ENV_ID].update(overrides)
+    data[_entry(data)].update(overrides)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(f"# {src.name} with a sweep's overrides: {json.dumps(overrides)}\n" + yaml.safe_dump(data))
     return str(out)
@@ -287,7 +299,7 @@ def _train_config(spec: SweepSpec, config: dict[str, Any], run: Path, inside: bo
     kw, hp = spec.trial_settings(config)
     kw["seed"] = int(kw["seed"])
     where = run / "sweep-hyperparams.yml" if inside else run.parent / f"{run.name}.hyperparams.yml"
-    kw["hyperparams"] = _hyperparams_for(where, kw["algo"], kw["base"], hp, kw.get("hyperparams"))
+    kw["hyperparams"] = _hyperparams_for(where, kw["algo"], kw["base"], hp, kw.get("hyperparams"), kw.get("interface"))
     if "timesteps" not in kw:
         nominal = float(load_hyperparams(kw["algo"], kw["hyperparams"])["n_timesteps"])
         kw["timesteps"] = round(nominal * spec.budget)

@@ -59,6 +59,8 @@ __all__ = ["TrainConfig", "main", "parse_args", "train", "validation_metrics"]
 ENERGY_MARGIN = 0.10
 #: Residual scale of an agent without a base (``--base none``): the whole action range.
 SCRATCH_BETA = (1.0, 1.0, 1.0, 1.0)
+#: The hyperparameters of the learning task (``--interface``), one file per algorithm.
+LEARN_HYPERPARAMS = Path(__file__).parents[1] / "agents" / "hyperparams" / "learn"
 #: What a from-scratch agent's validation score is measured against.
 SCRATCH_REFERENCE = "pid"
 
@@ -98,6 +100,11 @@ class TrainConfig:
     out: str = "runs/train"
     name: str | None = None
     progress: bool = True
+    interface: str | None = None
+    """From scratch on the learning interface of this name (``quad_ftc_gym.interface.INTERFACES``:
+    ctbr, hover, raw; needs ``--base none``), or None: the residual task on v0's action box."""
+    episodes: str = "explore"
+    """Training episodes on the learning interface (``quad_ftc_gym.interface.EPISODES``)."""
 
     def validate(self) -> None:
         from agents.residual import ALGOS
@@ -111,6 +118,17 @@ class TrainConfig:
                 raise ValueError(f"--{key.replace('_', '-')} must be an integer, got {value!r}")
         if not (isinstance(self.energy_margin, (int, float)) and not isinstance(self.energy_margin, bool)):
             raise ValueError(f"--energy-margin must be a number, got {self.energy_margin!r}")
+        from quad_ftc_gym.interface import EPISODES, INTERFACES
+
+        if self.interface is not None:
+            if self.interface not in INTERFACES:
+                raise ValueError(f"unknown interface {self.interface!r}; valid: {sorted(INTERFACES)}")
+            if self.base != "none":
+                raise ValueError(f"--interface trains from scratch: give --base none, not --base {self.base}")
+        if self.episodes not in EPISODES:
+            raise ValueError(f"unknown training episodes {self.episodes!r}; valid: {sorted(EPISODES)}")
+        if self.interface is not None and self.hyperparams is None:  # the learning task's own files
+            self.hyperparams = str(LEARN_HYPERPARAMS / f"{self.algo}.yml")
         for key in ("algo", "base", "scenario", "setting"):
             if not isinstance(getattr(self, key), str):
                 raise ValueError(f"--{key} must be a name, got {getattr(self, key)!r}")
@@ -146,8 +164,11 @@ class TrainConfig:
 
     def spec(self) -> ResidualSpec:
         """What the agent sits on (validated by :class:`ResidualSpec`)."""
+        from quad_ftc_gym.interface import make_interface
+
+        interface = None if self.interface is None else make_interface(self.interface)
         return ResidualSpec(self.algo, self.base, self.beta, self.agent_period, self.scenario, self.setting,
-                            self.n_substeps)  # fmt: skip
+                            self.n_substeps, interface)  # fmt: skip
 
 
 def parse_args(argv: list[str] | None = None) -> tuple[TrainConfig, Path | None]:
@@ -177,6 +198,10 @@ def parse_args(argv: list[str] | None = None) -> tuple[TrainConfig, Path | None]
     p.add_argument("--threads", type=int, default=d.threads, help="torch CPU threads (1: fastest for small MLPs)")
     p.add_argument("--out", default=d.out)
     p.add_argument("--name", default=None, help="run folder name (default <algo>-<base>-seed<seed>-<time>)")
+    p.add_argument("--interface", default=None, help="from scratch on the learning interface (ctbr, hover, raw; "
+                   "with --base none; default: the residual task)")  # fmt: skip
+    p.add_argument("--episodes", default=d.episodes, help="training episodes on the learning interface "
+                   "(explore, explore-curriculum, benchmark)")  # fmt: skip
     p.add_argument("--no-progress", action="store_true")
     p.add_argument("--resume", type=Path, default=None, metavar="RUN_DIR",
                    help="continue the run in RUN_DIR from checkpoints/latest with the run's own config.json "
@@ -195,7 +220,7 @@ def parse_args(argv: list[str] | None = None) -> tuple[TrainConfig, Path | None]
     cfg = TrainConfig(
         a.algo, a.base, a.scenario, a.setting, a.timesteps, a.seed, a.n_envs, a.agent_period, tuple(a.beta),
         a.n_substeps, a.hyperparams, a.eval_freq, a.eval_episodes, a.checkpoint_freq, a.energy_margin, a.threads,
-        a.out, a.name, not a.no_progress,
+        a.out, a.name, not a.no_progress, a.interface, a.episodes,
     )  # fmt: skip
     try:
         cfg.validate()
@@ -411,7 +436,8 @@ def _run_folder(cfg: TrainConfig, run_dir: Path | None = None) -> Path:
             raise FileExistsError(f"{run_dir} holds a run already; continue it with --resume {run_dir}")
         return run_dir
     stamp = time.strftime("%Y%m%d-%H%M%S", time.gmtime())
-    run = Path(cfg.out) / (cfg.name or f"{cfg.algo}-{cfg.base}-seed{cfg.seed}-{stamp}")
+    task = cfg.base if cfg.interface is None else cfg.interface
+    run = Path(cfg.out) / (cfg.name or f"{cfg.algo}-{task}-seed{cfg.seed}-{stamp}")
     if run.exists():
         raise FileExistsError(f"run folder {run} exists; continue it with --resume {run} or pick another --name")
     return run
@@ -462,11 +488,12 @@ def train(
     n_envs = int(cfg.n_envs or hp.get("n_envs", 8))
     total = int(cfg.timesteps or hp.get("n_timesteps", 100_000))
     spec = cfg.spec()
-    env = make_train_env(spec, n_envs, hp.get("normalize", {}))
+    env = make_train_env(spec, n_envs, hp.get("normalize", {}), episodes=cfg.episodes)
 
     if resume is None:  # the folder is made only once the agent is: bad input leaves nothing behind
         try:  # what load_hyperparams cannot see: values that are wrong together (SB3's own checks)
-            model = build_agent(cfg.algo, env, hp, seed=cfg.seed, tensorboard_log=str(run / "tb"))
+            actor_dim = None if spec.interface is None else spec.interface.actor_dim
+            model = build_agent(cfg.algo, env, hp, seed=cfg.seed, tensorboard_log=str(run / "tb"), actor_dim=actor_dim)
         except (TypeError, ValueError, AssertionError) as e:
             raise ValueError(
                 f"stable-baselines3 refuses the hyperparameters of {cfg.hyperparams or f'agents/hyperparams/{cfg.algo}.yml'} "
