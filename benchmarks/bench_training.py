@@ -1,10 +1,13 @@
-"""Speed of residual training: the batched residual env alone, and PPO / SAC learning on it.
+"""Speed of training: the batched agent-level envs alone, and PPO / SAC learning on them.
 
 Measures (a) ``ResidualVectorEnv.step`` with zero residuals (agent steps/s and control steps/s)
-for each base controller at 8, 16 and 64 envs, and (b) ``model.learn`` of residual PPO and SAC
-with the shipped hyperparameters (agent steps/s, including rollouts and gradient updates; one
-torch thread), on ``random-faults`` in the training setting (digital, 1 RK4 substep, agent
-period 10). Best of ``--repeats``; compile time and SAC's warm-up are excluded.
+for each base controller at 8, 16 and 64 envs; (b) the learning task's ``LearnVectorEnv.step``
+(``QuadAttitudeFault-v1``, CTBR, exploring 5 s episodes) with zero actions at 16, 64, 256 and
+1024 envs; and (c) ``model.learn`` of residual PPO and SAC with the shipped hyperparameters and of
+PPO and SAC from scratch on the learning task with theirs (``agents/hyperparams/learn``), in
+agent steps/s including rollouts and gradient updates, one torch thread, on ``random-faults`` in
+the training setting (digital, 1 RK4 substep, agent period 10). Best of ``--repeats``; compile
+time and SAC's warm-up are excluded.
 
     python benchmarks/bench_training.py [--repeats 2] [--out runs/benchmarks/training.json]
 """
@@ -22,7 +25,10 @@ import torch
 from agents.hyperparams import load_hyperparams
 from agents.residual import ResidualSpec, build_agent, make_train_env
 from quad_ftc_gym.controllers import CONTROLLERS
+from quad_ftc_gym.envs.learn import LearnVectorEnv
+from quad_ftc_gym.interface import make_interface
 from quad_ftc_gym.residual import ResidualVectorEnv
+from train.train import LEARN_HYPERPARAMS
 
 
 def env_rate(base: str, n_envs: int, calls: int, repeats: int) -> float:
@@ -40,9 +46,24 @@ def env_rate(base: str, n_envs: int, calls: int, repeats: int) -> float:
     return best
 
 
-def learn_rate(algo: str, base: str, steps: int, repeats: int) -> float:
-    hp = load_hyperparams(algo)
-    spec = ResidualSpec(algo, base)
+def learning_env_rate(n_envs: int, calls: int, repeats: int) -> float:
+    """Agent steps/s of the learning task's batch with zero actions (CTBR, training episodes)."""
+    venv = LearnVectorEnv(n_envs, "random-faults", interface="ctbr", episodes="explore", n_substeps=1)
+    action = np.zeros((n_envs, 4), dtype=np.float32)
+    venv.reset(seed=0)
+    venv.step(action)
+    best = 0.0
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        for _ in range(calls):
+            venv.step(action)
+        best = max(best, calls * n_envs / (time.perf_counter() - t0))
+    return best
+
+
+def learn_rate(algo: str, base: str, steps: int, repeats: int, interface: str | None = None) -> float:
+    hp = load_hyperparams(algo, None if interface is None else LEARN_HYPERPARAMS / f"{algo}.yml")
+    spec = ResidualSpec(algo, base, interface=None if interface is None else make_interface(interface))
     best = 0.0
     for _ in range(repeats):
         env = make_train_env(spec, int(hp["n_envs"]), hp["normalize"])
@@ -67,12 +88,22 @@ def main(argv: list[str] | None = None) -> None:
         rows["env"].update({f"{base}/{n}": r for n, r in zip((8, 16, 64), rates)})
         print(f"| {base} | " + " | ".join(f"{r:,.0f} ({10 * r:,.0f})" for r in rates) + " |")
     print("\nagent steps/s (control steps/s); zero residuals, agent period 10\n")
-    print("| algorithm | base | agent steps/s while learning | control steps/s |\n|---|---|--:|--:|")
-    for algo, steps in (("ppo", 32_768), ("sac", 4_000)):
-        for base in ("nsmpdc", "npftc"):
-            r = learn_rate(algo, base, steps, a.repeats)
-            rows["learn"][f"{algo}/{base}"] = r
-            print(f"| {algo} | {base} | {r:,.0f} | {10 * r:,.0f} |")
+    sizes = (16, 64, 256, 1024)
+    rates = [learning_env_rate(n, max(20, 20_000 // n), a.repeats) for n in sizes]
+    rows["learning_env"] = {str(n): r for n, r in zip(sizes, rates)}
+    print("| learning task (CTBR) | " + " | ".join(f"{n} envs" for n in sizes) + " |\n|---|" + "--:|" * len(sizes))
+    print("| agent steps/s (control steps/s) | " + " | ".join(f"{r:,.0f} ({10 * r:,.0f})" for r in rates) + " |")
+    print("\n| algorithm | task | envs | agent steps/s while learning | control steps/s |\n|---|---|--:|--:|--:|")
+    cases: list[tuple[str, str, str | None, int]] = [
+        (algo, base, None, steps) for algo, steps in (("ppo", 32_768), ("sac", 4_000)) for base in ("nsmpdc", "npftc")
+    ]
+    cases += [("ppo", "none", "ctbr", 6 * 32_768), ("sac", "none", "ctbr", 8_000)]
+    for algo, base, interface, steps in cases:
+        r = learn_rate(algo, base, steps, a.repeats, interface)
+        task = f"residual on {base}" if interface is None else f"from scratch, {interface}"
+        hp = load_hyperparams(algo, None if interface is None else LEARN_HYPERPARAMS / f"{algo}.yml")
+        rows["learn"][f"{algo}/{base if interface is None else interface}"] = r
+        print(f"| {algo} | {task} | {hp['n_envs']} | {r:,.0f} | {10 * r:,.0f} |")
     if a.out is not None:
         a.out.parent.mkdir(parents=True, exist_ok=True)
         a.out.write_text(json.dumps(rows, indent=1))

@@ -42,12 +42,15 @@ def _hyperparams_label(path: str | None) -> str:
     return "scratch" if path is None or Path(path).parent.name == "scratch" else Path(path).stem
 
 
-def measure(training: Path, jobs: int = 0) -> list[dict[str, Any]]:
-    """Per finished run: its training record and its scores and flights on ``TASKS``."""
-    runs = _runs(training)
+def measure(
+    training: Path, jobs: int = 0, runs: list[Path] | None = None, task_names: tuple[str, ...] = TASKS
+) -> list[dict[str, Any]]:
+    """Per finished run (of ``training``, or ``runs``): its training record and its scores and
+    flights on ``tasks`` (keyed by task name)."""
+    runs = _runs(training) if runs is None else runs
     if not runs:
         raise SystemExit(f"no finished runs with a best checkpoint in {training} (python -m train.experiment ...)")
-    tasks = [make_task(t) for t in TASKS]
+    tasks = [make_task(t) for t in task_names]
     todo = [(str(run / "best"), t.scenario, t.setting, t.id) for run in runs for t in tasks]
     results = run_all(todo, [0], 0, jobs)
     out = []

@@ -1,0 +1,167 @@
+"""PPO and SAC from scratch on the learning task, QuadAttitudeFault-v1 (docs/from-scratch.md).
+
+    python -m train.experiment --interface ctbr --algos ppo --seeds 0 1 2 3 4 --out runs/learn
+    python -m train.experiment --interface ctbr --algos sac --seeds 0 1 2 3 4 --out runs/learn
+    python -m eval.studies.learning --training runs/learn --write-docs
+
+Evaluates the ``best`` checkpoint of every finished run on the learning task in ``--training``
+(runs with an ``interface`` in their config) on the benchmark tasks of its training setting
+(``heldout-faults-<setting>-v1``, ``paper-tracking-<setting>-v1``), and writes, into
+docs/from-scratch.md:
+
+- ``learn_runs``: per run, its training (agent steps, wall time, agent steps/s, the checkpoint
+  picked by validation on schedules 900-907) and its test scores and failures;
+- ``learn_summary``: per algorithm, interface, training episodes and setting, the median seed's
+  score and failures (the acceptance's statistic), the mean and standard deviation over seeds;
+- the figure ``docs/figures/learning_curves.png``: validation score (mean ITAE / PID's, lower is
+  better) and failed validation episodes against agent steps and against wall time, the median
+  over seeds as a line and their range as a band.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from eval.studies import DOCS, write_blocks
+from eval.studies.from_scratch import measure as measure_runs
+
+__all__ = ["main", "measure", "tables", "curves_figure"]
+
+FIGURE = DOCS / "figures" / "learning_curves.png"
+
+
+def _learning_runs(training: Path) -> list[Path]:
+    out = []
+    for s in sorted(training.glob("*/summary.json")):
+        cfg = json.loads((s.parent / "config.json").read_text())["config"]
+        if cfg.get("interface") and (s.parent / "best" / "checkpoint.json").is_file():
+            out.append(s.parent)
+    return out
+
+
+def measure(training: Path, jobs: int = 0) -> list[dict[str, Any]]:
+    """Per finished run on the learning task: its training record and its test scores."""
+    runs = _learning_runs(training)
+    if not runs:
+        raise SystemExit(
+            f"no finished runs on the learning task in {training} (python -m train.experiment --interface ...)"
+        )
+    records = []
+    for setting in sorted({json.loads((r / "config.json").read_text())["config"]["setting"] for r in runs}):
+        mine = [r for r in runs if json.loads((r / "config.json").read_text())["config"]["setting"] == setting]
+        tasks = (f"heldout-faults-{setting}", f"paper-tracking-{setting}")
+        for rec, run in zip(measure_runs(training, jobs, runs=mine, task_names=tasks), mine):
+            cfg = json.loads((run / "config.json").read_text())["config"]
+            rec.update(interface=cfg["interface"], episodes=cfg["episodes"], setting=setting, tasks=list(tasks))
+            rec["curve"] = _curve(run)
+            records.append(rec)
+    return records
+
+
+def _curve(run: Path) -> dict[str, list[float]]:
+    with (run / "evaluations.csv").open(newline="") as f:
+        rows = list(csv.DictReader(f))
+    return {key: [float(r[key]) for r in rows] for key in ("step", "wall_time", "score", "failures")}
+
+
+def tables(records: list[dict[str, Any]]) -> dict[str, str]:
+    lines = [
+        "| run | setting | agent steps | wall time | agent steps/s | best at | validation: failed, score | "
+        "held-out: score | failed | paper-tracking: score | failed |",
+        "|---|---|--:|--:|--:|--:|---|--:|--:|--:|--:|",
+    ]
+    for r in records:
+        h, p = (r[t] for t in r["tasks"])
+        val = r["curve"]
+        k = val["step"].index(float(r["best_step"])) if float(r["best_step"]) in val["step"] else -1
+        lines.append(
+            f"| `{r['run']}` | {r['setting']} | {r['timesteps']:,} | {r['wall_time_s'] / 60:.1f} min | "
+            f"{r['steps_per_s']:,.0f} | {r['best_step']:,} | {int(val['failures'][k])}/8, {val['score'][k]:.2f} | "
+            f"{h['score']:.3f} | {h['failures']}/{h['episodes']} | {p['score']:.3f} | {p['failures']}/{p['episodes']} |"
+        )
+    groups: dict[tuple[str, str, str, str], list[dict[str, Any]]] = {}
+    for r in records:
+        groups.setdefault((r["algo"], r["interface"], r["episodes"], r["setting"]), []).append(r)
+    summary = [
+        "| algorithm | interface | episodes | setting | seeds | task | median seed: score, failed | "
+        "mean ± sd score | failed episodes (all seeds) | wall time per run |",
+        "|---|---|---|---|--:|---|---|--:|--:|--:|",
+    ]
+    for (algo, iface, episodes, setting), rs in sorted(groups.items()):
+        for task in rs[0]["tasks"]:
+            s = np.array([r[task]["score"] for r in rs])
+            f = np.array([r[task]["failures"] for r in rs])
+            order = np.argsort(s, kind="stable")
+            med = order[(len(rs) - 1) // 2]  # the lower median: with an even count, the worse of the middle two
+            total = sum(r[task]["episodes"] for r in rs)
+            spread = f" ± {s.std(ddof=1):.3f}" if len(rs) > 1 else ""
+            summary.append(
+                f"| {algo.upper()} | {iface} | {episodes} | {setting} | {len(rs)} | {task}-v1 | "
+                f"{s[med]:.3f}, {f[med]}/{rs[med][task]['episodes']} | {s.mean():.3f}{spread} | {f.sum()}/{total} | "
+                f"{np.mean([r['wall_time_s'] for r in rs]) / 60:.1f} min |"
+            )
+    return {"learn_runs": "\n".join(lines), "learn_summary": "\n".join(summary)}
+
+
+def curves_figure(records: list[dict[str, Any]], path: Path = FIGURE) -> Path:
+    """Validation score and failures against agent steps and wall time; median and range over seeds."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    groups: dict[str, list[dict[str, Any]]] = {}
+    for r in records:
+        groups.setdefault(f"{r['algo'].upper()} {r['interface']} ({r['setting']})", []).append(r)
+    fig, axes = plt.subplots(2, 2, figsize=(11, 7), sharey="row")
+    for label, rs in sorted(groups.items()):
+        n = min(len(r["curve"]["step"]) for r in rs)
+        for col, x_key, scale in ((0, "step", 1e6), (1, "wall_time", 60.0)):
+            x = np.median([r["curve"][x_key][:n] for r in rs], axis=0) / scale
+            for row, y_key in ((0, "score"), (1, "failures")):
+                y = np.array([r["curve"][y_key][:n] for r in rs])
+                (line,) = axes[row, col].plot(x, np.median(y, axis=0), label=f"{label}, {len(rs)} seeds")
+                axes[row, col].fill_between(x, y.min(axis=0), y.max(axis=0), color=line.get_color(), alpha=0.2)
+    for col, xlabel in ((0, "agent steps [millions]"), (1, "wall time [min]")):
+        axes[1, col].set_xlabel(xlabel)
+        axes[0, col].set_yscale("log")
+    axes[0, 0].set_ylabel("validation score (ITAE / PID's, mean over channels)")
+    axes[1, 0].set_ylabel("failed validation episodes (of 8)")
+    axes[0, 0].axhline(1.0, color="k", lw=0.8, ls="--")
+    axes[0, 0].legend(fontsize=8)
+    fig.suptitle("From scratch on QuadAttitudeFault-v1: median over seeds, band = min to max")
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def main(argv: list[str] | None = None) -> dict[str, str]:
+    p = argparse.ArgumentParser(prog="python -m eval.studies.learning", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)  # fmt: skip
+    p.add_argument("--training", type=Path, default=Path("runs/learn"), help="folder of the training runs")
+    p.add_argument("--jobs", type=int, default=0)
+    p.add_argument("--write-docs", action="store_true", help="write the tables and the figure into docs/")
+    p.add_argument("--save", type=Path, default=None, help="also write the measured records as JSON")
+    a = p.parse_args(argv)
+    records = measure(a.training, a.jobs)
+    if a.save is not None:
+        a.save.write_text(json.dumps(records, indent=1))
+    blocks = tables(records)
+    for block in blocks.values():
+        print(block, end="\n\n")
+    if a.write_docs:
+        write_blocks(DOCS / "from-scratch.md", "learning", blocks)
+        print(f"wrote {curves_figure(records)}")
+    return blocks
+
+
+if __name__ == "__main__":
+    main()
