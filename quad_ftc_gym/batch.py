@@ -521,7 +521,7 @@ class SimBatch:
             if outputs is not None:
                 self.use_outputs(before)
             if refuse:
-                self._raise_bad_action(act)
+                self.raise_bad_action(act)
             return False
         self.n_ended = ended
         return True
@@ -558,7 +558,9 @@ class SimBatch:
                 flat[_OUT_ARG[name]] = arr
             self._flat = tuple(flat)
 
-    def _raise_bad_action(self, act: np.ndarray) -> None:
+    def raise_bad_action(self, act: np.ndarray) -> None:
+        """After a step the kernel refused: raise a ValueError naming the first env of ``act`` whose
+        action was not finite (for callers that run the kernel themselves, as the residual env)."""
         bad = act & (self.reason == D.R_BAD_ACTION)
         if bad.any():
             i = int(np.flatnonzero(bad)[0])

@@ -3,7 +3,8 @@
 ``CONTROLLERS`` maps the names evaluation and training use to the classes; it is the one table of
 the package's controllers. ``COMPILED_LAWS`` follows from it: the compiled law of every
 :class:`~quad_ftc_gym.controllers.base.CompiledController` in it, by name, which is what
-``rollout`` builds one compiled closed loop for. A new compiled controller is its module and one
+``rollout`` builds one compiled closed loop for; ``BASE_LAWS`` adds Hover's, for the residual
+env's compiled agent step. A new compiled controller is its module and one
 line in ``CONTROLLERS`` (docs/design.md, "How to add").
 """
 
@@ -36,6 +37,11 @@ COMPILED_LAWS: dict[str, Any] = {
 }
 
 
+#: The compiled law of each base in ``BASES``: ``COMPILED_LAWS`` and Hover's, by name, which is
+#: what ``residual`` builds one compiled agent step for.
+BASE_LAWS: dict[str, Any] = {**COMPILED_LAWS, "none": Hover.core}
+
+
 def compiled_law_name(controller: Controller) -> str | None:
     """The ``COMPILED_LAWS`` name of ``controller``'s law; None for a controller without one.
 
@@ -57,7 +63,16 @@ def compiled_law_name(controller: Controller) -> str | None:
     )
 
 
+def base_law_name(controller: Controller) -> str | None:
+    """The ``BASE_LAWS`` name of a residual base's law: :func:`compiled_law_name`, and ``"none"``
+    for :class:`Hover`; None for a controller without one. Raises as :func:`compiled_law_name`."""
+    if isinstance(controller, Hover):
+        return "none"
+    return compiled_law_name(controller)
+
+
 __all__ = [
+    "BASE_LAWS",
     "COMPILED_LAWS",
     "BASES",
     "CONTROLLERS",
@@ -75,5 +90,6 @@ __all__ = [
     "NPFTCGains",
     "NSMPDCGains",
     "PIDGains",
+    "base_law_name",
     "compiled_law_name",
 ]

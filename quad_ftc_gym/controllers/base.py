@@ -16,12 +16,13 @@ from typing import Any, NamedTuple
 import numpy as np
 from typing_extensions import Self
 
+from quad_ftc_gym._cache import kernel
 from quad_ftc_gym._checks import bool_mask, real_array
 from quad_ftc_gym.actuators import ActionMap
 from quad_ftc_gym.dynamics import OBS_DIM
 from quad_ftc_gym.params import QuadParams
 
-__all__ = ["CompiledController", "Controller", "Hover", "NoState"]
+__all__ = ["CompiledController", "Controller", "Hover", "HoverParams", "NoState", "hover_core"]
 
 
 #: The range of a law's positive scale gains (gains, predefined times, widths): past it the laws'
@@ -229,15 +230,38 @@ class CompiledController(Controller):
         return out
 
 
+class HoverParams(NamedTuple):
+    """What :func:`hover_core` reads: the action map's centre (4,) [N, N m]."""
+
+    center: np.ndarray
+
+
+@kernel(inline="always")
+def hover_core(obs, prm, st, dt, adapt, u_out, s_out):
+    """:class:`Hover` as a compiled law on bundles (``CompiledController.core``'s signature): the
+    centre of the action map, nominal hover, for every observation; ``s_out`` is zero."""
+    for i in range(obs.shape[0]):
+        for ch in range(4):
+            u_out[i, ch] = prm.center[ch]
+            s_out[i, ch] = 0.0
+
+
 class Hover(Controller):
     """No controller: the action 0 always (hover thrust of the nominal airframe, no torques).
 
     The base of an agent that learns from scratch (``agents.residual`` with ``base="none"`` and
     full authority, ``beta = 1``): the agent's action is then the env's action itself. Not a
     fixed controller of ``CONTROLLERS``: it falls over at once (the initial attitude error and the
-    disturbances are never corrected)."""
+    disturbances are never corrected). Its compiled law :func:`hover_core` is for the residual
+    env's compiled agent step (``residual.ResidualVectorEnv``), which runs every base's law.
+    """
 
     name = "none"
+    core = staticmethod(hover_core)
+
+    def law_args(self) -> tuple[HoverParams, NoState]:
+        """The (params, state) bundles ``core`` takes."""
+        return HoverParams(np.asarray(self.action_map.center, dtype=np.float64)), NoState()
 
     def command(self, obs: np.ndarray) -> np.ndarray:
         return np.broadcast_to(self._center, (obs.shape[0], 4)).copy()

@@ -266,6 +266,15 @@ class QuadAttitudeFaultVectorEnv(VectorEnv):
         sim.step(actions, mask)
         return sim.terminated.copy(), sim.truncated.copy()  # the kernel decides; False outside mask
 
+    def sim_to_step(self) -> SimBatch:
+        """Batch interface: the engine, for a caller that steps it in its own compiled loop (the
+        residual env runs an agent step of several control periods in one call). Raises before
+        the first reset, as ``advance`` does, and detaches the arrays the last ``step`` returned,
+        so that those stay as they were."""
+        self._check_reset()
+        self._detach()
+        return self._sim
+
     def restart(self, mask: np.ndarray, infos: dict[str, Any] | None = None) -> dict[str, Any]:
         """Batch interface: start the next episode of every sub-env where ``mask``, each from its own
         generator (as autoreset does); their reset infos are merged, in the batched form, into
