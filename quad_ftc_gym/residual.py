@@ -14,15 +14,17 @@ sum of the env rewards over the period; the episode ends when the env's does.
 - :class:`ResidualWrapper`: the single env (``gym.Wrapper``).
 - :class:`ResidualVectorEnv`: ``num_envs`` of them in one batch on the native vector env, with
   same-step autoreset; a sub-env whose episode ends inside a period is not stepped for the rest
-  of it and restarts at the period's end. Step for step equal to single wrapped envs.
+  of it and restarts at the period's end. Step for step equal to single wrapped envs. An agent
+  step is one compiled call (:func:`agent_step`: the base's law and the env kernel, every period).
 - :class:`ResidualPolicy`: a trained residual (any ``agent_obs -> residual`` function) and its
   base as one policy for :func:`~quad_ftc_gym.rollout.simulate` and evaluation.
 """
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable, Sequence
-from typing import Any
+from typing import Any, NamedTuple
 
 import gymnasium as gym
 import numpy as np
@@ -31,10 +33,12 @@ from gymnasium.vector import AutoresetMode, VectorWrapper
 from gymnasium.vector.utils import batch_space
 
 from quad_ftc_gym import dynamics as D
+from quad_ftc_gym._borrow import borrowed
+from quad_ftc_gym._cache import kernel, specialize
 from quad_ftc_gym._checks import is_whole, real_array
 from quad_ftc_gym.batch import action_space
-from quad_ftc_gym.controllers import BASES
-from quad_ftc_gym.controllers.base import Controller
+from quad_ftc_gym.controllers import BASE_LAWS, BASES, base_law_name
+from quad_ftc_gym.controllers.base import CompiledController, Controller, Hover
 from quad_ftc_gym.envs.vector import QuadAttitudeFaultVectorEnv
 from quad_ftc_gym.scenarios import Scenario
 
@@ -45,6 +49,7 @@ __all__ = [
     "ResidualVectorEnv",
     "ResidualWrapper",
     "agent_observation",
+    "agent_step",
     "env_action",
     "make_base",
     "make_residual_env",
@@ -180,6 +185,91 @@ def make_residual_env(
     return ResidualWrapper(QuadAttitudeFaultEnv(scenario=scenario, **env_kwargs), base, beta, agent_period)
 
 
+_LAW: Any = None  # the base's compiled law: bound in each copy of the agent step (agent_step)
+_ADVANCE: Any = None  # dynamics.advance or advance_parallel: bound likewise
+
+
+class HeldResidual(NamedTuple):
+    """What an agent step holds: the residual, how it enters, and the base law's call."""
+
+    residual: np.ndarray  # (N, 4) the agent's residual, in [-1, 1]
+    beta: np.ndarray  # (4,) its scale per channel
+    clip: bool  # clip the env action to [-1, 1] (digital actuators)
+    adapt: bool  # the base law adapts (``Controller.adapt``)
+    center: np.ndarray  # (4,) the base's action-map centre
+    half: np.ndarray  # (4,) its half range
+    u: np.ndarray  # (N, 4) the law's virtual inputs (scratch)
+    s: np.ndarray  # (N, 4) its sliding variables
+
+
+class AgentStepOut(NamedTuple):
+    """What an agent step returns, per sub-env."""
+
+    base_action: np.ndarray  # (N, 4) the base action for the current observation (in and out)
+    live: np.ndarray  # (N,) bool: in, all True; out, the episodes that did not end
+    reward: np.ndarray  # (N,) the sum of the env rewards over the period (from zero)
+    terminated: np.ndarray  # (N,) bool, from False
+    truncated: np.ndarray  # (N,) bool, from False
+
+
+def _agent_step(periods, dt, nsub, ep, st, out, actions, held, law_params, law_state, res):
+    """Template of the compiled agent step: ``periods`` control periods of law ``_LAW`` and the
+    env kernel with the residual held, as :meth:`ResidualVectorEnv.step`'s Python loop does them.
+
+    An episode that ends is stepped no more (``res.live``); its base action stays the one for its
+    last observation. The law runs on the whole batch (its rows are independent), so the state
+    of an ended episode goes on changing in the rest of the period: the residual env resets it
+    at the period's end, as the Python path does with the state it froze. Returns 0, or -1 when
+    an env action is not finite (nothing of that period stepped; ``out.reason`` says which).
+    """
+    ep, st, out, actions, held, law_params, law_state, res = borrowed(
+        (ep, st, out, actions, held, law_params, law_state, res)
+    )
+    n = st.x.shape[0]
+    live = res.live
+    for _ in range(periods):
+        for i in range(n):
+            for ch in range(4):
+                a = res.base_action[i, ch] + held.beta[ch] * held.residual[i, ch]
+                if held.clip:  # np.clip's result, NaN kept (the kernel refuses it)
+                    if a > 1.0:
+                        a = 1.0
+                    elif a < -1.0:
+                        a = -1.0
+                actions[i, ch] = a
+        if _ADVANCE(ep, st, out, actions, live, dt, nsub) < 0:
+            return -1
+        # Also at the last observation of episodes that just ended (their base action is kept).
+        _LAW(out.obs, law_params, law_state, dt, held.adapt, held.u, held.s)
+        any_live = False
+        for i in range(n):
+            if live[i]:
+                res.reward[i] += out.rew[i, 3]
+                for ch in range(4):
+                    res.base_action[i, ch] = (held.u[i, ch] - held.center[ch]) / held.half[ch]
+                if out.terminated[i] or out.truncated[i]:  # as the kernel decided
+                    res.terminated[i] = out.terminated[i]
+                    res.truncated[i] = out.truncated[i]
+                    live[i] = False
+                else:
+                    any_live = True
+        if not any_live:
+            break
+    return 0
+
+
+@functools.cache
+def agent_step(name: str, parallel: bool = False) -> Any:
+    """The compiled agent step of the base law ``BASE_LAWS[name]`` with the serial env kernel, or
+    the parallel one: one kernel (and one set of cache files) per law and kernel, as
+    ``rollout.closed_loop``."""
+    if name not in BASE_LAWS:
+        raise ValueError(f"unknown base law {name!r}; the base laws are {sorted(BASE_LAWS)}")
+    step = D.advance_parallel if parallel else D.advance
+    copy = f"_agent_step_{name.replace('-', '_')}" + ("_parallel" if parallel else "")
+    return kernel()(specialize(_agent_step, copy, _LAW=BASE_LAWS[name], _ADVANCE=step))
+
+
 class ResidualVectorEnv(VectorWrapper):
     """``num_envs`` residual envs in one batch (same-step autoreset; see the module docstring).
 
@@ -193,6 +283,12 @@ class ResidualVectorEnv(VectorWrapper):
     with ``s + i``, so sub-env ``i`` equals ``ResidualWrapper`` reset with seed ``s + i``.
     ``info`` carries ``termination_reason``, ``t`` and ``base_action`` per sub-env; an ended
     sub-env's last agent observation and info are in ``info["final_obs"]`` and ``info["final_info"]``.
+
+    An agent step runs as one compiled call (:func:`agent_step`: the base's compiled law, the env
+    kernel, the reward sum and the stop of each sub-env whose episode ends) when the base has a
+    compiled law (``controllers.BASE_LAWS``: every shipped base, ``"none"`` too); any other
+    base, or ``compiled=False``, steps the periods through Python, with the same numbers
+    (``tests/test_residual.py``).
     """
 
     metadata: dict[str, Any] = {"autoreset_mode": AutoresetMode.SAME_STEP, "render_modes": []}
@@ -206,6 +302,7 @@ class ResidualVectorEnv(VectorWrapper):
         beta: Sequence[float] = DEFAULT_BETA,
         agent_period: int = DEFAULT_AGENT_PERIOD,
         parallel: bool | None = None,
+        compiled: bool = True,
     ) -> None:
         self.beta = validate_beta(beta)
         self.agent_period = validate_agent_period(agent_period)
@@ -224,6 +321,13 @@ class ResidualVectorEnv(VectorWrapper):
         self._clip = bool(self.scenario.actuator.limited)
         self._base_action = np.zeros((self.num_envs, 4))
         self._reasons = np.array(D.REASONS, dtype=object)
+        #: The ``BASE_LAWS`` name of the base's law, whose compiled agent step ``step`` runs; None:
+        #: the Python loop.
+        self.law = base_law_name(self.base) if compiled else None
+        self._center = np.asarray(self.base.action_map.center, dtype=np.float64)
+        self._half = np.asarray(self.base.action_map.half, dtype=np.float64)
+        self._u = np.zeros((self.num_envs, 4))  # the law's virtual inputs
+        self._s = np.zeros((self.num_envs, 4))  # its sliding variables, for a base that keeps none
 
     @property
     def dt(self) -> float:
@@ -239,23 +343,50 @@ class ResidualVectorEnv(VectorWrapper):
         self._base_action[mask] = self.base.act_where(self.venv.observations, mask)[mask]
         return self._agent_obs(), info
 
-    def step(self, actions: np.ndarray):
-        a = _residual(actions, (self.num_envs, 4))
-        venv = self.venv
-        live = np.ones(self.num_envs, dtype=np.bool_)
-        reward = np.zeros(self.num_envs)
-        terminated = np.zeros(self.num_envs, dtype=np.bool_)
-        truncated = np.zeros(self.num_envs, dtype=np.bool_)
+    def _compiled_periods(self, residual: np.ndarray, out: AgentStepOut) -> None:
+        """The agent step's control periods in one compiled call (:func:`agent_step`)."""
+        base = self.base
+        assert self.law is not None and isinstance(base, (CompiledController, Hover))
+        sim = self.venv.sim_to_step()
+        params, state = base.law_args()
+        held = HeldResidual(
+            residual=residual, beta=self.beta, clip=self._clip, adapt=bool(base.adapt),
+            center=self._center, half=self._half, u=self._u, s=base.s if isinstance(base, CompiledController) else self._s,
+        )  # fmt: skip
+        code = agent_step(self.law, sim.parallel)(
+            self.agent_period, sim.dt, sim.nsub, sim.episode(), sim.sim_state(), sim.step_out(), sim.actions, held,
+            params, state, out,
+        )  # fmt: skip
+        if code < 0:
+            sim.raise_bad_action(out.live)
+
+    def _python_periods(self, residual: np.ndarray, out: AgentStepOut) -> None:
+        """The agent step's control periods, one ``advance`` and one ``act_where`` each."""
+        venv, live = self.venv, out.live
         for _ in range(self.agent_period):
-            te, tr = self.venv.advance(env_action(self._base_action, self.beta, a, self._clip), live)
-            reward[live] += venv.rewards[live]
+            te, tr = venv.advance(env_action(self._base_action, self.beta, residual, self._clip), live)
+            out.reward[live] += venv.rewards[live]
             # Also at the last observation of episodes that just ended (they are frozen from now).
             self._base_action[live] = self.base.act_where(venv.observations, live)[live]
-            terminated |= te
-            truncated |= tr
+            out.terminated[...] |= te
+            out.truncated[...] |= tr
             live &= ~(te | tr)
             if not live.any():
                 break
+
+    def step(self, actions: np.ndarray):
+        a = _residual(actions, (self.num_envs, 4))
+        venv = self.venv
+        n = self.num_envs
+        out = AgentStepOut(
+            base_action=self._base_action, live=np.ones(n, dtype=np.bool_), reward=np.zeros(n),
+            terminated=np.zeros(n, dtype=np.bool_), truncated=np.zeros(n, dtype=np.bool_),
+        )  # fmt: skip
+        if self.law is None:
+            self._python_periods(a, out)
+        else:
+            self._compiled_periods(a, out)
+        reward, terminated, truncated = out.reward, out.terminated, out.truncated
         info: dict[str, Any] = {
             "t": venv.times.copy(),
             "termination_reason": self._reasons[np.where(terminated, venv.reasons, 0)],

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from quad_ftc_gym import make_scenario
-from quad_ftc_gym.controllers import NPFTC, NSMPDC
+from quad_ftc_gym.controllers import BASES, NPFTC, NSMPDC, CompiledController, Controller
 from quad_ftc_gym.residual import ResidualPolicy, ResidualVectorEnv, ResidualWrapper
 from quad_ftc_gym.rollout import simulate
 
@@ -131,6 +131,111 @@ def test_vector_residual_env_equals_single_wrapped_envs_across_autoresets(base):
                 o, _ = env.reset()
             s_obs[i] = o
     assert ends >= 2 * n
+
+
+def assert_same(a, b, where="output"):
+    """``a`` and ``b`` equal bit for bit: arrays (dtype included), dicts (keys too), tuples, scalars."""
+    assert type(a) is type(b), f"{where}: {type(a).__name__} vs {type(b).__name__}"
+    if isinstance(a, dict):
+        assert a.keys() == b.keys(), f"{where}: keys {sorted(a)} vs {sorted(b)}"
+        for key in a:
+            assert_same(a[key], b[key], f"{where}[{key!r}]")
+    elif isinstance(a, (tuple, list)):
+        assert len(a) == len(b), where
+        for k, (x, y) in enumerate(zip(a, b)):
+            assert_same(x, y, f"{where}[{k}]")
+    elif isinstance(a, np.ndarray):
+        assert a.dtype == b.dtype and a.shape == b.shape, f"{where}: {a.dtype}{a.shape} vs {b.dtype}{b.shape}"
+        assert np.array_equal(a, b, equal_nan=a.dtype.kind == "f"), f"{where} differs"
+    else:
+        assert a == b, f"{where}: {a!r} vs {b!r}"
+
+
+def base_state(env):
+    """The base controller's per-episode state and sliding variables (none for Hover)."""
+    base = env.base
+    return (tuple(base.law_args()[1]), base.s) if isinstance(base, CompiledController) else ()
+
+
+def run_side_by_side(base, setting, parallel=False, n=5, agent_steps=300, period=7):
+    """The compiled agent step and the Python loop, stepped in lockstep with the same random
+    residuals, compared bit for bit after every step; returns how the episodes ended."""
+    # 100 control steps per episode: the time limit falls at step 2 of an agent period of 7, and
+    # random residuals of this authority tilt some sub-envs past the (lowered) attitude limit
+    # at other steps.
+    scen = make_scenario("random-faults", setting).replace(horizon=0.1, n_substeps=1, attitude_limit=0.2)
+    beta = (0.3, 1.0, 1.0, 0.3)
+    compiled, python = (
+        ResidualVectorEnv(n, base, scenario=scen, beta=beta, agent_period=period, parallel=parallel, compiled=c)
+        for c in (True, False)
+    )
+    assert compiled.law is not None and python.law is None
+    assert compiled.venv.sim.parallel == parallel
+    assert_same(compiled.reset(seed=5), python.reset(seed=5), "reset")
+    rng = np.random.default_rng(0)
+    ends = {"terminated": 0, "truncated": 0, "inside a period": 0}
+    for k in range(agent_steps):
+        action = rng.uniform(-1.0, 1.0, (n, 4)).astype(np.float32)
+        out = compiled.step(action)
+        assert_same(out, python.step(action), f"agent step {k}")
+        assert_same(base_state(compiled), base_state(python), f"base state after agent step {k}")
+        _, _, terminated, truncated, info = out
+        ends["terminated"] += int(terminated.sum())
+        ends["truncated"] += int(truncated.sum())
+        if "final_info" in info:
+            steps = np.rint(info["final_info"]["t"][terminated | truncated] / scen.control_dt).astype(int)
+            ends["inside a period"] += int(np.count_nonzero(steps % period))
+    return ends
+
+
+@pytest.mark.parametrize("setting", ["digital", "realistic"])
+@pytest.mark.parametrize("base", sorted(BASES))
+def test_the_compiled_agent_step_equals_the_python_loop(base, setting):
+    """Observations, rewards, flags, infos (final and reset ones too), base actions and the base's
+    own state: bit for bit, with episodes that end inside an agent period (and restart at its end)."""
+    ends = run_side_by_side(base, setting)
+    assert ends["truncated"] >= 5 and ends["terminated"] >= 5 and ends["inside a period"] >= 10, ends
+
+
+def test_the_compiled_agent_step_with_the_parallel_env_kernel_equals_the_python_loop():
+    ends = run_side_by_side("pid", "digital", parallel=True, agent_steps=100)
+    assert ends["terminated"] >= 5 and ends["inside a period"] >= 10, ends
+
+
+def test_a_base_without_a_compiled_law_runs_the_python_loop():
+    scen = make_scenario("nominal").replace(horizon=0.05)
+
+    class Zero(Controller):
+        def command(self, obs):
+            return np.broadcast_to(self._center, (obs.shape[0], 4)).copy()
+
+        def _reset_state(self, mask, fresh):
+            pass
+
+    base = Zero(scen.nominal, scen.control_dt)
+    env = ResidualVectorEnv(3, base, scenario=scen, agent_period=4)
+    assert env.law is None
+    env.reset(seed=0)
+    _, _, _, _, info = env.step(np.zeros((3, 4)))
+    assert np.array_equal(info["base_action"], np.zeros((3, 4)))
+
+
+@pytest.mark.parametrize("setting", ["digital", "ideal"])
+def test_a_non_finite_base_action_raises_in_the_compiled_step_as_in_the_python_loop(setting):
+    """A base law that blows up (here a NaN in its nominal airframe) gives NaN base actions, which
+    the clip keeps and the env kernel refuses."""
+    scen = make_scenario("nominal", setting).replace(horizon=0.1)
+    messages = []
+    for compiled in (True, False):
+        env = ResidualVectorEnv(2, "pid", scenario=scen, agent_period=3, compiled=compiled)
+        env.reset(seed=0)
+        env.step(np.zeros((2, 4)))
+        assert isinstance(env.base, CompiledController)
+        env.base.params[0][:] = np.nan  # PIDParams.p, the nominal airframe
+        with pytest.raises(ValueError, match="not finite") as err:
+            env.step(np.zeros((2, 4)))
+        messages.append(str(err.value))
+    assert messages[0] == messages[1]
 
 
 def test_residual_policy_replays_the_residual_env():
