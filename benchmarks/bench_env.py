@@ -1,11 +1,13 @@
-"""Speed of ``QuadAttitudeFault-v0``: single env, native vector env and the bare physics kernel.
+"""Speed of ``QuadAttitudeFault-v0``: single env, native vector env, the bare physics kernel and
+the residual env beside what it is made of.
 
 Prints a Markdown table (with the issue's targets and a pass/fail column) and writes the numbers,
 the config and the machine to JSON. Run by hand, never from the test suite::
 
-    .venv/bin/python benchmarks/bench_env.py            # ~2.5 min on a quiet machine, at most ~4 min
-    .venv/bin/python benchmarks/bench_env.py --quick    # ~15 s, a smoke run
+    .venv/bin/python benchmarks/bench_env.py            # ~3 min on a quiet machine, at most ~5 min
+    .venv/bin/python benchmarks/bench_env.py --quick    # a smoke run: ~15 s, and ~30 s of residual cases
     .venv/bin/python benchmarks/bench_env.py --out runs/benchmarks/mine.json
+    .venv/bin/python benchmarks/bench_env.py --only residual   # ~30 s: the groups named (see --help)
 
 What is timed (every loop warms up first, so numba compilation is never timed; each number is the
 best of ``--repeats`` repeats of about ``--repeat-time`` seconds, and the cases take turns, repeat
@@ -26,6 +28,13 @@ r of every case before repeat r + 1, so that differences between cases are fair)
   step 2191). ``simbatch`` is the same through ``SimBatch.step``.
 * ``dispatch``: the kernel with every env inactive: the cost of calling it at all.
 * ``reset``: ``reset(seed=...)`` of the vector env (one ``SimBatch.reset_one`` per sub-env).
+* ``residual``: the training setting (``random-faults``, digital, one substep) at ``--residual-envs``
+  envs, side by side: (a) the vector env in same-step mode, which the residual env wraps, zero
+  actions; (b) ``ResidualVectorEnv`` with zero residuals on each base of ``--residual-bases``, its
+  compiled agent step and its Python loop (``compiled=False``); (c) ``rollout``'s compiled closed
+  loop of the same base on a ``SimBatch`` (the ceiling: the law and the env kernel, nothing else;
+  the batch and the law's state are put back every ``RESTART_EVERY`` periods). A residual call is
+  an agent step of ``agent_period`` control periods; every rate is in control steps (env-steps/s).
 
 The machine is shared, so each repeat also measures the cores other processes kept busy
 (``/proc/stat``, column "other load"); a disturbed repeat is redone while
@@ -61,7 +70,11 @@ import numpy as np
 
 import quad_ftc_gym
 from quad_ftc_gym import dynamics as D
+from quad_ftc_gym import rollout
 from quad_ftc_gym.batch import PARALLEL_THRESHOLD, SimBatch
+from quad_ftc_gym.controllers import BASES, COMPILED_LAWS, CompiledController, compiled_law_name
+from quad_ftc_gym.envs import QuadAttitudeFaultVectorEnv
+from quad_ftc_gym.residual import DEFAULT_AGENT_PERIOD, ResidualVectorEnv
 from quad_ftc_gym.scenarios import DIGITAL_SUBSTEPS
 
 ENV_ID = "QuadAttitudeFault-v0"
@@ -117,6 +130,16 @@ class Config:
     """Speed target: realistic vector env env-steps/s at 4096 envs with one substep (whole episodes)."""
     episode_cycles: int = 2
     """Zero-action episode cycles (episode + the resetting call) per repeat of the whole-episode case."""
+    residual_scenario: str = "random-faults"
+    """Scenario of the residual cases (training's: digital setting, one substep)."""
+    residual_envs: int = 1024
+    """Number of envs of the residual cases."""
+    residual_bases: tuple[str, ...] = ("none", "pid", "npftc", "indi")
+    """Base controllers of the residual cases (``none``: no closed loop to compare with)."""
+    agent_period: int = DEFAULT_AGENT_PERIOD
+    """Control periods per agent step of the residual env."""
+    only: tuple[str, ...] | None = None
+    """Groups of cases to run (keys of ``GROUPS``); None: all."""
     out: str | None = None
     """JSON output path; default ``runs/benchmarks/<timestamp>.json`` in the repository."""
 
@@ -137,6 +160,8 @@ class Result:
     n_substeps: int | None
     calls: int
     """Calls per timed repeat."""
+    periods: int = 1
+    """Control periods per call (an agent step of the residual env: its agent period)."""
     times: list[float] = field(default_factory=list)
     """Seconds of each timed repeat."""
     episode_ends: int | None = None
@@ -157,7 +182,7 @@ class Result:
 
     @property
     def env_steps_per_s(self) -> float:
-        return self.calls_per_s * self.n_envs
+        return self.calls_per_s * self.n_envs * self.periods
 
     @property
     def substeps_per_s(self) -> float | None:
@@ -257,6 +282,8 @@ class Case:
     target: float | None = None
     calls: int | None = None
     """Fixed calls per repeat (the runner is warm already); None: calibrated to ``--repeat-time``."""
+    periods: int = 1
+    """Control periods per call."""
 
 
 def calibrate(run: Runner, repeat_time: float) -> int:
@@ -282,7 +309,7 @@ def measure(cases: list[Case], cfg: Config, budget: RetryBudget) -> list[Result]
     results = []
     for i, c in enumerate(cases):
         calls = c.calls if c.calls is not None else calibrate(c.run, cfg.repeat_time)
-        results.append(Result(c.group, c.case, c.n_envs, c.n_substeps, calls, target=c.target))
+        results.append(Result(c.group, c.case, c.n_envs, c.n_substeps, calls, c.periods, target=c.target))
         print(f"  calibrated {i + 1:2d}/{len(cases)}: {c.group} {c.case} N={c.n_envs} substeps={c.n_substeps}")
     ends: list[list[int | None]] = [[] for _ in cases]
     before, t0 = cpu_seconds(), time.perf_counter()
@@ -521,6 +548,74 @@ def floor_cases(cfg: Config) -> list[Case]:
 
 
 # ---------------------------------------------------------------------------------------------
+# The residual env beside what it is made of
+# ---------------------------------------------------------------------------------------------
+def residual_scenario(cfg: Config) -> quad_ftc_gym.Scenario:
+    """The residual cases' scenario: training's (digital setting, one substep)."""
+    return quad_ftc_gym.make_scenario(cfg.residual_scenario, "digital").replace(n_substeps=1)
+
+
+def same_step_runner(envs: gym.vector.VectorEnv, seed: int) -> Runner:
+    """Step a same-step vector env (the residual env too) with zero actions, ended sub-envs
+    restarting within the step; counts the episodes that ended."""
+    actions = np.zeros(envs.action_space.shape, dtype=np.float32)
+    envs.reset(seed=seed)
+
+    def run(calls: int) -> tuple[float, int | None]:
+        ends = 0
+        t0 = time.perf_counter()
+        for _ in range(calls):
+            _, _, terminated, truncated, _ = envs.step(actions)
+            ends += int(np.count_nonzero(terminated | truncated))
+        return time.perf_counter() - t0, ends
+
+    return run
+
+
+def closed_loop_runner(cfg: Config, base: str) -> Runner:
+    """``rollout``'s compiled closed loop of ``base`` on a reset ``SimBatch``, one call of ``calls``
+    control periods per block of at most ``RESTART_EVERY``, recording nothing but the first row;
+    the batch's states, step counters, active flags and the law's state are put back after each
+    block (as :func:`restarting_runner`), so every block starts from the same episodes. Counts
+    the episodes that ended (they stop for the rest of their block)."""
+    scen, n = residual_scenario(cfg), cfg.residual_envs
+    sim = SimBatch(n, scen)
+    rng = np.random.default_rng(cfg.seed)
+    for i in range(n):
+        sim.reset_one(i, rng)
+    ctrl = BASES[base].for_scenario(scen)
+    ctrl.reset(n)
+    law = compiled_law_name(ctrl)
+    assert law is not None and isinstance(ctrl, CompiledController), f"{base} has no compiled law"
+    loop = rollout.closed_loop(law, sim.parallel)
+    call = rollout.LawCall(
+        adapt=bool(ctrl.adapt), center=np.asarray(ctrl.action_map.center, dtype=np.float64),
+        half=np.asarray(ctrl.action_map.half, dtype=np.float64), u=np.zeros((n, 4)), s=np.zeros((n, 4)),
+    )  # fmt: skip
+    rec = rollout.Recording(
+        obs=np.zeros((n, 1, D.OBS_DIM), dtype=np.float32), x=np.zeros((n, 1, 8)), e=np.zeros((n, 1, 8)),
+        info=np.zeros((n, 1, D.INFO_DIM)), end_step=np.zeros(n, dtype=np.int64), end_reason=np.zeros(n, dtype=np.int8),
+    )  # fmt: skip
+    params, state = ctrl.law_args()
+    ep, st, out = sim.episode(), sim.sim_state(), sim.step_out()
+    kept = [(arr, arr.copy()) for arr in (sim.x, sim.steps, sim.active, *state)]
+
+    def run(calls: int) -> tuple[float, int | None]:
+        done, ends = 0, 0
+        t0 = time.perf_counter()
+        while done < calls:
+            block = min(RESTART_EVERY, calls - done)
+            loop(block, block + 1, sim.dt, sim.nsub, ep, st, out, sim.actions, sim.active, call, params, state, rec)
+            ends += int(np.count_nonzero(~sim.active))
+            for arr, saved in kept:
+                np.copyto(arr, saved)
+            done += block
+        return time.perf_counter() - t0, ends
+
+    return run
+
+
+# ---------------------------------------------------------------------------------------------
 # The cases
 # ---------------------------------------------------------------------------------------------
 def single_cases(cfg: Config) -> list[Case]:
@@ -599,6 +694,23 @@ def kernel_cases(cfg: Config) -> list[Case]:
             name = f"{'step_batch_parallel' if parallel else 'step_batch'} (all inactive)"
             sim = make_sim(cfg, n, cfg.substeps[0], parallel)
             out.append(Case("dispatch", name, n, cfg.substeps[0], kernel_runner(sim, parallel, active=False)))
+    return out
+
+
+def residual_cases(cfg: Config) -> list[Case]:
+    """At ``residual_envs`` envs in the training setting, side by side: the same-step vector env,
+    then per base the residual env (its compiled agent step, then its Python loop) and the
+    compiled closed loop of the same base."""
+    scen, n, period = residual_scenario(cfg), cfg.residual_envs, cfg.agent_period
+    envs = QuadAttitudeFaultVectorEnv(n, scen, autoreset_mode="same_step")
+    out = [Case("residual", "vector env, same-step", n, 1, same_step_runner(envs, cfg.seed))]
+    for base in cfg.residual_bases:
+        for compiled in (True, False):
+            env = ResidualVectorEnv(n, base, scenario=scen, agent_period=period, compiled=compiled)
+            name = f"ResidualVectorEnv {base}, {'compiled' if compiled else 'Python loop'}"
+            out.append(Case("residual", name, n, 1, same_step_runner(env, cfg.seed), periods=period))
+        if base in COMPILED_LAWS:
+            out.append(Case("residual", f"closed loop {base}", n, 1, closed_loop_runner(cfg, base)))
     return out
 
 
@@ -718,6 +830,37 @@ def analysis_tables(results: list[Result], fit: dict[str, float], cfg: Config) -
     return "\n".join(lines)
 
 
+def residual_table(results: list[Result], cfg: Config) -> str:
+    """Per base: the residual env's control steps/s (compiled agent step, Python loop) against the
+    vector env it wraps (a) and the compiled closed loop of the same base (c)."""
+    n = cfg.residual_envs
+    plain = find(results, "residual", "vector env, same-step", n, 1)
+    if plain is None:
+        return ""
+    lines = [
+        f"Residual env, {cfg.residual_scenario}, digital, 1 substep, N={n}, agent period {cfg.agent_period}: "
+        "control steps/s (env-steps/s)",
+        "",
+        "| base | (b) compiled | Python loop | (c) closed loop | (b) / (a) vector env | (b) / (c) | compiled / Python |",
+        "|---|--:|--:|--:|--:|--:|--:|",
+    ]
+    for base in cfg.residual_bases:
+        fast = find(results, "residual", f"ResidualVectorEnv {base}, compiled", n, 1)
+        slow = find(results, "residual", f"ResidualVectorEnv {base}, Python loop", n, 1)
+        loop = find(results, "residual", f"closed loop {base}", n, 1)
+        if fast is None or slow is None:
+            continue
+        b = fast.env_steps_per_s
+        c = None if loop is None else loop.env_steps_per_s
+        lines.append(
+            f"| {base} | {fmt_rate(b)} | {fmt_rate(slow.env_steps_per_s)} | {fmt_rate(c) or '-'} "
+            f"| {b / plain.env_steps_per_s:.2f} | {'-' if c is None else f'{b / c:.2f}'} "
+            f"| {b / slow.env_steps_per_s:.2f} |"
+        )
+    lines.append(f"\n(a) the same-step vector env, zero actions: {fmt_rate(plain.env_steps_per_s)} env-steps/s.")
+    return "\n".join(lines)
+
+
 def machine_info() -> dict[str, Any]:
     cpu = platform.processor()
     try:
@@ -764,6 +907,18 @@ def machine_line(m: dict[str, Any]) -> str:
     )
 
 
+#: The builders of the cases, by the ``--only`` name of their groups (``vector`` also times the
+#: vector reset, ``kernel`` also ``SimBatch.step`` and the dispatch cost).
+GROUPS: dict[str, Callable[[Config], list[Case]]] = {
+    "env": single_cases,
+    "vector": vector_cases,
+    "realistic": realistic_cases,
+    "kernel": kernel_cases,
+    "floor": floor_cases,
+    "residual": residual_cases,
+}
+
+
 def parse_args(argv: list[str] | None = None) -> Config:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--quick", action="store_true", help="short smoke run (2 repeats of 0.05 s)")
@@ -771,11 +926,17 @@ def parse_args(argv: list[str] | None = None) -> Config:
     p.add_argument("--repeat-time", type=float, help="seconds per timed repeat")
     p.add_argument("--max-retry-time", type=float, help="seconds the run may spend redoing disturbed repeats")
     p.add_argument("--episode-cycles", type=int, help="zero-action episode cycles per whole-episode repeat")
+    p.add_argument("--residual-envs", type=int, help="number of envs of the residual cases")
+    p.add_argument("--residual-bases", nargs="+", choices=sorted(BASES), help="base controllers of the residual cases")
+    p.add_argument("--only", nargs="+", choices=list(GROUPS), help="run only these groups of cases")
     p.add_argument("--out", help="JSON path (default runs/benchmarks/<timestamp>.json)")
     a = p.parse_args(argv)
     cfg = Config.quick() if a.quick else Config()
-    names = ("repeats", "repeat_time", "max_retry_time", "episode_cycles", "out")
-    changes = {k: getattr(a, k) for k in names if getattr(a, k) is not None}
+    names = ("repeats", "repeat_time", "max_retry_time", "episode_cycles", "residual_envs", "out")
+    changes: dict[str, Any] = {k: getattr(a, k) for k in names if getattr(a, k) is not None}
+    for name in ("residual_bases", "only"):
+        if getattr(a, name) is not None:
+            changes[name] = tuple(getattr(a, name))
     return dataclasses.replace(cfg, **changes)
 
 
@@ -785,9 +946,9 @@ def main(argv: list[str] | None = None) -> None:
     start = time.perf_counter()
     print(f"bench_env: {cfg}")
     budget = RetryBudget(cfg.max_retry_time)
-    cases = single_cases(cfg) + vector_cases(cfg) + realistic_cases(cfg) + kernel_cases(cfg) + floor_cases(cfg)
+    cases = [case for name, build in GROUPS.items() if cfg.only is None or name in cfg.only for case in build(cfg)]
     results = measure(cases, cfg, budget)
-    fit = overhead_fit(results, cfg.overhead_substeps)
+    fit = overhead_fit(results, cfg.overhead_substeps) if cfg.only is None or "kernel" in cfg.only else {}
     machine = {**machine_info(), "loadavg_before": load_before}
     wall = time.perf_counter() - start
 
@@ -799,8 +960,13 @@ def main(argv: list[str] | None = None) -> None:
     )
     print()
     print(markdown_table(results))
-    print()
-    print(analysis_tables(results, fit, cfg))
+    if fit:
+        print()
+        print(analysis_tables(results, fit, cfg))
+    residual = residual_table(results, cfg)
+    if residual:
+        print()
+        print(residual)
     noisy = [r for r in results if (r.max_other_load or 0.0) > NOISY_LOAD]
     if noisy:
         worst = max(r.max_other_load or 0.0 for r in noisy)
