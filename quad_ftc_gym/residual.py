@@ -348,6 +348,10 @@ class ResidualVectorEnv(VectorWrapper):
         base = self.base
         assert self.law is not None and isinstance(base, (CompiledController, Hover))
         sim = self.venv.sim_to_step()
+        # A base reset elsewhere for another batch starts again here, as act_where does: the law
+        # must find a row of its arrays for every sub-env.
+        if base.n_envs != self.num_envs:
+            base.reset(self.num_envs)
         params, state = base.law_args()
         held = HeldResidual(
             residual=residual, beta=self.beta, clip=self._clip, adapt=bool(base.adapt),

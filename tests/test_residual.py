@@ -202,6 +202,22 @@ def test_the_compiled_agent_step_with_the_parallel_env_kernel_equals_the_python_
     assert ends["terminated"] >= 5 and ends["inside a period"] >= 10, ends
 
 
+def test_a_base_reset_for_another_batch_size_starts_again_in_both_paths():
+    """A base shared with another batch (reset there for 7 envs) has arrays of 7 rows: both paths
+    start its episodes again, as ``act_where`` does, instead of running the law past them."""
+    scen = make_scenario("random-faults").replace(horizon=0.05, n_substeps=1)
+    outs = []
+    for compiled in (True, False):
+        base = NPFTC.for_scenario(scen)
+        env = ResidualVectorEnv(3, base, scenario=scen, agent_period=4, compiled=compiled)
+        env.reset(seed=0)
+        env.step(np.full((3, 4), 0.3))
+        base.reset(7)
+        outs.append([env.step(np.full((3, 4), 0.3)) for _ in range(5)])
+        assert base.n_envs == 3
+    assert_same(*outs)
+
+
 def test_a_base_without_a_compiled_law_runs_the_python_loop():
     scen = make_scenario("nominal").replace(horizon=0.05)
 
