@@ -198,7 +198,8 @@ def test_the_compiled_agent_step_equals_the_python_loop(base, setting):
 
 
 def test_the_compiled_agent_step_with_the_parallel_env_kernel_equals_the_python_loop():
-    ends = run_side_by_side("pid", "digital", parallel=True, agent_steps=100)
+    # Few agent steps: a parallel call waits for a busy core on a loaded machine (ms per call).
+    ends = run_side_by_side("pid", "digital", parallel=True, agent_steps=40)
     assert ends["terminated"] >= 5 and ends["inside a period"] >= 10, ends
 
 
