@@ -33,6 +33,7 @@ The observation (float32, no raw time; the layout is :meth:`Interface.obs_layout
   pitch [rad] (``euler``);
 - the roll, pitch and yaw rate errors [rad/s], the reference's rates and accelerations (4 + 4:
   feedforward), and Omega_t / 1000 [krad/s] (the gyroscopic term);
+- the integrals of the measured errors, saturated and scaled to [-1, 1] (``integral``);
 - the agent's last ``history`` actions, newest first (a hold of 0: hover at the start);
 - with ``privileged``: the fault state (sigma and xi per virtual channel), the disturbance and the
   rotor speeds / 1000 [krad/s], for an asymmetric critic: what a policy on a vehicle cannot see.
@@ -73,6 +74,7 @@ __all__ = [
     "LearnedPolicy",
     "env_actions",
     "features",
+    "integrate",
     "make_episodes",
     "make_interface",
 ]
@@ -96,6 +98,7 @@ _L, L_DIM = _slots(
     ("mode", 1), ("scale", 4), ("rate_max", 3), ("rate_k", 3), ("inertia", 3), ("kr", 1), ("ir", 1),
     ("half", 4), ("w_track", 4), ("s_track", 4), ("w_rate", 1), ("s_rate", 1), ("w_effort", 1),
     ("w_smooth", 1), ("failure", 1), ("history", 1), ("attitude", 1), ("privileged", 1), ("dt", 1),
+    ("integral", 4),
 )  # fmt: skip
 L_MODE, L_SCALE, L_RATE_MAX, L_RATE_K, L_INERTIA, L_KR, L_IR = (
     _L[k] for k in ("mode", "scale", "rate_max", "rate_k", "inertia", "kr", "ir")
@@ -103,7 +106,9 @@ L_MODE, L_SCALE, L_RATE_MAX, L_RATE_K, L_INERTIA, L_KR, L_IR = (
 L_HALF, L_W_TRACK, L_S_TRACK, L_W_RATE, L_S_RATE, L_W_EFFORT, L_W_SMOOTH, L_FAILURE = (
     _L[k] for k in ("half", "w_track", "s_track", "w_rate", "s_rate", "w_effort", "w_smooth", "failure")
 )
-L_HISTORY, L_ATTITUDE, L_PRIVILEGED, L_DT = (_L[k] for k in ("history", "attitude", "privileged", "dt"))
+L_HISTORY, L_ATTITUDE, L_PRIVILEGED, L_DT, L_INTEGRAL = (
+    _L[k] for k in ("history", "attitude", "privileged", "dt", "integral")
+)
 #: The tracking cost's second scale, in units of the first: half of each channel's weight is on
 #: errors near ``track_scale`` (precision), half on errors ten times larger (a pull back from afar).
 TAIL = 10.0
@@ -143,6 +148,11 @@ class Interface:
         ``"sincos"`` or ``"euler"`` (see the module docstring).
     history : int
         How many of the agent's last actions it sees (0 to 32).
+    integral : 4 floats or None
+        The integrals of the measured tracking errors, each saturated at these [m s, rad s] and
+        seen divided by them (in [-1, 1]), or None: none. A static policy has no integral action
+        of its own; with these it can learn one, and hold a biased fault or a constant
+        disturbance with no error left.
     privileged : bool
         Append the privileged entries (faults, disturbance, rotor speeds) for a critic.
     track, track_scale : 4 floats each
@@ -161,6 +171,7 @@ class Interface:
     rate_bandwidth: tuple[float, float, float] = (20.0, 20.0, 10.0)
     attitude: str = "sincos"
     history: int = 2
+    integral: tuple[float, float, float, float] | None = (0.5, 0.2, 0.2, 0.5)
     privileged: bool = False
     track: tuple[float, float, float, float] = (0.2, 0.15, 0.15, 0.1)
     track_scale: tuple[float, float, float, float] = (0.05, 0.02, 0.02, 0.05)
@@ -185,7 +196,8 @@ class Interface:
             raise ValueError(f"Interface.privileged must be True or False, got {self.privileged!r}")
         object.__setattr__(self, "history", int(self.history))
         object.__setattr__(self, "privileged", bool(self.privileged))
-        for name, size in (("scale", 4), ("rate_max", 3), ("rate_bandwidth", 3), ("track_scale", 4)):
+        names = [("scale", 4), ("rate_max", 3), ("rate_bandwidth", 3), ("track_scale", 4)]
+        for name, size in names + ([("integral", 4)] if self.integral is not None else []):
             object.__setattr__(self, name, _positive(name, getattr(self, name), size))
         if any(s > 2 for s in self.scale):
             raise ValueError(f"Interface.scale must be in (0, 2] per channel (normalised units), got {self.scale}")
@@ -210,7 +222,7 @@ class Interface:
         att = (("sin_cos_error", 6), ("sin_cos_tilt", 4)) if self.attitude == "sincos" else (("error", 3), ("tilt", 2))
         out = (
             ("e_z", 1), ("edot_z", 1), *att, ("rate_error", 3), ("ref_rate", 4), ("ref_accel", 4),
-            ("omega_t", 1), ("last_actions", 4 * self.history),
+            ("omega_t", 1), ("error_integral", 0 if self.integral is None else 4), ("last_actions", 4 * self.history),
         )  # fmt: skip
         return (*out, ("privileged", PRIVILEGED_DIM)) if self.privileged else out
 
@@ -246,6 +258,7 @@ class Interface:
         row[L_ATTITUDE] = ATTITUDE_ENCODINGS.index(self.attitude)
         row[L_PRIVILEGED] = 1.0 if self.privileged else 0.0
         row[L_DT] = control_dt
+        row[L_INTEGRAL : L_INTEGRAL + 4] = 0.0 if self.integral is None else self.integral
         return row
 
     def to_dict(self) -> dict[str, Any]:
@@ -427,7 +440,20 @@ def _env_action(lp, a0, a1, a2, a3, obs, i):
 
 
 @kernel(inline="always")
-def _features(obs, i, hist, lp, info, out):
+def _integrate(obs, i, integ, lp):
+    """Env ``i``'s error integrals after its observation ``obs[i]`` (saturated; angles wrapped)."""
+    if lp[L_INTEGRAL] > 0.0:
+        dt = lp[L_DT]
+        for c in range(4):
+            e = float(obs[i, D.O_E + c])
+            if c > 0:
+                e = _wrap(e)
+            lim = lp[L_INTEGRAL + c]
+            integ[i, c] = min(lim, max(-lim, integ[i, c] + dt * e))
+
+
+@kernel(inline="always")
+def _features(obs, i, hist, integ, lp, info, out):
     """Env ``i``'s agent observation into ``out[i]`` (``Interface.obs_layout``)."""
     o = D.O_E
     k = 0
@@ -462,6 +488,10 @@ def _features(obs, i, hist, lp, info, out):
     k += 4
     out[i, k] = float(obs[i, D.O_OMEGA_T]) / 1000.0
     k += 1
+    if lp[L_INTEGRAL] > 0.0:
+        for c in range(4):
+            out[i, k] = integ[i, c] / lp[L_INTEGRAL + c]
+            k += 1
     for h in range(int(lp[L_HISTORY])):
         for c in range(4):
             out[i, k] = hist[i, h, c]
@@ -500,10 +530,17 @@ def _cost(ebuf, i, lp, effort, smooth):
 
 
 @kernel()
-def features(obs, hist, lp, info, out):
+def features(obs, hist, integ, lp, info, out):
     """Agent observations ``out`` (N, obs_dim) of env observations ``obs`` (N, 30) float32."""
     for i in range(obs.shape[0]):
-        _features(obs, i, hist, lp, info, out)
+        _features(obs, i, hist, integ, lp, info, out)
+
+
+@kernel()
+def integrate(obs, integ, lp):
+    """The error integrals ``integ`` (N, 4) after observations ``obs`` (N, 30)."""
+    for i in range(obs.shape[0]):
+        _integrate(obs, i, integ, lp)
 
 
 @kernel()
@@ -558,12 +595,14 @@ class LearnedPolicy:
         self._k = 0
         self._a = np.zeros((0, 4))
         self._hist = np.zeros((0, max(1, interface.history), 4))
+        self._integ = np.zeros((0, 4))
         self._info = np.zeros((0, D.INFO_DIM))
 
     def reset(self, n_envs: int = 1) -> None:
         self._k = 0
         self._a = np.zeros((n_envs, 4))
         self._hist = np.zeros((n_envs, max(1, self.interface.history), 4))
+        self._integ = np.zeros((n_envs, 4))
         self._info = np.zeros((n_envs, D.INFO_DIM))
 
     def act(self, obs: np.ndarray) -> np.ndarray:
@@ -572,9 +611,10 @@ class LearnedPolicy:
             raise ValueError(f"LearnedPolicy.act takes a batch of observations (N, {D.OBS_DIM}), got {o.shape}")
         if self._a.shape[0] != o.shape[0]:
             self.reset(o.shape[0])
+        integrate(o, self._integ, self.lp)  # every control step, as the training env's kernel
         if self._k % self.agent_period == 0:
             agent_obs = np.zeros((o.shape[0], self.interface.obs_dim), dtype=np.float32)
-            features(o, self._hist, self.lp, self._info, agent_obs)
+            features(o, self._hist, self._integ, self.lp, self._info, agent_obs)
             a = np.asarray(self.agent_fn(agent_obs), dtype=np.float64)
             if a.shape != (o.shape[0], 4):
                 raise ValueError(f"the agent returned actions of shape {a.shape}, expected ({o.shape[0]}, 4)")

@@ -101,7 +101,7 @@ def test_reward_is_bounded_per_second_and_crashing_never_pays():
 @pytest.mark.parametrize("history", [0, 3])
 @pytest.mark.parametrize("privileged", [False, True])
 def test_observation_has_the_documented_layout(attitude, history, privileged):
-    iface = Interface(attitude=attitude, history=history, privileged=privileged)
+    iface = Interface(attitude=attitude, history=history, privileged=privileged, integral=(1e3, 1e3, 1e3, 1e3))
     env = LearnVectorEnv(1, "paper-tracking", interface=iface)
     obs, _ = env.reset(seed=0)
     assert obs.shape == (1, iface.obs_dim) and iface.obs_dim == sum(n for _, n in iface.obs_layout())
@@ -128,12 +128,28 @@ def test_observation_has_the_documented_layout(attitude, history, privileged):
         np.testing.assert_allclose(fields["error"], np.angle(np.exp(1j * e[1:])), rtol=1e-6)
     np.testing.assert_allclose(fields["ref_rate"], o[D.O_RD : D.O_RD + 4], rtol=1e-6)
     np.testing.assert_allclose(fields["ref_accel"], o[D.O_RDD : D.O_RDD + 4], rtol=1e-6)
+    # the integrals of the measured errors over every observation (the reset's and 20 periods')
+    assert np.all(np.abs(fields["error_integral"]) > 0) and np.all(np.abs(fields["error_integral"]) < 1e-3)
     if history:
         want = np.ravel([actions[1], actions[0], np.zeros(4)][:history])
         np.testing.assert_allclose(fields["last_actions"], want, rtol=1e-6)
     if privileged:
         np.testing.assert_allclose(fields["privileged"][:4], env.sim.info[0, D.I_SIGMA : D.I_SIGMA + 4], rtol=1e-6)
     assert "t" not in dict(iface.obs_layout())
+
+
+def test_error_integrals_sum_the_measured_errors_and_saturate():
+    iface = Interface(action_mode="hover", integral=(0.01, 1.0, 1.0, 1.0))
+    env = LearnVectorEnv(1, CALM, interface=iface)
+    x0 = [-0.5, 0.0, 0.0, 0.0, 0, 0, 0, 0]  # 1.5 m below the reference (1 m), held by hover thrust
+    obs, _ = env.reset(seed=0, options={"initial_state": x0})
+    k = dict(iface.obs_layout())
+    start = sum(n for name, n in iface.obs_layout()[: [f for f, _ in iface.obs_layout()].index("error_integral")])
+    assert k["error_integral"] == 4
+    assert obs[0, start] == pytest.approx(-1.5e-3 / 0.01, rel=1e-4)  # one control period of -1.5 m
+    for _ in range(2):
+        obs, *_ = env.step(np.zeros((1, 4)))
+    assert obs[0, start] == -1.0  # saturated at -0.01 m s
 
 
 def test_euler_attitude_wraps_the_yaw_error():

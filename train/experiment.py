@@ -40,8 +40,10 @@ from train.train import scratch_rank
 __all__ = ["EVAL_FREQ", "experiment_sweep", "hyperparams_file", "reselect", "run_name", "ship", "ship_name"]
 
 
-#: Validation interval of the learning task's runs [agent steps]: PPO there trains 10-20x faster.
+#: Validation and checkpoint intervals of the learning task's runs [agent steps]: PPO there
+#: trains 10-20x faster than on the residual task.
 LEARN_EVAL_FREQ = {"ppo": 1_000_000, "sac": 100_000}
+LEARN_CHECKPOINT_FREQ = {"ppo": 4_000_000, "sac": 500_000}
 
 
 def experiment_sweep(
@@ -60,7 +62,8 @@ def experiment_sweep(
         "eval_freq": {a: (EVAL_FREQ if interface is None else LEARN_EVAL_FREQ)[a] for a in algos}
     }
     if interface is not None:
-        train.update(interface=interface, **({} if episodes is None else {"episodes": episodes}))
+        train.update(interface=interface, checkpoint_freq={a: LEARN_CHECKPOINT_FREQ[a] for a in algos},
+                     **({} if episodes is None else {"episodes": episodes}))  # fmt: skip
     return SweepSpec(out.name, {"algo": algos, "base": bases, "seed": seeds}, budget=budget, train=train)
 
 

@@ -39,9 +39,11 @@ from quad_ftc_gym.interface import (
     _cost,
     _env_action,
     _features,
+    _integrate,
     _push,
     _wrap,
     features,
+    integrate,
     make_episodes,
     make_interface,
 )
@@ -54,8 +56,8 @@ DEFAULT_AGENT_PERIOD = 10
 
 def _agent_step(
     steps, x, ebuf, abuf, rotor, sens, rng, actions, plant, cfg, events, dist_off, dist_sin, ref_off, ref_sin, ref_step,
-    max_steps, dt, nsub, obs, rew, info, reason, act, hist, lp, period, box, agent_obs, reward, terminated, truncated,
-    ended_by,
+    max_steps, dt, nsub, obs, rew, info, reason, act, hist, integ, lp, period, box, agent_obs, reward, terminated,
+    truncated, ended_by,
 ):  # fmt: skip
     """One agent step of every env: ``period`` control periods with ``act`` (N, 4) held (mapped
     by ``lp``), the reward summed, an env whose episode ends stopped there (the env's reasons,
@@ -88,11 +90,12 @@ def _agent_step(
                 ended_by[i] = code
                 break
             total += dt * (1.0 - _cost(ebuf, i, lp, effort, smooth))
+            _integrate(obs, i, integ, lp)
             if steps[i] >= max_steps[i]:
                 tr = True
                 break
         _push(hist, i, a0, a1, a2, a3)
-        _features(obs, i, hist, lp, info, agent_obs)
+        _features(obs, i, hist, integ, lp, info, agent_obs)
         reward[i] = total
         terminated[i] = te
         truncated[i] = tr
@@ -177,6 +180,7 @@ class LearnVectorEnv(VectorEnv):
         self._kernel = agent_step_parallel if self._sim.parallel else agent_step
         self._lp = self.interface.pack(scen.nominal, scen.control_dt)
         self._hist = np.zeros((self.num_envs, max(1, self.interface.history), 4))
+        self._integ = np.zeros((self.num_envs, 4))
         self._act = np.zeros((self.num_envs, 4))
         dim = self.interface.obs_dim
         self._obs = np.zeros((self.num_envs, dim), dtype=np.float32)
@@ -233,8 +237,10 @@ class LearnVectorEnv(VectorEnv):
         z_min = self.scenario.z_floor + ep.floor_margin
         info = sim.reset_one(i, rng, opts, start_step=start, window=self._window, offset=offset, z_min=z_min)
         self._hist[i] = 0.0
+        self._integ[i] = 0.0
         j = slice(i, i + 1)
-        features(sim.obs[j], self._hist[j], self._lp, sim.info[j], self._obs[j])
+        integrate(sim.obs[j], self._integ[j], self._lp)  # the first observation counts, as in LearnedPolicy
+        features(sim.obs[j], self._hist[j], self._integ[j], self._lp, sim.info[j], self._obs[j])
         return info
 
     def reset(self, *, seed: int | Sequence[int | None] | None = None, options: dict[str, Any] | None = None):
@@ -285,8 +291,8 @@ class LearnVectorEnv(VectorEnv):
         ended = self._kernel(
             s.steps, s.x, s.ebuf, s.abuf, s.rotor, s.sens, s.rng, s.actions, s.plant, s.cfg, s.events, s.dist_off,
             s.dist_sin, s.ref_off, s.ref_sin, s.ref_step, s.max_steps, s.dt, s.nsub, s.obs, s.rew, s.info, s.reason,
-            self._act, self._hist, self._lp, self.agent_period, self._box, self._obs, self._reward, self._terminated,
-            self._truncated, self._ended_by,
+            self._act, self._hist, self._integ, self._lp, self.agent_period, self._box, self._obs, self._reward,
+            self._terminated, self._truncated, self._ended_by,
         )  # fmt: skip
         self.agent_steps += self.num_envs
         terminated, truncated = self._terminated.copy(), self._truncated.copy()
@@ -305,8 +311,7 @@ class LearnVectorEnv(VectorEnv):
             }
             infos["_final_info"] = done
             for j in np.flatnonzero(done):
-                self._start(int(j))
-            infos["t"][done] = s.info[done, D.I_T_OBS]
+                infos["t"][j] = self._start(int(j))["t"]  # the new episode's start
         return self._obs.copy(), self._reward.copy(), terminated, truncated, infos
 
     def __repr__(self) -> str:
@@ -336,9 +341,10 @@ class LearnEnv(gym.Env[np.ndarray, np.ndarray]):
 
     ``Box(-inf, inf, (obs_dim,), float32)``, no raw time: altitude error and rate (saturated),
     attitude errors as sin and cos (or wrapped Euler errors), the tilt, rate errors, the
-    reference's rates and accelerations, Omega_t, the last ``history`` actions (default 2), and
-    optionally privileged entries for a critic; ``Interface.obs_layout()`` lists them (24 + 4 k
-    entries with ``sincos``, 19 + 4 k with ``euler``).
+    reference's rates and accelerations, Omega_t, the saturated integrals of the errors, the last
+    ``history`` actions (default 2), and optionally privileged entries for a critic;
+    ``Interface.obs_layout()`` lists them (28 + 4 k entries with ``sincos``, 23 + 4 k with
+    ``euler``).
 
     ## Rewards
 

@@ -10,8 +10,8 @@ QuadAttitudeFault-v1:
   policy: 'MlpPolicy'
   normalize: "{'norm_obs': True, 'norm_reward': True, 'gamma': 0.99}"
   n_steps: 32
-  batch_size: 16384
-  n_epochs: 2
+  batch_size: 8192
+  n_epochs: 4
   gamma: 0.99
   gae_lambda: 0.95
   learning_rate: !!float 3e-4
@@ -19,4 +19,4 @@ QuadAttitudeFault-v1:
   ent_coef: 0.0
   vf_coef: 1.0
   max_grad_norm: 0.5
-  policy_kwargs: "dict(log_std_init=-0.7, ortho_init=True, activation_fn=nn.Tanh, net_arch=dict(pi=[64, 64], vf=[64, 64]))"
+  policy_kwargs: "dict(log_std_init=-0.7, ortho_init=True, activation_fn=nn.Tanh, net_arch=dict(pi=[64, 64], vf=[128, 128]))"
