@@ -74,6 +74,7 @@ from quad_ftc_gym import rollout
 from quad_ftc_gym.batch import PARALLEL_THRESHOLD, SimBatch
 from quad_ftc_gym.controllers import BASES, COMPILED_LAWS, CompiledController, compiled_law_name
 from quad_ftc_gym.envs import QuadAttitudeFaultVectorEnv
+from quad_ftc_gym.envs.learn import LearnVectorEnv
 from quad_ftc_gym.residual import DEFAULT_AGENT_PERIOD, ResidualVectorEnv
 from quad_ftc_gym.scenarios import DIGITAL_SUBSTEPS
 
@@ -711,6 +712,13 @@ def residual_cases(cfg: Config) -> list[Case]:
             out.append(Case("residual", name, n, 1, same_step_runner(env, cfg.seed), periods=period))
         if base in COMPILED_LAWS:
             out.append(Case("residual", f"closed loop {base}", n, 1, closed_loop_runner(cfg, base)))
+    # From scratch on the learning task: its compiled agent step, on the benchmark's episodes (as
+    # the vector env's) and on the training episodes (5 s windows, exploring starts: many resets)
+    for episodes in ("benchmark", "explore"):
+        env = LearnVectorEnv(n, scen, interface="ctbr", episodes=episodes, agent_period=period)
+        out.append(
+            Case("residual", f"LearnVectorEnv ctbr, {episodes}", n, 1, same_step_runner(env, cfg.seed), periods=period)
+        )
     return out
 
 
@@ -857,6 +865,12 @@ def residual_table(results: list[Result], cfg: Config) -> str:
             f"| {b / plain.env_steps_per_s:.2f} | {'-' if c is None else f'{b / c:.2f}'} "
             f"| {b / slow.env_steps_per_s:.2f} |"
         )
+    for episodes in ("benchmark", "explore"):
+        learn = find(results, "residual", f"LearnVectorEnv ctbr, {episodes}", n, 1)
+        if learn is not None:
+            b = learn.env_steps_per_s
+            lines.append(f"| from scratch, QuadAttitudeFault-v1 ctbr, {episodes} episodes | {fmt_rate(b)} | - | - "
+                         f"| {b / plain.env_steps_per_s:.2f} | - | - |")  # fmt: skip
     lines.append(f"\n(a) the same-step vector env, zero actions: {fmt_rate(plain.env_steps_per_s)} env-steps/s.")
     return "\n".join(lines)
 

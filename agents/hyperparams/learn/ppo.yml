@@ -6,7 +6,7 @@
 # is zeroed: a fresh agent commands hover thrust and zero body rates.
 QuadAttitudeFault-v1:
   n_envs: 1024
-  n_timesteps: !!float 2e7
+  n_timesteps: !!float 1.2e7
   policy: 'MlpPolicy'
   normalize: "{'norm_obs': True, 'norm_reward': True, 'gamma': 0.99}"
   n_steps: 32
