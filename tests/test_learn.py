@@ -196,8 +196,8 @@ def test_curriculum_raises_the_share_of_faulty_episodes():
     assert env.fault_share() == 1.0
 
 
-@pytest.mark.parametrize("mode", ["ctbr", "hover"])
-def test_training_env_equals_the_evaluation_policy(mode):
+@pytest.mark.parametrize(("mode", "setting"), [("ctbr", "digital"), ("hover", "digital"), ("ctbr", "realistic")])
+def test_training_env_equals_the_evaluation_policy(mode, setting):
     """What the agent sees in the training env is what LearnedPolicy gives it in rollout.simulate:
     the same observations, bit for bit, up to the same end."""
     rng = np.random.default_rng(0)
@@ -207,7 +207,7 @@ def test_training_env_equals_the_evaluation_policy(mode):
     def agent(o):
         return np.tanh(o.astype(np.float64) @ w)
 
-    scen = make_scenario("heldout-faults").replace(horizon=2.0)
+    scen = make_scenario("heldout-faults", setting).replace(horizon=2.0)
     env = LearnVectorEnv(1, scen, interface=iface)
     obs, _ = env.reset(seed=[903], options={"fault_index": 903})
     seen_env = [obs[0].copy()]
