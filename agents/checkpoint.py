@@ -89,7 +89,7 @@ class ResidualSpec:
     @property
     def label(self) -> str:
         if self.interface is not None:
-            return f"{self.algo}+{self.interface.action_mode}"
+            return f"{self.algo}+{self.interface.action_mode}" + ("-privileged" if self.interface.privileged else "")
         return f"{self.algo}+{self.base}"
 
 

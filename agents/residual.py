@@ -148,6 +148,9 @@ def build_agent(
         raise ValueError(f"unknown algorithm {algo!r}; valid: {sorted(ALGOS)}")
     kwargs = {k: v for k, v in hyperparams.items() if k not in ZOO_KEYS}
     policy = hyperparams.get("policy", "MlpPolicy")
+    obs_dim = int(env.observation_space.shape[0]) if env.observation_space.shape else 0
+    if actor_dim is not None and actor_dim < obs_dim and policy == "MlpPolicy" and algo == "ppo":
+        policy = "AsymmetricPolicy"  # privileged entries: for the critic only, never the actor
     if policy == "AsymmetricPolicy":  # the actor sees all but the privileged entries
         if actor_dim is None:
             raise ValueError("policy AsymmetricPolicy is for the learning task with Interface(privileged=True)")
@@ -305,7 +308,8 @@ class Checkpoint:
         return np.clip(z, -norm["clip_obs"], norm["clip_obs"]).astype(np.float32)
 
     def residual(self, agent_obs: np.ndarray) -> np.ndarray:
-        """Deterministic residuals (N, 4) for agent observations (N, 34)."""
+        """Deterministic actions (N, 4) for agent observations (N, spec.obs_dim): residuals, or a
+        from-scratch agent's on the learning task."""
         act = deterministic_actions(self.model.policy)  # nothing cached: a copy or a new model stays right
         return np.asarray(act(self.normalize(agent_obs)), dtype=np.float64)
 

@@ -433,6 +433,13 @@ class SimBatch:
         self.scenarios[i] = scen
         self.schedules[i] = sched
         self.disturbances[i] = dist
+        if not (is_whole(start_step, 0) and start_step < max(self.max_steps[i], 1)) or (
+            window is not None and not is_whole(window)
+        ):
+            raise ValueError(
+                f"an episode must start within its horizon of {self.max_steps[i]} control steps (got start_step "
+                f"{start_step!r}) and last a whole number >= 1 of them (got window {window!r})"
+            )
         t0 = start_step * self.dt  # the kernel's time of a step, bit for bit
         if offset is not None:
             ref = D.eval_signal(self.ref_off[i], self.ref_sin[i], self.ref_step[i], t0)

@@ -12,8 +12,9 @@ mode       the env's normalised action ``a_env`` (``dynamics``' action map: thru
 raw        ``a_env = a``: ``QuadAttitudeFault-v0``'s box (thrust 19.6 +- 137.2 N, roll and
            pitch torque +- 15.7 N m, yaw torque +- 156.8 N m on the default airframe)
 hover      ``a_env = scale * a``: hover-centred thrust and torques at the authority the task
-           needs (default ``scale`` (0.25, 0.3, 0.3, 0.1): thrust 0 to 2.75 m g, so that a 50 %
-           loss of thrust is held with 40 % to spare; roll and pitch +- 4.7 N m, yaw +- 15.7 N m,
+           needs (default ``scale`` (0.25, 0.3, 0.3, 0.1): thrust -0.75 to 2.75 m g (the rotors
+           reverse), so that a 50 % loss of thrust still leaves 1.375 m g; roll and pitch
+           +- 4.7 N m, yaw +- 15.7 N m,
            twice the paper's disturbance torques, for 50 % losses of effectiveness)
 ctbr       collective thrust and body rates: thrust as ``hover``; ``a[1:]`` are body-rate
            setpoints ``rate_max * a[1:]`` [rad/s] tracked by an onboard rate loop at the control
@@ -141,9 +142,9 @@ class Interface:
         ``ctbr``: the roll, pitch and yaw rate setpoints at ``a = +-1`` [rad/s].
     rate_bandwidth : 3 floats
         ``ctbr``: the rate loop's bandwidth per axis [rad/s]: a first-order response on the
-        nominal plant (20 rad/s: a 50 ms time constant, half the agent's 100 ms period at the
-        default 10 control steps per decision; a 1 rad/s step then asks for 25 N m of roll
-        torque at first, so larger steps saturate and respond slower).
+        nominal plant (20 rad/s: a 50 ms time constant, 5 agent periods at the default 10 control
+        steps of 1 ms per decision; a 1 rad/s step then asks for 25 N m of roll torque at
+        first, so larger steps saturate and respond slower).
     attitude : str
         ``"sincos"`` or ``"euler"`` (see the module docstring).
     history : int
@@ -343,10 +344,22 @@ class Episodes:
         if len(limit) != 4 or not all(v > 0 for v in limit):  # inf: no limit
             raise ValueError(f"Episodes.error_limit must be 4 numbers > 0 (inf: none), got {self.error_limit!r}")
         object.__setattr__(self, "error_limit", limit)
+        for name, k in (("dz", 0), ("tilt", 1), ("yaw", 3)):
+            if getattr(self, name) >= limit[k]:
+                raise ValueError(
+                    f"Episodes.{name} = {getattr(self, name)!r} reaches error_limit[{k}] = {limit[k]!r}: episodes would "
+                    "start outside the box that ends them"
+                )
         if not (math.isfinite(self.floor_margin) and self.floor_margin >= 0):
             raise ValueError(f"Episodes.floor_margin must be finite and >= 0 m, got {self.floor_margin!r}")
-        if self.window is not None and not (math.isfinite(self.window) and self.window > 0):
+        if self.window is not None and (
+            isinstance(self.window, bool) or not isinstance(self.window, (int, float)) or not 0 < self.window < math.inf
+        ):
             raise ValueError(f"Episodes.window must be > 0 seconds or None, got {self.window!r}")
+        if not isinstance(self.random_start, (bool, np.bool_)):
+            raise ValueError(f"Episodes.random_start must be True or False, got {self.random_start!r}")
+        if isinstance(self.fault_ramp, np.integer):
+            object.__setattr__(self, "fault_ramp", int(self.fault_ramp))
         for name in ("tilt", "rate", "dz", "dvz", "yaw", "fault_start"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0):

@@ -34,7 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
-from train.sweep import EVAL_FREQ, SweepSpec, hyperparams_file, run_local, run_name, run_sweep
+from train.sweep import EVAL_FREQ, SweepSpec, hyperparams_file, learning_task_name, run_local, run_name, run_sweep
 from train.train import scratch_rank
 
 __all__ = ["EVAL_FREQ", "experiment_sweep", "hyperparams_file", "reselect", "run_name", "ship", "ship_name"]
@@ -67,10 +67,12 @@ def experiment_sweep(
     return SweepSpec(out.name, {"algo": algos, "base": bases, "seed": seeds}, budget=budget, train=train)
 
 
-def ship_name(algo: str, base: str, budget: float = 1.0, interface: str | None = None) -> str:
+def ship_name(
+    algo: str, base: str, budget: float = 1.0, interface: str | None = None, episodes: str | None = None
+) -> str:
     """``checkpoints/`` folder of an algorithm x base (x budget): ``sac-npftc``, ``ppo-scratch-x5``,
-    and on the learning task ``ppo-ctbr``."""
-    task = interface if interface is not None else "scratch" if base == "none" else base
+    and on the learning task ``ppo-ctbr`` (``ppo-ctbr-<episodes>`` on other training episodes)."""
+    task = learning_task_name(interface, episodes) if interface is not None else "scratch" if base == "none" else base
     return f"{algo}-{task}" + ("" if budget == 1.0 else f"-x{budget:g}")
 
 
@@ -148,7 +150,7 @@ def ship(out: Path, dest: Path = SHIP_DIR, learns_below: float | None = None) ->
     score (ITAE / base ITAE) is below this; an agent that does not is left out, and a copy shipped
     earlier under its name is removed with its row."""
     check_learns_below(learns_below)
-    groups: dict[tuple[str, str, float, str | None], list[tuple[tuple[float, ...], Path]]] = {}
+    groups: dict[tuple[str, str, float, str | None, str | None], list[tuple[tuple[float, ...], Path]]] = {}
     for summary in sorted(out.glob("*/summary.json")):
         run = summary.parent
         cfg = json.loads((run / "config.json").read_text())["config"]
@@ -164,7 +166,8 @@ def ship(out: Path, dest: Path = SHIP_DIR, learns_below: float | None = None) ->
         rank: tuple[float, ...] = (score,)
         if cfg["base"] == "none":
             rank = scratch_rank(val.get("failures", 0), val.get("survival", 0.0), score)
-        key = (cfg["algo"], cfg["base"], _budget(run, cfg), cfg.get("interface"))
+        interface = cfg.get("interface")
+        key = (cfg["algo"], cfg["base"], _budget(run, cfg), interface, cfg.get("episodes") if interface else None)
         groups.setdefault(key, []).append((rank, run))
     if not groups:
         raise SystemExit(f"no finished runs (summary.json) in {out}")
@@ -178,10 +181,10 @@ def ship(out: Path, dest: Path = SHIP_DIR, learns_below: float | None = None) ->
                     cells.insert(4, "-")
                 rows[cells[0].strip("`")] = cells
     shipped = []
-    for (algo, base, budget, interface), runs in sorted(groups.items(), key=lambda g: str(g[0])):
+    for (algo, base, budget, interface, episodes), runs in sorted(groups.items(), key=lambda g: str(g[0])):
         rank, run = min(runs)
         score = rank[-1]  # the validation score, last in every rank
-        target = dest / ship_name(algo, base, budget, interface)
+        target = dest / ship_name(algo, base, budget, interface, episodes)
         if learns_below is not None and base != "none" and not score < learns_below:
             print(f"not shipping {target.name}: its best seed ({run.name}) scores {score:.3f} on validation, "
                   f"not below {learns_below:g}: too close to {base} alone")  # fmt: skip

@@ -90,6 +90,12 @@ def run_name(algo: str, base: str, seed: int, budget: float = 1.0) -> str:
     return f"{algo}-{base}-seed{seed}" + ("" if budget == 1.0 else f"-x{budget:g}")
 
 
+def learning_task_name(interface: str, episodes: str | None = None) -> str:
+    """An interface's name in run and checkpoint names, with its training episodes unless the
+    default (``explore``): ``ctbr``, ``ctbr-explore-curriculum``."""
+    return interface if episodes in (None, "explore") else f"{interface}-{episodes}"
+
+
 def _entry(data: dict[str, Any]) -> str:
     """The task a hyperparameter file's entry is for (``agents.hyperparams.ENV_IDS``)."""
     from agents.hyperparams import ENV_IDS
@@ -242,7 +248,8 @@ class SweepSpec:
 
     def folder_name(self, config: dict[str, Any], trial_id: str = "") -> str:
         kw, _ = self.trial_settings(config)
-        name = run_name(kw["algo"], kw.get("interface") or kw["base"], int(kw["seed"]), float(self.budget))
+        task = kw["base"] if not kw.get("interface") else learning_task_name(kw["interface"], kw.get("episodes"))
+        name = run_name(kw["algo"], task, int(kw["seed"]), float(self.budget))
         return name if self.named_by_run or not trial_id else f"{name}-{trial_id}"
 
     def to_dict(self) -> dict[str, Any]:

@@ -125,6 +125,9 @@ class TrainConfig:
                 raise ValueError(f"unknown interface {self.interface!r}; valid: {sorted(INTERFACES)}")
             if self.base != "none":
                 raise ValueError(f"--interface trains from scratch: give --base none, not --base {self.base}")
+            if INTERFACES[self.interface].privileged and self.algo != "ppo":
+                raise ValueError(f"--interface {self.interface} has privileged entries for an asymmetric critic, which "
+                                 "only PPO has here (agents.policies); use --algo ppo or an interface without them")  # fmt: skip
         if self.episodes not in EPISODES:
             raise ValueError(f"unknown training episodes {self.episodes!r}; valid: {sorted(EPISODES)}")
         if self.interface is not None and self.hyperparams is None:  # the learning task's own files
@@ -436,7 +439,9 @@ def _run_folder(cfg: TrainConfig, run_dir: Path | None = None) -> Path:
             raise FileExistsError(f"{run_dir} holds a run already; continue it with --resume {run_dir}")
         return run_dir
     stamp = time.strftime("%Y%m%d-%H%M%S", time.gmtime())
-    task = cfg.base if cfg.interface is None else cfg.interface
+    from train.sweep import learning_task_name
+
+    task = cfg.base if cfg.interface is None else learning_task_name(cfg.interface, cfg.episodes)
     run = Path(cfg.out) / (cfg.name or f"{cfg.algo}-{task}-seed{cfg.seed}-{stamp}")
     if run.exists():
         raise FileExistsError(f"run folder {run} exists; continue it with --resume {run} or pick another --name")
@@ -551,6 +556,8 @@ def train(
                 f"{_resume_hint(run, cfg.algo)}"
             ) from e
         state = _reconcile(run, dict(meta["train_state"]), int(model.num_timesteps))
+        if spec.interface is not None:  # the curriculum goes on where it was
+            env.set_attr("agent_steps", int(model.num_timesteps))
         print(f"resuming {run} at step {model.num_timesteps} of {total}")
     callback = _callback(run, cfg, spec, state, total, on_validation)
     start = int(model.num_timesteps)

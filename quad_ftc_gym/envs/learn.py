@@ -230,6 +230,8 @@ class LearnVectorEnv(VectorEnv):
         if ep.explores:
             lo = np.array([ep.dz, ep.tilt, ep.tilt, ep.yaw, ep.dvz, ep.rate, ep.rate, ep.rate])
             offset = rng.uniform(-lo, lo)
+        elif start > 0:  # a later start without offsets: on the reference there, not at t = 0's state
+            offset = np.zeros(8)
         share = self.fault_share()
         if share < 1.0 and rng.random() >= share:
             opts.setdefault("fault_schedule", self._none_faults)
@@ -332,7 +334,7 @@ class LearnEnv(gym.Env[np.ndarray, np.ndarray]):
     ## Action Space
 
     ``Box(-1, 1, (4,), float32)``; ``a = 0`` is hover in every mode. ``action_mode`` ``"ctbr"``
-    (default): collective thrust (hover +- 0.25 of v0's thrust range, 0 to 2.75 m g) and roll,
+    (default): collective thrust (hover +- 0.25 of v0's thrust range: -0.75 to 2.75 m g) and roll,
     pitch and yaw rate setpoints (+- 2, 2, 1 rad/s) tracked by an onboard rate loop of bandwidth
     20, 20, 10 rad/s; ``"hover"``: v0's thrust and torques scaled to (0.25, 0.3, 0.3, 0.1) of its
     ranges; ``"raw"``: v0's action.
@@ -344,7 +346,7 @@ class LearnEnv(gym.Env[np.ndarray, np.ndarray]):
     reference's rates and accelerations, Omega_t, the saturated integrals of the errors, the last
     ``history`` actions (default 2), and optionally privileged entries for a critic;
     ``Interface.obs_layout()`` lists them (28 + 4 k entries with ``sincos``, 23 + 4 k with
-    ``euler``).
+    ``euler``; 4 fewer without the integrals, 16 more with the privileged entries).
 
     ## Rewards
 
