@@ -267,12 +267,7 @@ class Interface:
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> Interface:
-        known = {f.name for f in fields(cls)}
-        unknown = set(d) - known
-        if unknown:
-            raise ValueError(f"unknown Interface field(s) {sorted(unknown)}; valid: {sorted(known)}")
-        values: dict[str, Any] = {k: tuple(v) if isinstance(v, list) else v for k, v in d.items()}
-        return cls(**values)
+        return make_interface(dict(d))
 
 
 #: Named interfaces (``python -m train --interface NAME``).
@@ -284,16 +279,27 @@ INTERFACES: dict[str, Interface] = {
 }
 
 
-def make_interface(spec: str | Interface | Mapping[str, Any]) -> Interface:
-    if isinstance(spec, Interface):
+def _named(spec: Any, cls: Any, table: Mapping[str, Any], what: str) -> Any:
+    """``spec`` as a ``cls``: itself, the entry of that name in ``table``, or built from its dict."""
+    if isinstance(spec, cls):
         return spec
     if isinstance(spec, str):
-        if spec not in INTERFACES:
-            raise ValueError(f"unknown interface {spec!r}; valid: {sorted(INTERFACES)} (or an Interface)")
-        return INTERFACES[spec]
+        if spec not in table:
+            raise ValueError(f"unknown {what} {spec!r}; valid: {sorted(table)} (or a {cls.__name__})")
+        return table[spec]
     if isinstance(spec, Mapping):
-        return Interface.from_dict(spec)
-    raise TypeError(f"an interface is a name, an Interface or its dict, got {spec!r}")
+        known = {f.name for f in fields(cls)}
+        unknown = set(spec) - known
+        if unknown:
+            raise ValueError(f"unknown {cls.__name__} field(s) {sorted(unknown)}; valid: {sorted(known)}")
+        return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in spec.items()})
+    raise TypeError(f"{what} is a name, a {cls.__name__} or its dict, got {spec!r}")
+
+
+def make_interface(spec: str | Interface | Mapping[str, Any]) -> Interface:
+    """An :class:`Interface`: itself, one of ``INTERFACES`` by name, or from its dict."""
+    out: Interface = _named(spec, Interface, INTERFACES, "interface")
+    return out
 
 
 @dataclass(frozen=True)
@@ -392,11 +398,7 @@ class Episodes:
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> Episodes:
-        known = {f.name for f in fields(cls)}
-        unknown = set(d) - known
-        if unknown:
-            raise ValueError(f"unknown Episodes field(s) {sorted(unknown)}; valid: {sorted(known)}")
-        return cls(**d)
+        return make_episodes(dict(d))
 
     def replace(self, **changes: Any) -> Episodes:
         return replace(self, **changes)
@@ -411,15 +413,9 @@ EPISODES: dict[str, Episodes] = {
 
 
 def make_episodes(spec: str | Episodes | Mapping[str, Any]) -> Episodes:
-    if isinstance(spec, Episodes):
-        return spec
-    if isinstance(spec, str):
-        if spec not in EPISODES:
-            raise ValueError(f"unknown training episodes {spec!r}; valid: {sorted(EPISODES)} (or an Episodes)")
-        return EPISODES[spec]
-    if isinstance(spec, Mapping):
-        return Episodes.from_dict(spec)
-    raise TypeError(f"training episodes are a name, an Episodes or its dict, got {spec!r}")
+    """:class:`Episodes`: itself, one of ``EPISODES`` by name, or from its dict."""
+    out: Episodes = _named(spec, Episodes, EPISODES, "training episodes")
+    return out
 
 
 # ---------------------------------------------------------------------------------------------

@@ -31,6 +31,7 @@ from quad_ftc_gym._cache import kernel, specialize
 from quad_ftc_gym._checks import bool_mask, is_whole, real_array
 from quad_ftc_gym.batch import SimBatch
 from quad_ftc_gym.disturbances import Disturbance
+from quad_ftc_gym.envs.vector import sub_env_seeds
 from quad_ftc_gym.faults import FaultSchedule
 from quad_ftc_gym.interface import (
     L_FAILURE,
@@ -250,16 +251,7 @@ class LearnVectorEnv(VectorEnv):
         mask = bool_mask(opts.pop("reset_mask", np.ones(self.num_envs, dtype=np.bool_)), self.num_envs, "reset_mask")
         if not self._started and not mask.all():
             raise ValueError("the first reset() must reset every sub-env: leave out reset_mask, or set it all True")
-        if seed is None:
-            seeds: list[int | None] = [None] * self.num_envs
-        elif isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
-            seeds = [int(seed) + i for i in range(self.num_envs)]
-        elif isinstance(seed, (Sequence, np.ndarray)) and not isinstance(seed, str):
-            seeds = [None if s is None else int(s) for s in seed]
-            if len(seeds) != self.num_envs:
-                raise ValueError(f"got {len(seeds)} seeds for {self.num_envs} envs")
-        else:
-            raise TypeError(f"seed must be a whole number, one seed or None per sub-env, or None; got {seed!r}")
+        seeds = sub_env_seeds(seed, self.num_envs)
         infos: dict[str, Any] = {}
         first = not self._started
         for i in np.flatnonzero(mask):

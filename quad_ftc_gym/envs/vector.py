@@ -34,6 +34,23 @@ def _python_int(value: Any) -> Any:
     return int(value) if isinstance(value, np.integer) else value
 
 
+def sub_env_seeds(seed: Any, n: int) -> list[int | None]:
+    """One seed per sub-env from a vector env's ``reset(seed=...)``: ``seed + i`` for a whole
+    number, the list as given (numpy integers as Python ints), or None for each."""
+    if seed is None:
+        return [None] * n
+    if isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
+        return [int(seed) + i for i in range(n)]
+    if isinstance(seed, (Sequence, np.ndarray)) and not isinstance(seed, str):
+        seeds = [_python_int(s) for s in seed]
+        if len(seeds) != n:
+            raise ValueError(f"got {len(seeds)} seeds for {n} envs")
+        return seeds
+    raise TypeError(
+        f"seed must be a whole number (sub-env i takes seed + i), one seed or None per sub-env, or None; got {seed!r}"
+    )
+
+
 def _holders(arrays: tuple[np.ndarray, ...]) -> int:
     """The most references any of ``arrays`` has (a view of an array is one more of its base)."""
     return max(sys.getrefcount(a) for a in arrays)
@@ -191,19 +208,7 @@ class QuadAttitudeFaultVectorEnv(VectorEnv):
         mask = bool_mask(opts.pop("reset_mask", self._all), self.num_envs, "reset_mask")
         if not self._started and not mask.all():
             raise ValueError("the first reset() must reset every sub-env: leave out reset_mask, or set it all True")
-        if seed is None:
-            seeds: list[int | None] = [None] * self.num_envs
-        elif isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
-            seeds = [int(seed) + i for i in range(self.num_envs)]
-        elif isinstance(seed, (Sequence, np.ndarray)) and not isinstance(seed, str):
-            seeds = [_python_int(s) for s in seed]
-            if len(seeds) != self.num_envs:
-                raise ValueError(f"got {len(seeds)} seeds for {self.num_envs} envs")
-        else:
-            raise TypeError(
-                f"seed must be a whole number (sub-env i takes seed + i), one seed or None per sub-env, or None; "
-                f"got {seed!r}"
-            )
+        seeds = sub_env_seeds(seed, self.num_envs)
         info: dict[str, Any] = {}
         resets = []
         self._needs_reset = True
