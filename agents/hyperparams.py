@@ -42,7 +42,7 @@ __all__ = [
 
 ENV_ID = "QuadAttitudeFaultResidual-v0"
 #: The tasks a hyperparameter file may have an entry for: the residual task, the learning task.
-ENV_IDS = (ENV_ID, "QuadAttitudeFault-v1")
+ENV_IDS = (ENV_ID, "QuadAttitudeFaultLearn-v0")
 HYPERPARAMS_DIR = Path(__file__).with_name("hyperparams")
 #: Zoo's keys that are not SB3 constructor arguments.
 ZOO_KEYS = ("n_envs", "n_timesteps", "policy", "normalize")
@@ -144,7 +144,7 @@ def load_hyperparams(algo: str, path: str | Path | None = None, env_id: str | No
     key and value checked against ``algo`` (:func:`check_hyperparams`).
 
     ``path`` defaults to ``agents/hyperparams/<algo>.yml``; ``env_id`` to the file's entry for
-    one of ``ENV_IDS`` (the residual task, or the learning task ``QuadAttitudeFault-v1``).
+    one of ``ENV_IDS`` (the residual task, or the learning task ``QuadAttitudeFaultLearn-v0``).
     """
     file = Path(path) if path is not None else HYPERPARAMS_DIR / f"{algo}.yml"
     if not file.is_file():

@@ -869,7 +869,7 @@ def residual_table(results: list[Result], cfg: Config) -> str:
         learn = find(results, "residual", f"LearnVectorEnv ctbr, {episodes}", n, 1)
         if learn is not None:
             b = learn.env_steps_per_s
-            lines.append(f"| from scratch, QuadAttitudeFault-v1 ctbr, {episodes} episodes | {fmt_rate(b)} | - | - "
+            lines.append(f"| from scratch, QuadAttitudeFaultLearn-v0 ctbr, {episodes} episodes | {fmt_rate(b)} | - | - "
                          f"| {b / plain.env_steps_per_s:.2f} | - | - |")  # fmt: skip
     lines.append(f"\n(a) the same-step vector env, zero actions: {fmt_rate(plain.env_steps_per_s)} env-steps/s.")
     return "\n".join(lines)

@@ -2,7 +2,7 @@
 
 Measures (a) ``ResidualVectorEnv.step`` with zero residuals (agent steps/s and control steps/s)
 for each base controller at 8, 16 and 64 envs; (b) the learning task's ``LearnVectorEnv.step``
-(``QuadAttitudeFault-v1``, CTBR, exploring 5 s episodes) with zero actions at 16, 64, 256 and
+(``QuadAttitudeFaultLearn-v0``, CTBR, exploring 5 s episodes) with zero actions at 16, 64, 256 and
 1024 envs; and (c) ``model.learn`` of residual PPO and SAC with the shipped hyperparameters and of
 PPO and SAC from scratch on the learning task with theirs (``agents/hyperparams/learn``), in
 agent steps/s including rollouts and gradient updates, one torch thread, on ``random-faults`` in

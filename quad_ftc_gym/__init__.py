@@ -51,7 +51,7 @@ __all__ = [
 
 ENV_ID = "QuadAttitudeFault-v0"
 #: The learning task (quad_ftc_gym.envs.learn): the same vehicle, an interface built for learning.
-LEARN_ENV_ID = "QuadAttitudeFault-v1"
+LEARN_ENV_ID = "QuadAttitudeFaultLearn-v0"
 RESIDUAL_ENV_ID = "QuadAttitudeFaultResidual-v0"
 # The env counts its scenario's horizon itself (docs/design.md): no max_episode_steps. gym.make
 # adds no PassiveEnvChecker (disable_env_checker=True): Gymnasium 1.4's checker breaks the first

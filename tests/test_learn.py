@@ -1,4 +1,4 @@
-"""The learning task (QuadAttitudeFault-v1): action modes, observation, reward, episodes, and the
+"""The learning task (QuadAttitudeFaultLearn-v0): action modes, observation, reward, episodes, and the
 training env equal to the evaluation policy, observation for observation."""
 
 import math
@@ -232,9 +232,9 @@ def test_training_env_equals_the_evaluation_policy(mode, setting):
 
 
 def test_gym_make_v1_passes_the_env_checker():
-    env = gym.make("QuadAttitudeFault-v1", episodes="explore")
+    env = gym.make("QuadAttitudeFaultLearn-v0", episodes="explore")
     check_env(env.unwrapped, skip_render_check=True)
-    envs = gym.make_vec("QuadAttitudeFault-v1", num_envs=4, episodes="explore")
+    envs = gym.make_vec("QuadAttitudeFaultLearn-v0", num_envs=4, episodes="explore")
     obs, _ = envs.reset(seed=0)
     assert obs.shape == (4, Interface().obs_dim)
 
@@ -260,3 +260,19 @@ def test_bad_actions_are_refused():
         env.step(np.array([[0, 0, 0, 0], [np.nan, 0, 0, 0]]))
     with pytest.raises(ValueError, match="shape"):
         env.step(np.zeros(4))
+
+
+def test_the_parallel_agent_step_equals_the_serial_one():
+    """Large batches step with the package's parallel env kernel inside the agent step."""
+    rng = np.random.default_rng(1)
+    envs = [LearnVectorEnv(96, "random-faults", episodes="explore", n_substeps=1, parallel=p) for p in (False, True)]
+    outs = [env.reset(seed=5)[0] for env in envs]
+    np.testing.assert_array_equal(*outs)
+    ended = 0
+    for _ in range(60):
+        a = rng.uniform(-1, 1, (96, 4))
+        (o1, r1, te1, tr1, _), (o2, r2, te2, tr2, _) = (env.step(a) for env in envs)
+        for x, y in ((o1, o2), (r1, r2), (te1, te2), (tr1, tr2)):
+            np.testing.assert_array_equal(x, y)
+        ended += int((te1 | tr1).sum())
+    assert ended > 10  # episodes ended inside agent steps and restarted

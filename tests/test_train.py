@@ -83,7 +83,7 @@ def test_from_scratch_has_full_authority_and_is_measured_against_pid(tmp_path):
 
 
 def test_from_scratch_on_the_learning_task_trains_saves_and_evaluates_its_interface(tmp_path):
-    """--interface ctbr: the agent trains on QuadAttitudeFault-v1's batch, its checkpoint records
+    """--interface ctbr: the agent trains on QuadAttitudeFaultLearn-v0's batch, its checkpoint records
     the interface, and it evaluates as a LearnedPolicy with the scores validation gave it."""
     from quad_ftc_gym.interface import Interface, LearnedPolicy
     from quad_ftc_gym.residual import VALIDATION_START, validation_metrics
@@ -91,7 +91,7 @@ def test_from_scratch_on_the_learning_task_trains_saves_and_evaluates_its_interf
 
     hp = tmp_path / "learn.yml"
     hp.write_text(
-        "QuadAttitudeFault-v1:\n  n_envs: 4\n  policy: 'MlpPolicy'\n  normalize: true\n"
+        "QuadAttitudeFaultLearn-v0:\n  n_envs: 4\n  policy: 'MlpPolicy'\n  normalize: true\n"
         "  n_steps: 32\n  batch_size: 64\n  n_epochs: 1\n"
         '  policy_kwargs: "dict(log_std_init=-1.0, net_arch=[16, 16])"\n'
     )

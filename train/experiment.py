@@ -4,7 +4,7 @@
     python -m train.experiment --algos sac --bases npftc --seeds 0
     python -m train.experiment --bases none        # from scratch (agents/hyperparams/scratch/)
     python -m train.experiment --algos ppo --bases none --budget 5   # 5x the hyperparameter file's steps
-    python -m train.experiment --interface ctbr --seeds 0 1 2 3 4     # from scratch on QuadAttitudeFault-v1
+    python -m train.experiment --interface ctbr --seeds 0 1 2 3 4     # from scratch on QuadAttitudeFaultLearn-v0
 
 The experiment is a grid sweep (``train.sweep``, one mechanism for both): ``--engine local``
 (the default) runs ``python -m train`` for each combination, ``--engine ray`` the same trials on
@@ -232,7 +232,7 @@ def main(argv: list[str] | None = None) -> None:
         help="local: python -m train processes; ray: a Ray Tune sweep (python -m train.sweep)",
     )
     p.add_argument("--interface", default=None, help="from scratch on the learning task (ctbr, hover, raw; "
-                   "QuadAttitudeFault-v1; agents/hyperparams/learn/); --bases must then be none, its default")  # fmt: skip
+                   "QuadAttitudeFaultLearn-v0; agents/hyperparams/learn/); --bases must then be none, its default")  # fmt: skip
     p.add_argument("--episodes", default=None, help="with --interface: the training episodes (default explore)")
     p.add_argument("--out", type=Path, default=Path("runs/experiment"))
     p.add_argument("--ship", action="store_true", help="only copy the best checkpoints to checkpoints/")

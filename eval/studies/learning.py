@@ -1,4 +1,4 @@
-"""PPO and SAC from scratch on the learning task, QuadAttitudeFault-v1 (docs/from-scratch.md).
+"""PPO and SAC from scratch on the learning task, QuadAttitudeFaultLearn-v0 (docs/from-scratch.md).
 
     python -m train.experiment --interface ctbr --algos ppo --seeds 0 1 2 3 4 --out runs/learn
     python -m train.experiment --interface ctbr --algos sac --seeds 0 1 2 3 4 --out runs/learn
@@ -135,7 +135,7 @@ def curves_figure(records: list[dict[str, Any]], path: Path = FIGURE) -> Path:
     axes[1, 0].set_ylabel("failed validation episodes (of 8)")
     axes[0, 0].axhline(1.0, color="k", lw=0.8, ls="--")
     axes[0, 0].legend(fontsize=8)
-    fig.suptitle("From scratch on QuadAttitudeFault-v1: median over seeds, band = min to max")
+    fig.suptitle("From scratch on QuadAttitudeFaultLearn-v0: median over seeds, band = min to max")
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)

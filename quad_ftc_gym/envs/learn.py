@@ -1,4 +1,4 @@
-"""``QuadAttitudeFault-v1``: the learning task, one compiled agent step over the whole batch.
+"""``QuadAttitudeFaultLearn-v0``: the learning task, one compiled agent step over the whole batch.
 
 The same vehicle, faults, disturbances and settings as ``QuadAttitudeFault-v0``, behind a task
 built for learning from scratch (:mod:`quad_ftc_gym.interface`: action modes, observation,
@@ -23,10 +23,8 @@ from gymnasium import spaces
 from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
-from numba import prange
 
 from quad_ftc_gym import dynamics as D
-from quad_ftc_gym._borrow import borrowed
 from quad_ftc_gym._cache import kernel, specialize
 from quad_ftc_gym._checks import bool_mask, is_whole, real_array
 from quad_ftc_gym.batch import SimBatch
@@ -53,65 +51,81 @@ from quad_ftc_gym.scenarios import Scenario, make_scenario
 __all__ = ["LearnEnv", "LearnVectorEnv", "DEFAULT_AGENT_PERIOD"]
 
 DEFAULT_AGENT_PERIOD = 10
+#: Termination reasons of the learning envs: the env's, and a training episode's tracking error
+#: beyond ``Episodes.error_limit`` (the vehicle left the box around its reference).
+REASONS = (*D.REASONS, "error_limit")
+R_ERROR_LIMIT = len(D.REASONS)
 
 
 def _agent_step(
-    steps, x, ebuf, abuf, rotor, sens, rng, actions, plant, cfg, events, dist_off, dist_sin, ref_off, ref_sin, ref_step,
-    max_steps, dt, nsub, obs, rew, info, reason, act, hist, integ, lp, period, box, agent_obs, reward, terminated,
-    truncated, ended_by,
+    steps, x, ebuf, abuf, rotor, sens, rng, actions, active, plant, cfg, events, dist_off, dist_sin, ref_off, ref_sin,
+    ref_step, max_steps, dt, nsub, obs, rew, info, reason, env_terminated, env_truncated, saturated, act, hist, integ, lp,
+    period, box, agent_obs, reward, terminated, truncated, ended_by,
 ):  # fmt: skip
     """One agent step of every env: ``period`` control periods with ``act`` (N, 4) held (mapped
-    by ``lp``), the reward summed, an env whose episode ends stopped there (the env's reasons,
-    or a true tracking error beyond ``box`` (4,): ``R_ERROR_LIMIT`` in ``ended_by``); then the
-    action history and the agent observations. Returns the number of envs whose episode ended."""
-    steps, x, ebuf, abuf, rotor, sens, rng, actions, plant, cfg, events, dist_off, dist_sin, ref_off, ref_sin, ref_step, obs, rew, info, reason = borrowed(
-        (steps, x, ebuf, abuf, rotor, sens, rng, actions, plant, cfg, events, dist_off, dist_sin, ref_off, ref_sin, ref_step, obs, rew, info, reason)
-    )  # fmt: skip
-    ended = 0
-    for i in prange(x.shape[0]):
-        a0, a1, a2, a3 = act[i, 0], act[i, 1], act[i, 2], act[i, 3]
-        effort = 0.25 * (a0 * a0 + a1 * a1 + a2 * a2 + a3 * a3)
-        d0, d1, d2, d3 = a0 - hist[i, 0, 0], a1 - hist[i, 0, 1], a2 - hist[i, 0, 2], a3 - hist[i, 0, 3]
-        smooth = (d0 * d0 + d1 * d1 + d2 * d2 + d3 * d3) / 16.0
-        total = 0.0
-        te = False
-        tr = False
-        for _ in range(period):
-            actions[i, 0], actions[i, 1], actions[i, 2], actions[i, 3] = _env_action(lp, a0, a1, a2, a3, obs, i)
-            _step_one_(np.int64(i), steps, x, ebuf, abuf, rotor, sens, rng, actions, plant, cfg, events, dist_off, dist_sin, ref_off,
-                       ref_sin, ref_step, dt, nsub, obs, rew, info, reason)  # fmt: skip
+    by ``lp``), each period one call of the env kernel ``_STEP`` (serial or parallel) over the
+    envs still flying (``active``), the reward summed, an env whose episode ends stopped there
+    (the env's reasons, or a true tracking error beyond ``box`` (4,): ``R_ERROR_LIMIT`` in
+    ``ended_by``); then the action history and the agent observations. Returns the number of
+    envs whose episode ended.
+
+    The env kernel is the package's one parallel kernel (``tests/test_cache.py`` says why there
+    is one); what this loop adds per env and period (the action map, the reward) is a few
+    hundred floating-point operations, run serially between its calls."""
+    n = x.shape[0]
+    for i in range(n):
+        active[i] = True
+        reward[i] = 0.0
+        terminated[i] = False
+        truncated[i] = False
+    for _ in range(period):
+        for i in range(n):
+            if active[i]:
+                a0, a1, a2, a3 = act[i, 0], act[i, 1], act[i, 2], act[i, 3]
+                actions[i, 0], actions[i, 1], actions[i, 2], actions[i, 3] = _env_action(lp, a0, a1, a2, a3, obs, i)
+        _STEP(steps, x, ebuf, abuf, rotor, sens, rng, actions, active, plant, cfg, events, dist_off, dist_sin, ref_off,
+              ref_sin, ref_step, max_steps, dt, nsub, obs, rew, info, reason, env_terminated, env_truncated, saturated)  # fmt: skip
+        live = 0
+        for i in range(n):
+            if not active[i]:
+                continue
             code = reason[i]
             if code == D.R_NONE:
                 for k in range(4):
                     if not abs(ebuf[i, k] if k == 0 else _wrap(ebuf[i, k])) <= box[k]:
                         code = R_ERROR_LIMIT
             if code != D.R_NONE:
-                total -= lp[L_FAILURE]
-                te = True
+                reward[i] -= lp[L_FAILURE]
+                terminated[i] = True
                 ended_by[i] = code
-                break
-            total += dt * (1.0 - _cost(ebuf, i, lp, effort, smooth))
+                active[i] = False
+                continue
+            a0, a1, a2, a3 = act[i, 0], act[i, 1], act[i, 2], act[i, 3]
+            effort = 0.25 * (a0 * a0 + a1 * a1 + a2 * a2 + a3 * a3)
+            d0, d1, d2, d3 = a0 - hist[i, 0, 0], a1 - hist[i, 0, 1], a2 - hist[i, 0, 2], a3 - hist[i, 0, 3]
+            smooth = (d0 * d0 + d1 * d1 + d2 * d2 + d3 * d3) / 16.0
+            reward[i] += dt * (1.0 - _cost(ebuf, i, lp, effort, smooth))
             _integrate(obs, i, integ, lp)
             if steps[i] >= max_steps[i]:
-                tr = True
-                break
-        _push(hist, i, a0, a1, a2, a3)
+                truncated[i] = True
+                active[i] = False
+            else:
+                live += 1
+        if live == 0:
+            break
+    ended = 0
+    for i in range(n):
+        _push(hist, i, act[i, 0], act[i, 1], act[i, 2], act[i, 3])
         _features(obs, i, hist, integ, lp, info, agent_obs)
-        reward[i] = total
-        terminated[i] = te
-        truncated[i] = tr
-        if te or tr:
+        if terminated[i] or truncated[i]:
             ended += 1
     return ended
 
 
-_step_one_ = D._step_one
-#: Termination reasons of the learning envs: the env's, and a training episode's tracking error
-#: beyond ``Episodes.error_limit`` (the vehicle left the box around its reference).
-REASONS = (*D.REASONS, "error_limit")
-R_ERROR_LIMIT = len(D.REASONS)
-agent_step = kernel()(_agent_step)
-agent_step_parallel = kernel(parallel=True)(specialize(_agent_step, "_agent_step_parallel"))
+_STEP: Any = None  # the env kernel, serial or parallel: bound in each copy of _agent_step
+#: The agent step with the serial env kernel (small batches) and with the parallel one.
+agent_step = kernel()(specialize(_agent_step, "agent_step", _STEP=D.step_batch))
+agent_step_parallel = kernel()(specialize(_agent_step, "agent_step_parallel", _STEP=D.step_batch_parallel))
 
 
 class LearnVectorEnv(VectorEnv):
@@ -142,7 +156,7 @@ class LearnVectorEnv(VectorEnv):
     observation and info are in ``info["final_obs"]`` and ``info["final_info"]``.
 
     >>> import gymnasium as gym, quad_ftc_gym
-    >>> envs = gym.make_vec("QuadAttitudeFault-v1", num_envs=8, episodes="explore")
+    >>> envs = gym.make_vec("QuadAttitudeFaultLearn-v0", num_envs=8, episodes="explore")
     >>> obs, info = envs.reset(seed=0)
     """
 
@@ -188,6 +202,7 @@ class LearnVectorEnv(VectorEnv):
         self._reward = np.zeros(self.num_envs)
         self._terminated = np.zeros(self.num_envs, dtype=np.bool_)
         self._ended_by = np.zeros(self.num_envs, dtype=np.int64)
+        self._active = np.ones(self.num_envs, dtype=np.bool_)
         self._box = np.array(self.episodes.error_limit, dtype=np.float64)
         self._truncated = np.zeros(self.num_envs, dtype=np.bool_)
         self.single_observation_space = spaces.Box(-np.inf, np.inf, shape=(dim,), dtype=np.float32)
@@ -283,9 +298,9 @@ class LearnVectorEnv(VectorEnv):
         np.clip(a, -1.0, 1.0, out=self._act)
         s = self._sim
         ended = self._kernel(
-            s.steps, s.x, s.ebuf, s.abuf, s.rotor, s.sens, s.rng, s.actions, s.plant, s.cfg, s.events, s.dist_off,
-            s.dist_sin, s.ref_off, s.ref_sin, s.ref_step, s.max_steps, s.dt, s.nsub, s.obs, s.rew, s.info, s.reason,
-            self._act, self._hist, self._integ, self._lp, self.agent_period, self._box, self._obs, self._reward,
+            s.steps, s.x, s.ebuf, s.abuf, s.rotor, s.sens, s.rng, s.actions, self._active, s.plant, s.cfg, s.events,
+            s.dist_off, s.dist_sin, s.ref_off, s.ref_sin, s.ref_step, s.max_steps, s.dt, s.nsub, s.obs, s.rew, s.info,
+            s.reason, s.terminated, s.truncated, s.saturated, self._act, self._hist, self._integ, self._lp, self.agent_period, self._box, self._obs, self._reward,
             self._terminated, self._truncated, self._ended_by,
         )  # fmt: skip
         self.agent_steps += self.num_envs
@@ -313,7 +328,7 @@ class LearnVectorEnv(VectorEnv):
 
 
 class LearnEnv(gym.Env[np.ndarray, np.ndarray]):
-    r"""``QuadAttitudeFault-v1``: the quadrotor of v0 behind a task built for learning from scratch.
+    r"""``QuadAttitudeFaultLearn-v0``: the quadrotor of v0 behind a task built for learning from scratch.
 
     ## Description
 
@@ -362,18 +377,20 @@ class LearnEnv(gym.Env[np.ndarray, np.ndarray]):
 
     ## Arguments
 
-    ``gym.make("QuadAttitudeFault-v1", scenario="random-faults", setting=None, interface="ctbr",
+    ``gym.make("QuadAttitudeFaultLearn-v0", scenario="random-faults", setting=None, interface="ctbr",
     episodes="benchmark", agent_period=10, n_substeps=None)``; ``gym.make_vec`` takes the same
     and ``num_envs`` (:class:`LearnVectorEnv`). ``reset(seed=s)`` seeds the episode's draws.
 
     >>> import gymnasium as gym, quad_ftc_gym
-    >>> env = gym.make("QuadAttitudeFault-v1", episodes="explore")
+    >>> env = gym.make("QuadAttitudeFaultLearn-v0", episodes="explore")
     >>> obs, info = env.reset(seed=0)
 
     ## Version History
 
-    * v1: the learning task (this env): action modes, bounded reward per second, observation
-      without time, training episodes. v0 is unchanged.
+    * v0: the first version. It is a task of its own beside ``QuadAttitudeFault-v0``, not its
+      next version: v0 stays the fixed controllers' and the residual agents' interface, with its
+      reward unchanged, and Gymnasium would call every ``QuadAttitudeFault-v0`` out of date if
+      this were its v1.
     """
 
     metadata: dict[str, Any] = {"render_modes": []}

@@ -4,7 +4,7 @@
 # 2021; ../shared/paper/RL_FROM_SCRATCH.md section 3): 1024 sub-envs in one compiled batch, short
 # rollouts (32 agent steps: a batch of 32,768), few epochs over large minibatches. The action head
 # is zeroed: a fresh agent commands hover thrust and zero body rates.
-QuadAttitudeFault-v1:
+QuadAttitudeFaultLearn-v0:
   n_envs: 1024
   n_timesteps: !!float 1.2e7
   policy: 'MlpPolicy'

@@ -4,7 +4,7 @@
 # (../shared/paper/RL_FROM_SCRATCH.md section 2): small networks and far fewer gradient steps than
 # env steps (64 sub-envs, 4 gradient steps per vector step: one update per 16 transitions), a
 # large replay buffer. Warm-up acts with the zero-initialised policy (hover thrust, zero body rates).
-QuadAttitudeFault-v1:
+QuadAttitudeFaultLearn-v0:
   n_envs: 64
   n_timesteps: !!float 5e6
   policy: 'MlpPolicy'
