@@ -140,8 +140,11 @@ def test_the_shipped_checkpoints_load_and_fly():
 
     shipped = shipped_checkpoints()
     # Every residual agent the provenance table lists is shipped, and nothing else is.
-    listed = [line.split("`")[1] for line in (SHIPPED_CHECKPOINTS / "README.md").read_text().splitlines()
-              if line.startswith("| `") and "-scratch" not in line]  # fmt: skip
+    rows = [line.split("`")[1] for line in (SHIPPED_CHECKPOINTS / "README.md").read_text().splitlines()
+            if line.startswith("| `")]  # fmt: skip
+    scratch = [name for name in rows if load_checkpoint(SHIPPED_CHECKPOINTS / name).spec.base == "none"]
+    listed = [name for name in rows if name not in scratch]
+    assert {"ppo-scratch", "ppo-ctbr"} <= set(scratch)  # the from-scratch agents are on the board, not in the table
     assert sorted(Path(p).name for p in shipped) == sorted(listed) and len(listed) >= 4
     scen = make_scenario("paper-tracking").replace(horizon=0.5)
     for path in shipped:
