@@ -18,6 +18,7 @@ import argparse
 import json
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch
@@ -31,10 +32,9 @@ from quad_ftc_gym.residual import ResidualVectorEnv
 from train.train import LEARN_HYPERPARAMS
 
 
-def env_rate(base: str, n_envs: int, calls: int, repeats: int) -> float:
-    spec = ResidualSpec("ppo", base)
-    venv = ResidualVectorEnv(n_envs, base, scenario=spec.train_scenario(), agent_period=spec.agent_period)
-    action = np.zeros((n_envs, 4), dtype=np.float32)
+def stepping_rate(venv: Any, calls: int, repeats: int) -> float:
+    """Agent steps/s of a batched agent-level env stepped with zero actions (best of ``repeats``)."""
+    action = np.zeros((venv.num_envs, 4), dtype=np.float32)
     venv.reset(seed=0)
     venv.step(action)
     best = 0.0
@@ -42,23 +42,20 @@ def env_rate(base: str, n_envs: int, calls: int, repeats: int) -> float:
         t0 = time.perf_counter()
         for _ in range(calls):
             venv.step(action)
-        best = max(best, calls * n_envs / (time.perf_counter() - t0))
+        best = max(best, calls * venv.num_envs / (time.perf_counter() - t0))
     return best
+
+
+def env_rate(base: str, n_envs: int, calls: int, repeats: int) -> float:
+    spec = ResidualSpec("ppo", base)
+    venv = ResidualVectorEnv(n_envs, base, scenario=spec.train_scenario(), agent_period=spec.agent_period)
+    return stepping_rate(venv, calls, repeats)
 
 
 def learning_env_rate(n_envs: int, calls: int, repeats: int) -> float:
     """Agent steps/s of the learning task's batch with zero actions (CTBR, training episodes)."""
     venv = LearnVectorEnv(n_envs, "random-faults", interface="ctbr", episodes="explore", n_substeps=1)
-    action = np.zeros((n_envs, 4), dtype=np.float32)
-    venv.reset(seed=0)
-    venv.step(action)
-    best = 0.0
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        for _ in range(calls):
-            venv.step(action)
-        best = max(best, calls * n_envs / (time.perf_counter() - t0))
-    return best
+    return stepping_rate(venv, calls, repeats)
 
 
 def learn_rate(algo: str, base: str, steps: int, repeats: int, interface: str | None = None) -> float:
