@@ -45,6 +45,9 @@ control rate), with ``rho(x) = x / (1 + x)``, which rises like ``x`` and is boun
     r = dt * (1 - sum_k w_k (rho(|e_k| / s_k) + rho(|e_k| / (10 s_k))) / 2 - w_rate rho(|edot| / s_rate)
              - w_effort |a|^2 / 4 - w_smooth |a - a_prev|^2 / 16)  -  failure  (once, if it fails)
 
+(with ``pull``, ``min(1, |e_k| / pull_k)`` in place of the second ``rho``; ``|edot|`` weighs each
+channel's error rate by ``rate_channels``)
+
 with the roll, pitch and yaw errors wrapped: half of a channel's weight asks for precision near
 ``s_k``, half pulls back from errors ten times larger, where the first term is flat. The weights sum to at most 1, so every step flown
 earns at least 0 and a crash forfeits the rest: crashing never pays. ``failure`` [s of perfect
@@ -94,21 +97,21 @@ def _slots(*sizes: tuple[str, int]) -> tuple[dict[str, int], int]:
     return out, start
 
 
+#: The length of packed nominal parameters (``QuadParams.pack``), which the CTBR rate loop reads.
+N_PARAMS = D.P_IR + 1
 # The packed interface row the kernels read (``Interface.pack``); built here, not numbered by hand.
 _L, L_DIM = _slots(
-    ("mode", 1), ("scale", 4), ("rate_max", 3), ("rate_k", 3), ("inertia", 3), ("kr", 1), ("ir", 1),
+    ("mode", 1), ("scale", 4), ("rate_max", 3), ("rate_k", 3), ("params", N_PARAMS),
     ("half", 4), ("w_track", 4), ("s_track", 4), ("w_rate", 1), ("s_rate", 1), ("w_effort", 1),
     ("w_smooth", 1), ("failure", 1), ("history", 1), ("attitude", 1), ("privileged", 1), ("dt", 1),
-    ("integral", 4),
+    ("integral", 4), ("integral_clip", 4), ("pull", 4), ("rate_channels", 4),
 )  # fmt: skip
-L_MODE, L_SCALE, L_RATE_MAX, L_RATE_K, L_INERTIA, L_KR, L_IR = (
-    _L[k] for k in ("mode", "scale", "rate_max", "rate_k", "inertia", "kr", "ir")
-)
+L_MODE, L_SCALE, L_RATE_MAX, L_RATE_K, L_PARAMS = (_L[k] for k in ("mode", "scale", "rate_max", "rate_k", "params"))
 L_HALF, L_W_TRACK, L_S_TRACK, L_W_RATE, L_S_RATE, L_W_EFFORT, L_W_SMOOTH, L_FAILURE = (
     _L[k] for k in ("half", "w_track", "s_track", "w_rate", "s_rate", "w_effort", "w_smooth", "failure")
 )
-L_HISTORY, L_ATTITUDE, L_PRIVILEGED, L_DT, L_INTEGRAL = (
-    _L[k] for k in ("history", "attitude", "privileged", "dt", "integral")
+L_HISTORY, L_ATTITUDE, L_PRIVILEGED, L_DT, L_INTEGRAL, L_ICLIP, L_PULL, L_RATE_MASK = (
+    _L[k] for k in ("history", "attitude", "privileged", "dt", "integral", "integral_clip", "pull", "rate_channels")
 )
 #: The tracking cost's second scale, in units of the first: half of each channel's weight is on
 #: errors near ``track_scale`` (precision), half on errors ten times larger (a pull back from afar).
@@ -154,12 +157,25 @@ class Interface:
         seen divided by them (in [-1, 1]), or None: none. A static policy has no integral action
         of its own; with these it can learn one, and hold a biased fault or a constant
         disturbance with no error left.
+    integral_clip : 4 floats or None
+        Integrate each error clipped at +- these [m, rad] (None: unclipped). A start 1 m off, or a
+        tilt recovery, winds an unclipped integral to its limit within a second, and what it then
+        holds is the transient, not the fault; clipped, it takes a steady offset to fill it.
     privileged : bool
         Append the privileged entries (faults, disturbance, rotor speeds) for a critic.
     track, track_scale : 4 floats each
         Tracking weights and error scales [m, rad] per channel.
+    pull : 4 floats or None
+        The second half of each channel's tracking cost: None, ``rho`` at ten times
+        ``track_scale``; or linear in the error, reaching the channel's weight at these [m, rad]
+        (``Episodes.error_limit``'s box). ``rho`` is flat far out (at 1 m of altitude error it
+        falls by 0.03 per second and metre), so closing a large error pays little; linear, the
+        pull is the same everywhere in the box, as it is in the benchmark's ITAE.
     rate, rate_scale : float
         Weight of the rate-error term and its scale [rad/s, m/s].
+    rate_channels : 4 floats
+        Each error rate's factor in the rate term's norm (z, phi, theta, psi): 0 leaves a
+        channel's rate unpaid (on z, climbing back to the reference then costs nothing).
     effort, smooth : float
         Weights of the action's size and of its change between decisions (agent units).
     failure : float
@@ -173,10 +189,13 @@ class Interface:
     attitude: str = "sincos"
     history: int = 2
     integral: tuple[float, float, float, float] | None = (0.5, 0.2, 0.2, 0.5)
+    integral_clip: tuple[float, float, float, float] | None = None
     privileged: bool = False
     track: tuple[float, float, float, float] = (0.2, 0.15, 0.15, 0.1)
     track_scale: tuple[float, float, float, float] = (0.05, 0.02, 0.02, 0.05)
+    pull: tuple[float, float, float, float] | None = None
     rate: float = 0.1
+    rate_channels: tuple[float, float, float, float] = (1.0, 1.0, 1.0, 1.0)
     rate_scale: float = 1.0
     effort: float = 0.05
     smooth: float = 0.05
@@ -198,7 +217,8 @@ class Interface:
         object.__setattr__(self, "history", int(self.history))
         object.__setattr__(self, "privileged", bool(self.privileged))
         names = [("scale", 4), ("rate_max", 3), ("rate_bandwidth", 3), ("track_scale", 4)]
-        for name, size in names + ([("integral", 4)] if self.integral is not None else []):
+        optional = [(name, 4) for name in ("integral", "integral_clip", "pull") if getattr(self, name) is not None]
+        for name, size in names + optional:
             object.__setattr__(self, name, _positive(name, getattr(self, name), size))
         if any(s > 2 for s in self.scale):
             raise ValueError(f"Interface.scale must be in (0, 2] per channel (normalised units), got {self.scale}")
@@ -212,6 +232,10 @@ class Interface:
                 "then crashing would pay; scale them down"
             )
         object.__setattr__(self, "track", track)
+        mask = tuple(float(w) for w in self.rate_channels)
+        if len(mask) != 4 or not all(math.isfinite(w) and w >= 0 for w in mask):
+            raise ValueError(f"Interface.rate_channels must be 4 finite numbers >= 0, got {self.rate_channels!r}")
+        object.__setattr__(self, "rate_channels", mask)
         for name in ("rate", "rate_scale", "effort", "smooth", "failure"):
             object.__setattr__(self, name, float(getattr(self, name)))
         if not (self.rate_scale > 0 and math.isfinite(self.failure) and self.failure >= 0):
@@ -244,9 +268,7 @@ class Interface:
         row[L_SCALE : L_SCALE + 4] = self.scale
         row[L_RATE_MAX : L_RATE_MAX + 3] = self.rate_max
         row[L_RATE_K : L_RATE_K + 3] = self.rate_bandwidth
-        row[L_INERTIA : L_INERTIA + 3] = (nominal.Ix, nominal.Iy, nominal.Iz)
-        row[L_KR] = nominal.kr
-        row[L_IR] = nominal.Ir
+        row[L_PARAMS : L_PARAMS + N_PARAMS] = nominal.pack()
         row[L_HALF : L_HALF + 4] = amap.half
         row[L_W_TRACK : L_W_TRACK + 4] = self.track
         row[L_S_TRACK : L_S_TRACK + 4] = self.track_scale
@@ -260,6 +282,9 @@ class Interface:
         row[L_PRIVILEGED] = 1.0 if self.privileged else 0.0
         row[L_DT] = control_dt
         row[L_INTEGRAL : L_INTEGRAL + 4] = 0.0 if self.integral is None else self.integral
+        row[L_ICLIP : L_ICLIP + 4] = math.inf if self.integral_clip is None else self.integral_clip
+        row[L_PULL : L_PULL + 4] = 0.0 if self.pull is None else self.pull
+        row[L_RATE_MASK : L_RATE_MASK + 4] = self.rate_channels
         return row
 
     def to_dict(self) -> dict[str, Any]:
@@ -276,6 +301,10 @@ INTERFACES: dict[str, Interface] = {
     "hover": Interface(action_mode="hover"),
     "raw": Interface(action_mode="raw"),
     "ctbr-privileged": Interface(privileged=True),  # for agents.policies.AsymmetricActorCriticPolicy
+    "ctbr-iclip": Interface(integral_clip=(0.1, 0.05, 0.05, 0.05)),
+    "ctbr-iclip-pull": Interface(
+        integral_clip=(0.1, 0.05, 0.05, 0.05), pull=(2.0, 1.0, 1.0, 1.5), rate_channels=(0.0, 1.0, 1.0, 1.0)
+    ),
 }
 
 
@@ -435,16 +464,13 @@ def _env_action(lp, a0, a1, a2, a3, obs, i):
     z = lp[L_SCALE] * a0
     if mode == MODE_HOVER:
         return z, lp[L_SCALE + 1] * a1, lp[L_SCALE + 2] * a2, lp[L_SCALE + 3] * a3
-    # CTBR: invert the nominal rate dynamics of eq. (1), then a first-order loop on the rates
-    p = float(obs[i, D.O_QD + 1])
-    q = float(obs[i, D.O_QD + 2])
-    r = float(obs[i, D.O_QD + 3])
-    om = float(obs[i, D.O_OMEGA_T])
-    ix, iy, iz = lp[L_INERTIA], lp[L_INERTIA + 1], lp[L_INERTIA + 2]
-    kr, ir = lp[L_KR], lp[L_IR]
-    u2 = ix * lp[L_RATE_K] * (lp[L_RATE_MAX] * a1 - p) - q * r * (iy - iz) + ir * q * om + kr * p
-    u3 = iy * lp[L_RATE_K + 1] * (lp[L_RATE_MAX + 1] * a2 - q) - p * r * (iz - ix) - ir * p * om + kr * q
-    u4 = iz * lp[L_RATE_K + 2] * (lp[L_RATE_MAX + 2] * a3 - r) - p * q * (ix - iy) + kr * r
+    # CTBR: the torques that give each rate the first-order response of bandwidth K toward its
+    # setpoint under the nominal model of eq. (3), qddot = f + b u (the controllers' _affine_obs)
+    f, b = D._affine_obs(obs, i, lp[L_PARAMS : L_PARAMS + N_PARAMS])
+    k, rmax, o = L_RATE_K, L_RATE_MAX, D.O_QD + 1
+    u2 = (lp[k] * (lp[rmax] * a1 - float(obs[i, o])) - f[1]) / b[1]
+    u3 = (lp[k + 1] * (lp[rmax + 1] * a2 - float(obs[i, o + 1])) - f[2]) / b[2]
+    u4 = (lp[k + 2] * (lp[rmax + 2] * a3 - float(obs[i, o + 2])) - f[3]) / b[3]
     return z, u2 / lp[L_HALF + 1], u3 / lp[L_HALF + 2], u4 / lp[L_HALF + 3]
 
 
@@ -457,8 +483,9 @@ def _integrate(obs, i, integ, lp):
             e = float(obs[i, D.O_E + c])
             if c > 0:
                 e = _wrap(e)
+            clip = lp[L_ICLIP + c]
             lim = lp[L_INTEGRAL + c]
-            integ[i, c] = min(lim, max(-lim, integ[i, c] + dt * e))
+            integ[i, c] = min(lim, max(-lim, integ[i, c] + dt * min(clip, max(-clip, e))))
 
 
 @kernel(inline="always")
@@ -529,10 +556,12 @@ def _cost(ebuf, i, lp, effort, smooth):
     for k in range(4):
         e = ebuf[i, k] if k == 0 else _wrap(ebuf[i, k])
         x = abs(e) / lp[L_S_TRACK + k]
-        c += lp[L_W_TRACK + k] * 0.5 * (x / (1.0 + x) + x / (TAIL + x))
+        pull = lp[L_PULL + k]
+        far = x / (TAIL + x) if pull == 0.0 else min(1.0, abs(e) / pull)
+        c += lp[L_W_TRACK + k] * 0.5 * (x / (1.0 + x) + far)
     v = 0.0
     for k in range(4):
-        v += ebuf[i, 4 + k] * ebuf[i, 4 + k]
+        v += lp[L_RATE_MASK + k] * ebuf[i, 4 + k] * ebuf[i, 4 + k]
     x = math.sqrt(v) / lp[L_S_RATE]
     c += lp[L_W_RATE] * x / (1.0 + x) + lp[L_W_EFFORT] * effort + lp[L_W_SMOOTH] * smooth
     return c

@@ -1,6 +1,7 @@
 """The learning task (QuadAttitudeFaultLearn-v0): action modes, observation, reward, episodes, and the
 training env equal to the evaluation policy, observation for observation."""
 
+import dataclasses
 import math
 
 import gymnasium as gym
@@ -67,8 +68,12 @@ def test_ctbr_rate_loop_tracks_a_rate_step_at_its_bandwidth(axis):
     assert abs(rates[-1] - 1.0) < 0.01  # 5 time constants: 99.3 %
 
 
-def test_reward_is_bounded_per_second_and_crashing_never_pays():
-    iface = Interface(action_mode="hover")
+PULL = {"pull": (2.0, 1.0, 1.0, 1.5), "rate_channels": (0.0, 1.0, 1.0, 1.0)}
+
+
+@pytest.mark.parametrize("reward", [{}, PULL], ids=["rho", "pull"])
+def test_reward_is_bounded_per_second_and_crashing_never_pays(reward):
+    iface = Interface(action_mode="hover", **reward)
     env = LearnVectorEnv(32, "random-faults", interface=iface, episodes="explore", n_substeps=1)
     env.reset(seed=1)
     rng = np.random.default_rng(0)
@@ -150,6 +155,43 @@ def test_error_integrals_sum_the_measured_errors_and_saturate():
     for _ in range(2):
         obs, *_ = env.step(np.zeros((1, 4)))
     assert obs[0, start] == -1.0  # saturated at -0.01 m s
+
+
+def test_a_clipped_integral_sums_the_errors_clipped():
+    iface = Interface(action_mode="hover", integral=(1.0, 1.0, 1.0, 1.0), integral_clip=(0.1, 1.0, 1.0, 1.0))
+    env = LearnVectorEnv(1, CALM, interface=iface)
+    x0 = [-0.5, 0.0, 0.0, 0.0, 0, 0, 0, 0]  # 1.5 m below the reference: clipped to 0.1 m
+    obs, _ = env.reset(seed=0, options={"initial_state": x0})
+    start = sum(n for name, n in iface.obs_layout()[: [f for f, _ in iface.obs_layout()].index("error_integral")])
+    assert obs[0, start] == pytest.approx(-0.1e-3, rel=1e-9)  # one control period of -0.1 m, seen / 1 m s
+    with pytest.raises(ValueError, match="integral_clip"):
+        Interface(integral_clip=(0.1, 0.0, 1.0, 1.0))
+
+
+@pytest.mark.parametrize("reward", [{}, PULL], ids=["rho", "pull"])
+def test_the_tracking_cost_of_a_held_offset_is_its_formula(reward):
+    """0.5 m below the reference at hover, nothing else off: the cost is the altitude term's (to
+    the reference's motion during the first control period; the two forms differ by 2.5 %)."""
+    iface = Interface(action_mode="hover", effort=0.0, smooth=0.0, rate=0.0, **reward)
+    env = LearnVectorEnv(1, CALM, interface=iface, agent_period=1)
+    env.reset(seed=0, options={"initial_state": [0.5, 0.0, 0.0, 0.0, 0, 0, 0, 0]})
+    _, r, *_ = env.step(np.zeros((1, 4)))
+    e, s, w = 0.5, iface.track_scale[0], iface.track[0]
+    far = e / (10 * s + e) if iface.pull is None else e / iface.pull[0]
+    assert r[0] == pytest.approx(env.dt * (1 - w * 0.5 * (e / (s + e) + far)), rel=2e-3)
+
+
+def test_the_rate_term_weighs_each_channel_by_rate_channels():
+    base = Interface(action_mode="hover", effort=0.0, smooth=0.0, track=(0.0, 0.0, 0.0, 0.0), rate=1.0)
+
+    def reward(channels, roll_rate):
+        env = LearnVectorEnv(1, CALM, interface=dataclasses.replace(base, rate_channels=channels), agent_period=1)
+        env.reset(seed=0, options={"initial_state": [0, 0, 0, 0, 0, roll_rate, 0, 0]})
+        return env.step(np.zeros((1, 4)))[1][0]
+
+    every, no_roll = (1.0, 1.0, 1.0, 1.0), (1.0, 0.0, 1.0, 1.0)
+    assert reward(every, 0.5) < reward(every, 0.0) - 2e-4  # 0.5 rad/s of roll rate: a third of the step
+    assert reward(no_roll, 0.5) == pytest.approx(reward(no_roll, 0.0), rel=1e-4)  # roll rate unpaid
 
 
 def test_euler_attitude_wraps_the_yaw_error():

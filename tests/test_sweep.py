@@ -249,3 +249,13 @@ def test_sweep_options_that_would_hang_or_be_ignored_are_refused(tmp_path, args,
     assert not (tmp_path / "store").exists()
     with pytest.raises(ValueError, match=r"jobs .* must be an integer >= 1, got 0"):  # it waited for ever
         run_local(load_sweep(sweep_file(tmp_path, "opts", 400)), str(tmp_path / "store"), jobs=0)
+
+
+def test_local_runs_share_the_cores_for_numba_and_keep_a_callers_setting(monkeypatch):
+    from train.sweep import _run_env
+
+    monkeypatch.delenv("NUMBA_NUM_THREADS", raising=False)
+    monkeypatch.setattr(os, "cpu_count", lambda: 8)
+    assert [_run_env(j)["NUMBA_NUM_THREADS"] for j in (1, 2, 3, 16)] == ["8", "4", "2", "1"]
+    monkeypatch.setenv("NUMBA_NUM_THREADS", "3")
+    assert _run_env(2)["NUMBA_NUM_THREADS"] == "3"
