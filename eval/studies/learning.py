@@ -12,7 +12,12 @@ docs/from-scratch.md:
 - ``learn_runs``: per run, its training (agent steps, wall time, agent steps/s, the checkpoint
   picked by validation on schedules 900-907) and its test scores and failures;
 - ``learn_summary``: per algorithm, interface, training episodes and setting, the median seed's
-  score and failures (the acceptance's statistic), the mean and standard deviation over seeds;
+  score and failures (the acceptance's statistic), the mean over seeds with its 95 % percentile
+  bootstrap interval (10,000 resamples of the seeds; with 5 seeds a coarse one), the standard
+  deviation;
+- ``learn_pilots`` (with ``--pilots``): the validation score of single-seed pilot runs at common
+  step counts beside the default recipe's seed 0: what each option changed, on validation
+  schedules only;
 - the figure ``docs/figures/learning_curves.png``: validation score (mean ITAE / PID's, lower is
   better) and failed validation episodes against agent steps and against wall time, the median
   over seeds as a line and their range as a band.
@@ -31,7 +36,7 @@ import numpy as np
 from eval.studies import DOCS, write_blocks
 from eval.studies.from_scratch import measure as measure_runs
 
-__all__ = ["main", "measure", "tables", "curves_figure"]
+__all__ = ["main", "measure", "tables", "curves_figure", "mean_ci", "pilots_table"]
 
 FIGURE = DOCS / "figures" / "learning_curves.png"
 
@@ -58,7 +63,8 @@ def measure(training: Path, jobs: int = 0) -> list[dict[str, Any]]:
         tasks = (f"heldout-faults-{setting}", f"paper-tracking-{setting}")
         for rec, run in zip(measure_runs(training, jobs, runs=mine, task_names=tasks), mine):
             cfg = json.loads((run / "config.json").read_text())["config"]
-            rec.update(interface=cfg["interface"], episodes=cfg["episodes"], setting=setting, tasks=list(tasks))
+            rec.update(interface=cfg["interface"], episodes=cfg["episodes"], setting=setting, tasks=list(tasks),
+                       seed=cfg["seed"], path=str(run))  # fmt: skip
             rec["curve"] = _curve(run)
             records.append(rec)
     return records
@@ -68,6 +74,42 @@ def _curve(run: Path) -> dict[str, list[float]]:
     with (run / "evaluations.csv").open(newline="") as f:
         rows = list(csv.DictReader(f))
     return {key: [float(r[key]) for r in rows] for key in ("step", "wall_time", "score", "failures")}
+
+
+def mean_ci(values: Any, level: float = 0.95, resamples: int = 10_000, seed: int = 0) -> tuple[float, float]:
+    """The percentile bootstrap interval of the mean of ``values`` (seeds resampled with
+    replacement); a single value gives (value, value)."""
+    v = np.asarray(values, dtype=float)
+    means = v[np.random.default_rng(seed).integers(0, len(v), (resamples, len(v)))].mean(axis=1)
+    lo, hi = np.quantile(means, [(1 - level) / 2, (1 + level) / 2])
+    return float(lo), float(hi)
+
+
+PILOT_STEPS = (4_000_000, 8_000_000, 12_000_000, 24_000_000)
+
+
+def _at(curve: dict[str, list[float]], step: int) -> str:
+    """The validation score and failures of the last validation at or before ``step`` (within 1 %)."""
+    k = [i for i, s in enumerate(curve["step"]) if s <= step * 1.01]
+    if not k or curve["step"][k[-1]] < step * 0.9:
+        return ""
+    return f"{curve['score'][k[-1]]:.2f} ({int(curve['failures'][k[-1]])})"
+
+
+def pilots_table(runs: list[Path]) -> str:
+    """Validation score (and failed episodes of 8) of each run at ``PILOT_STEPS``."""
+    lines = [
+        "| run | interface | episodes | seed | " + " | ".join(f"{s / 1e6:.0f}M" for s in PILOT_STEPS) + " |",
+        "|---|---|---|--:|" + "--:|" * len(PILOT_STEPS),
+    ]
+    for run in runs:
+        cfg = json.loads((run / "config.json").read_text())["config"]
+        curve = _curve(run)
+        cells = [_at(curve, s) for s in PILOT_STEPS]
+        if not any(cells):  # stopped before its first common step
+            continue
+        lines.append(f"| `{run.name}` | {cfg['interface']} | {cfg['episodes']} | {cfg['seed']} | {' | '.join(cells)} |")
+    return "\n".join(lines)
 
 
 def tables(records: list[dict[str, Any]]) -> dict[str, str]:
@@ -90,8 +132,8 @@ def tables(records: list[dict[str, Any]]) -> dict[str, str]:
         groups.setdefault((r["algo"], r["interface"], r["episodes"], r["setting"]), []).append(r)
     summary = [
         "| algorithm | interface | episodes | setting | seeds | task | median seed: score, failed | "
-        "mean ± sd score | failed episodes (all seeds) | wall time per run |",
-        "|---|---|---|---|--:|---|---|--:|--:|--:|",
+        "mean score [95 % CI] | sd | failed episodes (all seeds) | wall time per run |",
+        "|---|---|---|---|--:|---|---|--:|--:|--:|--:|",
     ]
     for (algo, iface, episodes, setting), rs in sorted(groups.items()):
         for task in rs[0]["tasks"]:
@@ -100,10 +142,12 @@ def tables(records: list[dict[str, Any]]) -> dict[str, str]:
             order = np.argsort(s, kind="stable")
             med = order[(len(rs) - 1) // 2]  # the lower median: with an even count, the worse of the middle two
             total = sum(r[task]["episodes"] for r in rs)
-            spread = f" ± {s.std(ddof=1):.3f}" if len(rs) > 1 else ""
+            lo, hi = mean_ci(s)
+            sd = f"{s.std(ddof=1):.3f}" if len(rs) > 1 else ""
             summary.append(
                 f"| {algo.upper()} | {iface} | {episodes} | {setting} | {len(rs)} | {task}-v1 | "
-                f"{s[med]:.3f}, {f[med]}/{rs[med][task]['episodes']} | {s.mean():.3f}{spread} | {f.sum()}/{total} | "
+                f"{s[med]:.3f}, {f[med]}/{rs[med][task]['episodes']} | {s.mean():.3f} [{lo:.3f}, {hi:.3f}] | {sd} | "
+                f"{f.sum()}/{total} | "
                 f"{np.mean([r['wall_time_s'] for r in rs]) / 60:.1f} min |"
             )
     return {"learn_runs": "\n".join(lines), "learn_summary": "\n".join(summary)}
@@ -150,11 +194,17 @@ def main(argv: list[str] | None = None) -> dict[str, str]:
     p.add_argument("--jobs", type=int, default=0)
     p.add_argument("--write-docs", action="store_true", help="write the tables and the figure into docs/")
     p.add_argument("--save", type=Path, default=None, help="also write the measured records as JSON")
+    p.add_argument("--pilots", type=Path, default=None,
+                   help="a folder of single-seed pilot runs: their validation scores beside --training's seed 0")  # fmt: skip
     a = p.parse_args(argv)
     records = measure(a.training, a.jobs)
     if a.save is not None:
         a.save.write_text(json.dumps(records, indent=1))
     blocks = tables(records)
+    if a.pilots is not None:
+        seed0 = [Path(r["path"]) for r in records if r.get("seed") == 0]
+        pilots = sorted(s.parent for s in a.pilots.glob("*/evaluations.csv") if (s.parent / "config.json").is_file())
+        blocks["learn_pilots"] = pilots_table(seed0 + pilots)
     for block in blocks.values():
         print(block, end="\n\n")
     if a.write_docs:

@@ -1,0 +1,39 @@
+"""The learning study's statistics: the seeds' bootstrap interval and the pilots' table."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from eval.studies.learning import mean_ci, pilots_table
+
+
+def test_the_bootstrap_interval_of_the_mean_is_the_binomials_quantiles():
+    # Resampling [0, 0, 0, 0, 1] makes the mean Binomial(5, 0.2) / 5: P(0) = 0.33 > 2.5 %, and the
+    # 97.5 % quantile is 3 / 5 (P(X <= 2) = 0.942, P(X <= 3) = 0.993).
+    assert mean_ci([0, 0, 0, 0, 1]) == pytest.approx((0.0, 0.6))
+    assert mean_ci([0.3] * 5) == pytest.approx((0.3, 0.3))
+    assert mean_ci([2.0]) == (2.0, 2.0)
+
+
+def test_the_pilots_table_reads_each_runs_validation_at_common_steps(tmp_path):
+    def run(name: str, steps: list[int], interface: str = "ctbr") -> Path:
+        folder = tmp_path / name
+        folder.mkdir()
+        (folder / "config.json").write_text(json.dumps({"config": {"interface": interface, "episodes": "explore",
+                                                                   "seed": 0}}))  # fmt: skip
+        rows = ["step,wall_time,score,failures"] + [
+            f"{s},{i},{10.0 / (i + 1)},{int(i == 0)}" for i, s in enumerate(steps)
+        ]
+        (folder / "evaluations.csv").write_text("\n".join(rows) + "\n")
+        return folder
+
+    long = run("long", [0, 4_000_448, 8_000_896, 12_001_344, 24_002_688])
+    short = run("short", [0, 4_000_448, 8_000_896], interface="ctbr-iclip")
+    killed = run("killed", [0, 1_000_448])
+    table = pilots_table([long, short, killed]).splitlines()
+    assert table[2] == "| `long` | ctbr | explore | 0 | 5.00 (0) | 3.33 (0) | 2.50 (0) | 2.00 (0) |"
+    assert table[3] == "| `short` | ctbr-iclip | explore | 0 | 5.00 (0) | 3.33 (0) |  |  |"
+    assert len(table) == 4  # a run stopped before 4M steps has no row
