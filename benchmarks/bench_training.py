@@ -9,7 +9,11 @@ agent steps/s including rollouts and gradient updates, one torch thread, on ``ra
 the training setting (digital, 1 RK4 substep, agent period 10). Best of ``--repeats``; compile
 time and SAC's warm-up are excluded.
 
-    python benchmarks/bench_training.py [--repeats 2] [--out runs/benchmarks/training.json]
+    python benchmarks/bench_training.py [--repeats 2] [--only scratch] [--out runs/benchmarks/training.json]
+
+``--only scratch``: the learning task alone ((b) and (c) from scratch), with PPO and SAC at 16
+envs beside their files' numbers of envs (PPO with the same rollout, SAC with the same updates
+per transition): what the batch buys, side by side in one run.
 """
 
 from __future__ import annotations
@@ -58,8 +62,17 @@ def learning_env_rate(n_envs: int, calls: int, repeats: int) -> float:
     return stepping_rate(venv, calls, repeats)
 
 
-def learn_rate(algo: str, base: str, steps: int, repeats: int, interface: str | None = None) -> float:
+def learn_rate(
+    algo: str, base: str, steps: int, repeats: int, interface: str | None = None, n_envs: int | None = None
+) -> float:
+    """Agent steps/s of ``model.learn`` (best of ``repeats``), with the file's number of envs or ``n_envs``."""
     hp = load_hyperparams(algo, None if interface is None else LEARN_HYPERPARAMS / f"{algo}.yml")
+    if n_envs is not None:  # PPO keeps its rollout's size: n_steps grows as the envs shrink
+        if algo == "ppo":
+            hp["n_steps"] = int(hp["n_steps"]) * int(hp["n_envs"]) // n_envs
+        else:  # and SAC its updates per transition
+            hp["gradient_steps"] = max(1, int(hp["gradient_steps"]) * n_envs // int(hp["n_envs"]))
+        hp["n_envs"] = n_envs
     spec = ResidualSpec(algo, base, interface=None if interface is None else make_interface(interface))
     best = 0.0
     for _ in range(repeats):
@@ -76,11 +89,12 @@ def main(argv: list[str] | None = None) -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--repeats", type=int, default=2)
     p.add_argument("--out", type=Path, default=None)
+    p.add_argument("--only", choices=("scratch",), default=None, help="only the learning task from scratch")
     a = p.parse_args(argv)
     torch.set_num_threads(1)
     rows: dict[str, dict[str, float]] = {"env": {}, "learn": {}}
     print("| base | residual env, 8 envs | 16 envs | 64 envs |\n|---|--:|--:|--:|")
-    for base in sorted(CONTROLLERS):
+    for base in sorted(CONTROLLERS) if a.only is None else ():
         rates = [env_rate(base, n, 300 if n < 64 else 100, a.repeats) for n in (8, 16, 64)]
         rows["env"].update({f"{base}/{n}": r for n, r in zip((8, 16, 64), rates)})
         print(f"| {base} | " + " | ".join(f"{r:,.0f} ({10 * r:,.0f})" for r in rates) + " |")
@@ -91,16 +105,22 @@ def main(argv: list[str] | None = None) -> None:
     print("| learning task (CTBR) | " + " | ".join(f"{n} envs" for n in sizes) + " |\n|---|" + "--:|" * len(sizes))
     print("| agent steps/s (control steps/s) | " + " | ".join(f"{r:,.0f} ({10 * r:,.0f})" for r in rates) + " |")
     print("\n| algorithm | task | envs | agent steps/s while learning | control steps/s |\n|---|---|--:|--:|--:|")
-    cases: list[tuple[str, str, str | None, int]] = [
-        (algo, base, None, steps) for algo, steps in (("ppo", 32_768), ("sac", 4_000)) for base in ("nsmpdc", "npftc")
+    cases: list[tuple[str, str, str | None, int, int | None]] = [
+        (algo, base, None, steps, None)
+        for algo, steps in (("ppo", 32_768), ("sac", 4_000))
+        for base in ("nsmpdc", "npftc")
+        if a.only is None
     ]
-    cases += [("ppo", "none", "ctbr", 6 * 32_768), ("sac", "none", "ctbr", 8_000)]
-    for algo, base, interface, steps in cases:
-        r = learn_rate(algo, base, steps, a.repeats, interface)
+    cases += [("ppo", "none", "ctbr", 6 * 32_768, None), ("sac", "none", "ctbr", 8_000, None)]
+    if a.only == "scratch":  # the same files at 16 envs: what the batch buys, side by side
+        cases += [("ppo", "none", "ctbr", 32_768, 16), ("sac", "none", "ctbr", 4_000, 16)]
+    for algo, base, interface, steps, n_envs in cases:
+        r = learn_rate(algo, base, steps, a.repeats, interface, n_envs)
         task = f"residual on {base}" if interface is None else f"from scratch, {interface}"
         hp = load_hyperparams(algo, None if interface is None else LEARN_HYPERPARAMS / f"{algo}.yml")
-        rows["learn"][f"{algo}/{base if interface is None else interface}"] = r
-        print(f"| {algo} | {task} | {hp['n_envs']} | {r:,.0f} | {10 * r:,.0f} |")
+        envs = hp["n_envs"] if n_envs is None else n_envs
+        rows["learn"][f"{algo}/{base if interface is None else interface}/{envs}"] = r
+        print(f"| {algo} | {task} | {envs} | {r:,.0f} | {10 * r:,.0f} |")
     if a.out is not None:
         a.out.parent.mkdir(parents=True, exist_ok=True)
         a.out.write_text(json.dumps(rows, indent=1))

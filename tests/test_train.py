@@ -3,6 +3,7 @@
 import csv
 import json
 import shutil
+from pathlib import Path
 
 import pytest
 
@@ -456,3 +457,14 @@ def test_a_config_from_a_caller_or_a_sweep_file_is_type_checked():
                       ({"base": 3}, "--base must be a name, got 3")):  # fmt: skip
         with pytest.raises(ValueError, match=match):
             TrainConfig(**kw).validate()
+
+
+def test_a_learning_run_is_named_by_its_interface_episodes_and_setting():
+    from train.experiment import experiment_sweep, ship_name
+
+    spec = experiment_sweep(Path("runs/learn"), ["ppo"], ["none"], [0], 2.0, "ctbr", None, "realistic")
+    assert [spec.folder_name(c) for c in spec.grid()] == ["ppo-ctbr-realistic-seed0-x2"]
+    default = experiment_sweep(Path("runs/learn"), ["ppo"], ["none"], [1], 1.0, "ctbr", "explore-curriculum")
+    assert [default.folder_name(c) for c in default.grid()] == ["ppo-ctbr-explore-curriculum-seed1"]
+    assert ship_name("ppo", "none", 1.0, "ctbr", None, "realistic") == "ppo-ctbr-realistic"
+    assert ship_name("ppo", "none", 1.0, "ctbr", None, "digital") == ship_name("ppo", "none", 1.0, "ctbr") == "ppo-ctbr"

@@ -54,6 +54,7 @@ def experiment_sweep(
     budget: float = 1.0,
     interface: str | None = None,
     episodes: str | None = None,
+    setting: str | None = None,
 ) -> SweepSpec:
     """The experiment as a grid sweep named after ``out``'s folder (``train.sweep``): its runs go
     to ``out/<algo>-<base>-seed<seed>[-x<budget>]`` with either engine (``<algo>-<interface>-...``
@@ -63,16 +64,26 @@ def experiment_sweep(
     }
     if interface is not None:
         train.update(interface=interface, checkpoint_freq={a: LEARN_CHECKPOINT_FREQ[a] for a in algos},
-                     **({} if episodes is None else {"episodes": episodes}))  # fmt: skip
+                     **({} if episodes is None else {"episodes": episodes}),
+                     **({} if setting is None else {"setting": setting}))  # fmt: skip
     return SweepSpec(out.name, {"algo": algos, "base": bases, "seed": seeds}, budget=budget, train=train)
 
 
 def ship_name(
-    algo: str, base: str, budget: float = 1.0, interface: str | None = None, episodes: str | None = None
+    algo: str,
+    base: str,
+    budget: float = 1.0,
+    interface: str | None = None,
+    episodes: str | None = None,
+    setting: str | None = None,
 ) -> str:
     """``checkpoints/`` folder of an algorithm x base (x budget): ``sac-npftc``, ``ppo-scratch-x5``,
-    and on the learning task ``ppo-ctbr`` (``ppo-ctbr-<episodes>`` on other training episodes)."""
-    task = learning_task_name(interface, episodes) if interface is not None else "scratch" if base == "none" else base
+    and on the learning task ``ppo-ctbr`` (``ppo-ctbr-<episodes>`` on other training episodes,
+    ``ppo-ctbr-realistic`` in another setting than digital)."""
+    if interface is not None:
+        task = learning_task_name(interface, episodes, setting)
+    else:
+        task = "scratch" if base == "none" else base
     return f"{algo}-{task}" + ("" if budget == 1.0 else f"-x{budget:g}")
 
 
@@ -150,7 +161,7 @@ def ship(out: Path, dest: Path = SHIP_DIR, learns_below: float | None = None) ->
     score (ITAE / base ITAE) is below this; an agent that does not is left out, and a copy shipped
     earlier under its name is removed with its row."""
     check_learns_below(learns_below)
-    groups: dict[tuple[str, str, float, str | None, str | None], list[tuple[tuple[float, ...], Path]]] = {}
+    groups: dict[tuple[str, str, float, str | None, str | None, str | None], list[tuple[tuple[float, ...], Path]]] = {}
     for summary in sorted(out.glob("*/summary.json")):
         run = summary.parent
         cfg = json.loads((run / "config.json").read_text())["config"]
@@ -167,7 +178,8 @@ def ship(out: Path, dest: Path = SHIP_DIR, learns_below: float | None = None) ->
         if cfg["base"] == "none":
             rank = scratch_rank(val.get("failures", 0), val.get("survival", 0.0), score)
         interface = cfg.get("interface")
-        key = (cfg["algo"], cfg["base"], _budget(run, cfg), interface, cfg.get("episodes") if interface else None)
+        key = (cfg["algo"], cfg["base"], _budget(run, cfg), interface, cfg.get("episodes") if interface else None,
+               cfg.get("setting") if interface else None)  # fmt: skip
         groups.setdefault(key, []).append((rank, run))
     if not groups:
         raise SystemExit(f"no finished runs (summary.json) in {out}")
@@ -181,10 +193,10 @@ def ship(out: Path, dest: Path = SHIP_DIR, learns_below: float | None = None) ->
                     cells.insert(4, "-")
                 rows[cells[0].strip("`")] = cells
     shipped = []
-    for (algo, base, budget, interface, episodes), runs in sorted(groups.items(), key=lambda g: str(g[0])):
+    for (algo, base, budget, interface, episodes, setting), runs in sorted(groups.items(), key=lambda g: str(g[0])):
         rank, run = min(runs)
         score = rank[-1]  # the validation score, last in every rank
-        target = dest / ship_name(algo, base, budget, interface, episodes)
+        target = dest / ship_name(algo, base, budget, interface, episodes, setting)
         if learns_below is not None and base != "none" and not score < learns_below:
             print(f"not shipping {target.name}: its best seed ({run.name}) scores {score:.3f} on validation, "
                   f"not below {learns_below:g}: too close to {base} alone")  # fmt: skip
@@ -234,6 +246,8 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--interface", default=None, help="from scratch on the learning task (ctbr, hover, raw; "
                    "QuadAttitudeFaultLearn-v0; agents/hyperparams/learn/); --bases must then be none, its default")  # fmt: skip
     p.add_argument("--episodes", default=None, help="with --interface: the training episodes (default explore)")
+    p.add_argument("--setting", default=None, choices=["ideal", "digital", "realistic"],
+                   help="with --interface: the setting trained and validated in (default digital)")  # fmt: skip
     p.add_argument("--out", type=Path, default=Path("runs/experiment"))
     p.add_argument("--ship", action="store_true", help="only copy the best checkpoints to checkpoints/")
     p.add_argument("--learns-below", type=float, metavar="SCORE",
@@ -252,8 +266,12 @@ def main(argv: list[str] | None = None) -> None:
         a.bases = ["none"]
     if a.episodes is not None and a.interface is None:
         p.error("--episodes chooses the learning task's training episodes; pass it with --interface")
+    if a.setting is not None and a.interface is None:
+        p.error("--setting chooses the learning task's setting; pass it with --interface")
     if (a.ship or a.reselect) and (
-        unused := sorted(given & {"algos", "bases", "seeds", "budget", "jobs", "engine", "interface", "episodes"})
+        unused := sorted(
+            given & {"algos", "bases", "seeds", "budget", "jobs", "engine", "interface", "episodes", "setting"}
+        )
     ):
         p.error(f"{'--ship' if a.ship else '--reselect'} works on every run in --out; "
                 f"{', '.join('--' + k for k in unused)} would be ignored")  # fmt: skip
@@ -278,7 +296,7 @@ def main(argv: list[str] | None = None) -> None:
     if not a.out.name:
         p.error(f"--out {a.out} names no folder of its own (the experiment's runs go into <out>/<run>): give one")
     try:
-        spec = experiment_sweep(a.out, a.algos, a.bases, a.seeds, a.budget, a.interface, a.episodes)
+        spec = experiment_sweep(a.out, a.algos, a.bases, a.seeds, a.budget, a.interface, a.episodes, a.setting)
         if a.engine == "ray":
             run_sweep(spec, str(a.out.parent))
         else:

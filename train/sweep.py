@@ -91,10 +91,12 @@ def run_name(algo: str, base: str, seed: int, budget: float = 1.0) -> str:
     return f"{algo}-{base}-seed{seed}" + ("" if budget == 1.0 else f"-x{budget:g}")
 
 
-def learning_task_name(interface: str, episodes: str | None = None) -> str:
+def learning_task_name(interface: str, episodes: str | None = None, setting: str | None = None) -> str:
     """An interface's name in run and checkpoint names, with its training episodes unless the
-    default (``explore``): ``ctbr``, ``ctbr-explore-curriculum``."""
-    return interface if episodes in (None, "explore") else f"{interface}-{episodes}"
+    default (``explore``) and its setting unless the default (``digital``): ``ctbr``,
+    ``ctbr-explore-curriculum``, ``ctbr-realistic``."""
+    name = interface if episodes in (None, "explore") else f"{interface}-{episodes}"
+    return name if setting in (None, "digital") else f"{name}-{setting}"
 
 
 def _entry(data: dict[str, Any]) -> str:
@@ -249,7 +251,11 @@ class SweepSpec:
 
     def folder_name(self, config: dict[str, Any], trial_id: str = "") -> str:
         kw, _ = self.trial_settings(config)
-        task = kw["base"] if not kw.get("interface") else learning_task_name(kw["interface"], kw.get("episodes"))
+        task = (
+            kw["base"]
+            if not kw.get("interface")
+            else learning_task_name(kw["interface"], kw.get("episodes"), kw.get("setting"))
+        )
         name = run_name(kw["algo"], task, int(kw["seed"]), float(self.budget))
         return name if self.named_by_run or not trial_id else f"{name}-{trial_id}"
 

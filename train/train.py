@@ -441,7 +441,7 @@ def _run_folder(cfg: TrainConfig, run_dir: Path | None = None) -> Path:
     stamp = time.strftime("%Y%m%d-%H%M%S", time.gmtime())
     from train.sweep import learning_task_name
 
-    task = cfg.base if cfg.interface is None else learning_task_name(cfg.interface, cfg.episodes)
+    task = cfg.base if cfg.interface is None else learning_task_name(cfg.interface, cfg.episodes, cfg.setting)
     run = Path(cfg.out) / (cfg.name or f"{cfg.algo}-{task}-seed{cfg.seed}-{stamp}")
     if run.exists():
         raise FileExistsError(f"run folder {run} exists; continue it with --resume {run} or pick another --name")
