@@ -83,7 +83,7 @@ def test_from_scratch_has_full_authority_and_is_measured_against_pid(tmp_path):
     assert float(rows(run)[0]["survival_s"]) < 5.0  # a fresh agent commands hover and falls over
 
 
-def test_from_scratch_on_the_learning_task_trains_saves_and_evaluates_its_interface(tmp_path):
+def test_from_scratch_on_the_learning_task_trains_saves_and_evaluates_its_interface(tmp_path, monkeypatch):
     """--interface ctbr: the agent trains on QuadAttitudeFaultLearn-v0's batch, its checkpoint records
     the interface, and it evaluates as a LearnedPolicy with the scores validation gave it."""
     from quad_ftc_gym.interface import Interface, LearnedPolicy
@@ -108,6 +108,17 @@ def test_from_scratch_on_the_learning_task_trains_saves_and_evaluates_its_interf
     val = ckpt.meta["validation"]
     assert val["survival"] == pytest.approx(agent["survival"], abs=0.01) and val["failures"] == agent["failures"]
     assert json.loads((run / "config.json").read_text())["config"]["interface"] == "ctbr"
+
+    # The learning study evaluates the run once and keeps its scores beside it under a digest
+    import eval.studies.learning as study
+
+    first = study.measure(tmp_path)
+    assert (run / study.CACHE).is_file() and [r["run"] for r in first] == ["l"]
+    with monkeypatch.context() as m:
+        m.setattr(study, "measure_runs", lambda *a, **k: pytest.fail("a cached run was evaluated again"))
+        assert study.measure(tmp_path) == first
+    (run / study.CACHE).write_text(json.dumps({"digest": "stale", "record": {}}))  # another checkpoint's
+    assert study.measure(tmp_path) == first
 
 
 def test_an_existing_run_folder_is_never_overwritten(run):

@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import hashlib
 import json
 from pathlib import Path
 from typing import Any
@@ -50,8 +51,28 @@ def _learning_runs(training: Path) -> list[Path]:
     return out
 
 
+#: A run's test scores, kept beside it (``<run>/learning_eval.json``) under the digest of what
+#: they depend on, so that a study over a growing folder evaluates each checkpoint once.
+CACHE = "learning_eval.json"
+
+
+def _digest(run: Path, tasks: tuple[str, ...]) -> str:
+    """What a run's test scores depend on: its best checkpoint's files, the tasks (with their
+    digests) and the package version."""
+    from quad_ftc_gym import __version__
+    from quad_ftc_gym.benchmark import make_task
+
+    h = hashlib.sha256()
+    for f in sorted((run / "best").iterdir()):
+        h.update(f.name.encode())
+        h.update(f.read_bytes())
+    h.update(json.dumps([[t, make_task(t).digest()] for t in tasks] + [__version__]).encode())
+    return h.hexdigest()
+
+
 def measure(training: Path, jobs: int = 0) -> list[dict[str, Any]]:
-    """Per finished run on the learning task: its training record and its test scores."""
+    """Per finished run on the learning task: its training record and its test scores (from the
+    run's ``learning_eval.json`` when its digest still matches, evaluated and written otherwise)."""
     runs = _learning_runs(training)
     if not runs:
         raise SystemExit(
@@ -61,7 +82,18 @@ def measure(training: Path, jobs: int = 0) -> list[dict[str, Any]]:
     for setting in sorted({json.loads((r / "config.json").read_text())["config"]["setting"] for r in runs}):
         mine = [r for r in runs if json.loads((r / "config.json").read_text())["config"]["setting"] == setting]
         tasks = (f"heldout-faults-{setting}", f"paper-tracking-{setting}")
-        for rec, run in zip(measure_runs(training, jobs, runs=mine, task_names=tasks), mine):
+        digests = {r: _digest(r, tasks) for r in mine}
+        cached = {}
+        for r in mine:
+            kept = json.loads((r / CACHE).read_text()) if (r / CACHE).is_file() else {}
+            if kept.get("digest") == digests[r]:
+                cached[r] = kept["record"]
+        todo = [r for r in mine if r not in cached]
+        fresh = dict(zip(todo, measure_runs(training, jobs, runs=todo, task_names=tasks))) if todo else {}
+        for run in todo:
+            (run / CACHE).write_text(json.dumps({"digest": digests[run], "record": fresh[run]}, indent=1))
+        for run in mine:
+            rec = dict(cached.get(run) or fresh[run])
             cfg = json.loads((run / "config.json").read_text())["config"]
             rec.update(interface=cfg["interface"], episodes=cfg["episodes"], setting=setting, tasks=list(tasks),
                        seed=cfg["seed"], path=str(run))  # fmt: skip
