@@ -34,6 +34,22 @@ def test_the_pilots_table_reads_each_runs_validation_at_common_steps(tmp_path):
     short = run("short", [0, 4_000_448, 8_000_896], interface="ctbr-iclip")
     killed = run("killed", [0, 1_000_448])
     table = pilots_table([long, short, killed]).splitlines()
-    assert table[2] == "| `long` | ctbr | explore | 0 | 5.00 (0) | 3.33 (0) | 2.50 (0) | 2.00 (0) |"
-    assert table[3] == "| `short` | ctbr-iclip | explore | 0 | 5.00 (0) | 3.33 (0) |  |  |"
+    assert table[2] == "| `long` | ctbr | explore | learn | 0 | 5.00 (0) | 3.33 (0) | 2.50 (0) | 2.00 (0) |"
+    assert table[3] == "| `short` | ctbr-iclip | explore | learn | 0 | 5.00 (0) | 3.33 (0) |  |  |"
     assert len(table) == 4  # a run stopped before 4M steps has no row
+
+
+def test_the_verdict_places_the_median_seed_among_the_fixed_controllers():
+    from eval.studies.learning import verdict
+
+    task = "heldout-faults-digital"
+    records = [
+        {"algo": "ppo", "interface": "ctbr", "episodes": "explore", "setting": "digital", "tasks": [task],
+         task: {"score": s, "failures": f, "episodes": 100}}
+        for s, f in ((-0.2, 0), (0.1, 0), (0.3, 1), (-0.5, 0), (0.05, 0))
+    ]  # fmt: skip
+    refs = {task: {"pid": 0.0, "indi": 0.77, "npftc": 1.0}}
+    assert verdict(records, refs) == (
+        "- PPO ctbr (explore, 5 seeds) on `heldout-faults-digital-v1`: the median seed scores 0.050 with 1 of 500 "
+        "episodes failed over all seeds; above PID; below INDI (0.770), NPFTC (1.000)."
+    )

@@ -131,8 +131,10 @@ def _at(curve: dict[str, list[float]], step: int) -> str:
 def pilots_table(runs: list[Path]) -> str:
     """Validation score (and failed episodes of 8) of each run at ``PILOT_STEPS``."""
     lines = [
-        "| run | interface | episodes | seed | " + " | ".join(f"{s / 1e6:.0f}M" for s in PILOT_STEPS) + " |",
-        "|---|---|---|--:|" + "--:|" * len(PILOT_STEPS),
+        "| run | interface | episodes | hyperparameters | seed | "
+        + " | ".join(f"{s / 1e6:.0f}M" for s in PILOT_STEPS)
+        + " |",
+        "|---|---|---|---|--:|" + "--:|" * len(PILOT_STEPS),
     ]
     for run in runs:
         cfg = json.loads((run / "config.json").read_text())["config"]
@@ -140,7 +142,59 @@ def pilots_table(runs: list[Path]) -> str:
         cells = [_at(curve, s) for s in PILOT_STEPS]
         if not any(cells):  # stopped before its first common step
             continue
-        lines.append(f"| `{run.name}` | {cfg['interface']} | {cfg['episodes']} | {cfg['seed']} | {' | '.join(cells)} |")
+        hp = Path(cfg.get("hyperparams") or "learn").stem  # the learning task's file unless a variant's
+        lines.append(
+            f"| `{run.name}` | {cfg['interface']} | {cfg['episodes']} | {hp} | {cfg['seed']} | {' | '.join(cells)} |"
+        )
+    return "\n".join(lines)
+
+
+def _f(v: float) -> str:
+    """A score to 3 decimals, without a minus on a rounded zero."""
+    return f"{round(v, 3) + 0.0:.3f}"
+
+
+#: Fixed controllers scored beside the agents on the same tasks (PID is the score's 0).
+REFERENCES = ("pid", "indi", "nsmpdc", "npftc")
+
+
+def reference_scores(tasks: list[str], jobs: int = 0) -> dict[str, dict[str, float]]:
+    """Score of each of ``REFERENCES`` on each task (``<scenario>-<setting>``), by task then policy."""
+    from eval.runs import metric_rows, run_all
+    from eval.scores import score_rows
+    from quad_ftc_gym.benchmark import make_task
+
+    pairs = [(t, p) for t in tasks for p in REFERENCES]
+    todo = [(p, make_task(t).scenario, make_task(t).setting, make_task(t).id) for t, p in pairs]
+    out: dict[str, dict[str, float]] = {t: {} for t in tasks}
+    for (task, policy), run in zip(pairs, run_all(todo, [0], 0, jobs)):
+        assert run is not None
+        (scored,) = score_rows(metric_rows(run))
+        out[task][policy] = float(scored["score"])
+    return out
+
+
+def verdict(records: list[dict[str, Any]], refs: dict[str, dict[str, float]]) -> str:
+    """Where each algorithm's median seed lands on each task, against the fixed controllers."""
+    groups: dict[tuple[str, str, str, str], list[dict[str, Any]]] = {}
+    for r in records:
+        groups.setdefault((r["algo"], r["interface"], r["episodes"], r["setting"]), []).append(r)
+    lines = []
+    for (algo, iface, episodes, _), rs in sorted(groups.items()):
+        for task in rs[0]["tasks"]:
+            s = sorted(r[task]["score"] for r in rs)
+            med = s[(len(s) - 1) // 2]
+            failed = sum(r[task]["failures"] for r in rs)
+            episodes_all = sum(r[task]["episodes"] for r in rs)
+            beats = [p.upper() for p, v in sorted(refs.get(task, {}).items(), key=lambda kv: kv[1]) if med > v]
+            below = [f"{p.upper()} ({_f(v)})" for p, v in sorted(refs.get(task, {}).items(), key=lambda kv: kv[1])
+                     if med <= v]  # fmt: skip
+            lines.append(
+                f"- {algo.upper()} {iface} ({episodes}, {len(rs)} seeds) on `{task}-v1`: the median seed scores "
+                f"{med:.3f} with {failed} of {episodes_all} episodes failed over all seeds; "
+                + (f"above {', '.join(beats)}" if beats else "above none of the fixed controllers")
+                + (f"; below {', '.join(below)}." if below else ".")
+            )
     return "\n".join(lines)
 
 
@@ -233,6 +287,13 @@ def main(argv: list[str] | None = None) -> dict[str, str]:
     if a.save is not None:
         a.save.write_text(json.dumps(records, indent=1))
     blocks = tables(records)
+    tasks = sorted({t for r in records for t in r["tasks"]})
+    refs = reference_scores(tasks, a.jobs)
+    blocks["learn_references"] = "\n".join(
+        ["| task | " + " | ".join(p.upper() for p in REFERENCES) + " |", "|---|" + "--:|" * len(REFERENCES)]
+        + [f"| {t}-v1 | " + " | ".join(_f(refs[t][p]) for p in REFERENCES) + " |" for t in tasks]
+    )
+    blocks["learn_verdict"] = verdict(records, refs)
     if a.pilots is not None:
         seed0 = [Path(r["path"]) for r in records if r.get("seed") == 0]
         pilots = sorted(s.parent for s in a.pilots.glob("*/evaluations.csv") if (s.parent / "config.json").is_file())
