@@ -100,8 +100,8 @@ def _rl_installed() -> bool:
 
 def shipped_checkpoints() -> list[str]:
     """The shipped residual agents' folders, if this is a source checkout with the RL extra
-    installed. (The from-scratch agents, base ``none``, fail every episode of the paper's
-    scenarios; they are on the leaderboard, docs/leaderboard.md, not in the paper's table.)"""
+    installed. (The from-scratch agents, base ``none``, are on the leaderboard, docs/leaderboard.md,
+    and in docs/from-scratch.md, not in the paper's table: they have no base to be paired with.)"""
     if not SHIPPED_CHECKPOINTS.is_dir():
         return []
     if not _rl_installed():  # not imported here: the workers load the agents
