@@ -301,6 +301,10 @@ INTERFACES: dict[str, Interface] = {
     "hover": Interface(action_mode="hover"),
     "raw": Interface(action_mode="raw"),
     "ctbr-privileged": Interface(privileged=True),  # for agents.policies.AsymmetricActorCriticPolicy
+    # ablations of the default's observation (docs/from-scratch.md, the pilots table)
+    "ctbr-no-history": Interface(history=0),
+    "ctbr-no-integral": Interface(integral=None),
+    # options tried on the default (the same table)
     "ctbr-iclip": Interface(integral_clip=(0.1, 0.05, 0.05, 0.05)),
     "ctbr-iclip-pull": Interface(
         integral_clip=(0.1, 0.05, 0.05, 0.05), pull=(2.0, 1.0, 1.0, 1.5), rate_channels=(0.0, 1.0, 1.0, 1.0)
