@@ -190,7 +190,8 @@ def verdict(records: list[dict[str, Any]], refs: dict[str, dict[str, float]]) ->
             below = [f"{p.upper()} ({_f(v)})" for p, v in sorted(refs.get(task, {}).items(), key=lambda kv: kv[1])
                      if med <= v]  # fmt: skip
             lines.append(
-                f"- {algo.upper()} {iface} ({episodes}, {len(rs)} seeds) on `{task}-v1`: the median seed scores "
+                f"- {algo.upper()} {iface} ({episodes}, {len(rs)} seed{'s' if len(rs) > 1 else ''}) on `{task}-v1`: "
+                f"the {'median ' if len(rs) > 1 else ''}seed scores "
                 f"{med:.3f} with {failed} of {episodes_all} episodes failed over all seeds; "
                 + (f"above {', '.join(beats)}" if beats else "above none of the fixed controllers")
                 + (f"; below {', '.join(below)}." if below else ".")
@@ -229,10 +230,11 @@ def tables(records: list[dict[str, Any]]) -> dict[str, str]:
             med = order[(len(rs) - 1) // 2]  # the lower median: with an even count, the worse of the middle two
             total = sum(r[task]["episodes"] for r in rs)
             lo, hi = mean_ci(s)
+            ci = f" [{lo:.3f}, {hi:.3f}]" if len(rs) > 1 else ""
             sd = f"{s.std(ddof=1):.3f}" if len(rs) > 1 else ""
             summary.append(
                 f"| {algo.upper()} | {iface} | {episodes} | {setting} | {len(rs)} | {task}-v1 | "
-                f"{s[med]:.3f}, {f[med]}/{rs[med][task]['episodes']} | {s.mean():.3f} [{lo:.3f}, {hi:.3f}] | {sd} | "
+                f"{s[med]:.3f}, {f[med]}/{rs[med][task]['episodes']} | {s.mean():.3f}{ci} | {sd} | "
                 f"{f.sum()}/{total} | "
                 f"{np.mean([r['wall_time_s'] for r in rs]) / 60:.1f} min |"
             )
@@ -295,7 +297,9 @@ def main(argv: list[str] | None = None) -> dict[str, str]:
     )
     blocks["learn_verdict"] = verdict(records, refs)
     if a.pilots is not None:
-        seed0 = [Path(r["path"]) for r in records if r.get("seed") == 0]
+        default = ("ppo", "ctbr", "explore", "digital")  # the recipe the pilots change one thing of
+        seed0 = [Path(r["path"]) for r in records
+                 if r.get("seed") == 0 and (r["algo"], r["interface"], r["episodes"], r["setting"]) == default]  # fmt: skip
         pilots = sorted(s.parent for s in a.pilots.glob("*/evaluations.csv") if (s.parent / "config.json").is_file())
         blocks["learn_pilots"] = pilots_table(seed0 + pilots)
     for block in blocks.values():
