@@ -174,11 +174,17 @@ def reference_scores(tasks: list[str], jobs: int = 0) -> dict[str, dict[str, flo
     return out
 
 
-def verdict(records: list[dict[str, Any]], refs: dict[str, dict[str, float]]) -> str:
-    """Where each algorithm's median seed lands on each task, against the fixed controllers."""
+def _by_recipe(records: list[dict[str, Any]]) -> dict[tuple[str, str, str, str], list[dict[str, Any]]]:
+    """Runs grouped by algorithm, interface, training episodes and setting: the seeds of a recipe."""
     groups: dict[tuple[str, str, str, str], list[dict[str, Any]]] = {}
     for r in records:
         groups.setdefault((r["algo"], r["interface"], r["episodes"], r["setting"]), []).append(r)
+    return groups
+
+
+def verdict(records: list[dict[str, Any]], refs: dict[str, dict[str, float]]) -> str:
+    """Where each algorithm's median seed lands on each task, against the fixed controllers."""
+    groups = _by_recipe(records)
     lines = []
     for (algo, iface, episodes, _), rs in sorted(groups.items()):
         for task in rs[0]["tasks"]:
@@ -214,9 +220,7 @@ def tables(records: list[dict[str, Any]]) -> dict[str, str]:
             f"{r['steps_per_s']:,.0f} | {r['best_step']:,} | {int(val['failures'][k])}/8, {val['score'][k]:.2f} | "
             f"{h['score']:.3f} | {h['failures']}/{h['episodes']} | {p['score']:.3f} | {p['failures']}/{p['episodes']} |"
         )
-    groups: dict[tuple[str, str, str, str], list[dict[str, Any]]] = {}
-    for r in records:
-        groups.setdefault((r["algo"], r["interface"], r["episodes"], r["setting"]), []).append(r)
+    groups = _by_recipe(records)
     summary = [
         "| algorithm | interface | episodes | setting | seeds | task | median seed: score, failed | "
         "mean score [95 % CI] | sd | failed episodes (all seeds) | wall time per run |",
