@@ -13,7 +13,9 @@ time and SAC's warm-up are excluded.
 
 ``--only scratch``: the learning task alone ((b) and (c) from scratch), with PPO and SAC at 16
 envs beside their files' numbers of envs (PPO with the same rollout, SAC with the same updates
-per transition): what the batch buys, side by side in one run.
+per transition): what the batch buys, side by side in one run; and PPO at its file's envs with two
+torch threads (``python -m train --threads 2``): what one run alone on both cores gets, where two
+runs at a time get one each.
 """
 
 from __future__ import annotations
@@ -63,9 +65,16 @@ def learning_env_rate(n_envs: int, calls: int, repeats: int) -> float:
 
 
 def learn_rate(
-    algo: str, base: str, steps: int, repeats: int, interface: str | None = None, n_envs: int | None = None
+    algo: str,
+    base: str,
+    steps: int,
+    repeats: int,
+    interface: str | None = None,
+    n_envs: int | None = None,
+    threads: int = 1,
 ) -> float:
-    """Agent steps/s of ``model.learn`` (best of ``repeats``), with the file's number of envs or ``n_envs``."""
+    """Agent steps/s of ``model.learn`` (best of ``repeats``), with the file's number of envs or
+    ``n_envs``, on ``threads`` torch threads."""
     hp = load_hyperparams(algo, None if interface is None else LEARN_HYPERPARAMS / f"{algo}.yml")
     if n_envs is not None:  # PPO keeps its rollout's size: n_steps grows as the envs shrink
         if algo == "ppo":
@@ -74,6 +83,7 @@ def learn_rate(
             hp["gradient_steps"] = max(1, int(hp["gradient_steps"]) * n_envs // int(hp["n_envs"]))
         hp["n_envs"] = n_envs
     spec = ResidualSpec(algo, base, interface=None if interface is None else make_interface(interface))
+    torch.set_num_threads(threads)
     best = 0.0
     for _ in range(repeats):
         env = make_train_env(spec, int(hp["n_envs"]), hp["normalize"])
@@ -82,6 +92,7 @@ def learn_rate(
         t0 = time.perf_counter()
         model.learn(steps, reset_num_timesteps=False)
         best = max(best, steps / (time.perf_counter() - t0))
+    torch.set_num_threads(1)
     return best
 
 
@@ -104,23 +115,28 @@ def main(argv: list[str] | None = None) -> None:
     rows["learning_env"] = {str(n): r for n, r in zip(sizes, rates)}
     print("| learning task (CTBR) | " + " | ".join(f"{n} envs" for n in sizes) + " |\n|---|" + "--:|" * len(sizes))
     print("| agent steps/s (control steps/s) | " + " | ".join(f"{r:,.0f} ({10 * r:,.0f})" for r in rates) + " |")
-    print("\n| algorithm | task | envs | agent steps/s while learning | control steps/s |\n|---|---|--:|--:|--:|")
-    cases: list[tuple[str, str, str | None, int, int | None]] = [
-        (algo, base, None, steps, None)
+    print(
+        "\n| algorithm | task | envs | torch threads | agent steps/s while learning | control steps/s |\n"
+        "|---|---|--:|--:|--:|--:|"
+    )
+    cases: list[tuple[str, str, str | None, int, int | None, int]] = [
+        (algo, base, None, steps, None, 1)
         for algo, steps in (("ppo", 32_768), ("sac", 4_000))
         for base in ("nsmpdc", "npftc")
         if a.only is None
     ]
-    cases += [("ppo", "none", "ctbr", 6 * 32_768, None), ("sac", "none", "ctbr", 8_000, None)]
-    if a.only == "scratch":  # the same files at 16 envs: what the batch buys, side by side
-        cases += [("ppo", "none", "ctbr", 32_768, 16), ("sac", "none", "ctbr", 4_000, 16)]
-    for algo, base, interface, steps, n_envs in cases:
-        r = learn_rate(algo, base, steps, a.repeats, interface, n_envs)
+    cases += [("ppo", "none", "ctbr", 6 * 32_768, None, 1), ("sac", "none", "ctbr", 8_000, None, 1)]
+    if a.only == "scratch":  # the same files at 16 envs: what the batch buys; two threads: one run alone
+        cases += [("ppo", "none", "ctbr", 32_768, 16, 1), ("sac", "none", "ctbr", 4_000, 16, 1)]
+        cases += [("ppo", "none", "ctbr", 6 * 32_768, None, 2)]
+    for algo, base, interface, steps, n_envs, threads in cases:
+        r = learn_rate(algo, base, steps, a.repeats, interface, n_envs, threads)
         task = f"residual on {base}" if interface is None else f"from scratch, {interface}"
         hp = load_hyperparams(algo, None if interface is None else LEARN_HYPERPARAMS / f"{algo}.yml")
         envs = hp["n_envs"] if n_envs is None else n_envs
-        rows["learn"][f"{algo}/{base if interface is None else interface}/{envs}"] = r
-        print(f"| {algo} | {task} | {envs} | {r:,.0f} | {10 * r:,.0f} |")
+        key = f"{algo}/{base if interface is None else interface}/{envs}"
+        rows["learn"][key if threads == 1 else f"{key}/threads{threads}"] = r
+        print(f"| {algo} | {task} | {envs} | {threads} | {r:,.0f} | {10 * r:,.0f} |")
     if a.out is not None:
         a.out.parent.mkdir(parents=True, exist_ok=True)
         a.out.write_text(json.dumps(rows, indent=1))

@@ -34,6 +34,8 @@ The observation (float32, no raw time; the layout is :meth:`Interface.obs_layout
   pitch [rad] (``euler``);
 - the roll, pitch and yaw rate errors [rad/s], the reference's rates and accelerations (4 + 4:
   feedforward), and Omega_t / 1000 [krad/s] (the gyroscopic term);
+- with ``fine`` (``fine_rate``): ``tanh`` of the altitude and attitude errors (their rates) at
+  small scales: precision near the reference;
 - the integrals of the measured errors, saturated and scaled to [-1, 1] (``integral``);
 - the agent's last ``history`` actions, newest first (a hold of 0: hover at the start);
 - with ``privileged``: the fault state (sigma and xi per virtual channel), the disturbance and the
@@ -104,7 +106,8 @@ _L, L_DIM = _slots(
     ("mode", 1), ("scale", 4), ("rate_max", 3), ("rate_k", 3), ("params", N_PARAMS),
     ("half", 4), ("w_track", 4), ("s_track", 4), ("w_rate", 1), ("s_rate", 1), ("w_effort", 1),
     ("w_smooth", 1), ("failure", 1), ("history", 1), ("attitude", 1), ("privileged", 1), ("dt", 1),
-    ("integral", 4), ("integral_clip", 4), ("pull", 4), ("rate_channels", 4),
+    ("integral", 4), ("integral_clip", 4), ("pull", 4), ("rate_channels", 4), ("fine", 4),
+    ("fine_rate", 4),
 )  # fmt: skip
 L_MODE, L_SCALE, L_RATE_MAX, L_RATE_K, L_PARAMS = (_L[k] for k in ("mode", "scale", "rate_max", "rate_k", "params"))
 L_HALF, L_W_TRACK, L_S_TRACK, L_W_RATE, L_S_RATE, L_W_EFFORT, L_W_SMOOTH, L_FAILURE = (
@@ -113,6 +116,7 @@ L_HALF, L_W_TRACK, L_S_TRACK, L_W_RATE, L_S_RATE, L_W_EFFORT, L_W_SMOOTH, L_FAIL
 L_HISTORY, L_ATTITUDE, L_PRIVILEGED, L_DT, L_INTEGRAL, L_ICLIP, L_PULL, L_RATE_MASK = (
     _L[k] for k in ("history", "attitude", "privileged", "dt", "integral", "integral_clip", "pull", "rate_channels")
 )
+L_FINE, L_FINE_RATE = _L["fine"], _L["fine_rate"]
 #: The tracking cost's second scale, in units of the first: half of each channel's weight is on
 #: errors near ``track_scale`` (precision), half on errors ten times larger (a pull back from afar).
 TAIL = 10.0
@@ -161,6 +165,17 @@ class Interface:
         Integrate each error clipped at +- these [m, rad] (None: unclipped). A start 1 m off, or a
         tilt recovery, winds an unclipped integral to its limit within a second, and what it then
         holds is the transient, not the fault; clipped, it takes a steady offset to fill it.
+    fine : 4 floats or None
+        Append ``tanh(e_k / fine_k)`` of the altitude, roll, pitch and yaw errors (wrapped) at these
+        scales [m, rad], or None: none. Exploring starts spread the raw errors over metres and
+        tens of degrees, so once the observation is normalised by its spread (VecNormalize) an
+        error of a centimetre is a few hundredths of it; these entries resolve the errors the
+        benchmark's ITAE is made of, late in an episode near the reference. A network's gain on
+        an input grows by about one learning rate per gradient step, so a gain the raw entries
+        would need tens of times over is one these give from the start.
+    fine_rate : 4 floats or None
+        The same for the climb-rate and attitude-rate errors [m/s, rad/s]: ``tanh(edot_k /
+        fine_rate_k)``.
     privileged : bool
         Append the privileged entries (faults, disturbance, rotor speeds) for a critic.
     track, track_scale : 4 floats each
@@ -191,6 +206,8 @@ class Interface:
     integral: tuple[float, float, float, float] | None = (0.5, 0.2, 0.2, 0.5)
     integral_clip: tuple[float, float, float, float] | None = None
     privileged: bool = False
+    fine: tuple[float, float, float, float] | None = None
+    fine_rate: tuple[float, float, float, float] | None = None
     track: tuple[float, float, float, float] = (0.2, 0.15, 0.15, 0.1)
     track_scale: tuple[float, float, float, float] = (0.05, 0.02, 0.02, 0.05)
     pull: tuple[float, float, float, float] | None = None
@@ -217,7 +234,9 @@ class Interface:
         object.__setattr__(self, "history", int(self.history))
         object.__setattr__(self, "privileged", bool(self.privileged))
         names = [("scale", 4), ("rate_max", 3), ("rate_bandwidth", 3), ("track_scale", 4)]
-        optional = [(name, 4) for name in ("integral", "integral_clip", "pull") if getattr(self, name) is not None]
+        optional = [
+            (n, 4) for n in ("integral", "integral_clip", "pull", "fine", "fine_rate") if getattr(self, n) is not None
+        ]
         for name, size in names + optional:
             object.__setattr__(self, name, _positive(name, getattr(self, name), size))
         if any(s > 2 for s in self.scale):
@@ -247,7 +266,9 @@ class Interface:
         att = (("sin_cos_error", 6), ("sin_cos_tilt", 4)) if self.attitude == "sincos" else (("error", 3), ("tilt", 2))
         out = (
             ("e_z", 1), ("edot_z", 1), *att, ("rate_error", 3), ("ref_rate", 4), ("ref_accel", 4),
-            ("omega_t", 1), ("error_integral", 0 if self.integral is None else 4), ("last_actions", 4 * self.history),
+            ("omega_t", 1), ("fine_error", 0 if self.fine is None else 4),
+            ("fine_rate_error", 0 if self.fine_rate is None else 4),
+            ("error_integral", 0 if self.integral is None else 4), ("last_actions", 4 * self.history),
         )  # fmt: skip
         return (*out, ("privileged", PRIVILEGED_DIM)) if self.privileged else out
 
@@ -285,6 +306,8 @@ class Interface:
         row[L_ICLIP : L_ICLIP + 4] = math.inf if self.integral_clip is None else self.integral_clip
         row[L_PULL : L_PULL + 4] = 0.0 if self.pull is None else self.pull
         row[L_RATE_MASK : L_RATE_MASK + 4] = self.rate_channels
+        row[L_FINE : L_FINE + 4] = 0.0 if self.fine is None else self.fine
+        row[L_FINE_RATE : L_FINE_RATE + 4] = 0.0 if self.fine_rate is None else self.fine_rate
         return row
 
     def to_dict(self) -> dict[str, Any]:
@@ -305,6 +328,8 @@ INTERFACES: dict[str, Interface] = {
     "ctbr-no-history": Interface(history=0),
     "ctbr-no-integral": Interface(integral=None),
     # options tried on the default (the same table)
+    "ctbr-fine": Interface(fine=(0.01, 0.01, 0.01, 0.01)),
+    "ctbr-fine2": Interface(fine=(0.02, 0.01, 0.01, 0.01), fine_rate=(0.1, 0.1, 0.1, 0.1)),
     "ctbr-iclip": Interface(integral_clip=(0.1, 0.05, 0.05, 0.05)),
     "ctbr-iclip-pull": Interface(
         integral_clip=(0.1, 0.05, 0.05, 0.05), pull=(2.0, 1.0, 1.0, 1.5), rate_channels=(0.0, 1.0, 1.0, 1.0)
@@ -528,6 +553,15 @@ def _features(obs, i, hist, integ, lp, info, out):
     k += 4
     out[i, k] = float(obs[i, D.O_OMEGA_T]) / 1000.0
     k += 1
+    if lp[L_FINE] > 0.0:
+        for c in range(4):
+            e = float(obs[i, o + c])
+            out[i, k] = math.tanh((e if c == 0 else _wrap(e)) / lp[L_FINE + c])
+            k += 1
+    if lp[L_FINE_RATE] > 0.0:
+        for c in range(4):
+            out[i, k] = math.tanh(float(obs[i, D.O_ED + c]) / lp[L_FINE_RATE + c])
+            k += 1
     if lp[L_INTEGRAL] > 0.0:
         for c in range(4):
             out[i, k] = integ[i, c] / lp[L_INTEGRAL + c]

@@ -105,8 +105,13 @@ def test_reward_is_bounded_per_second_and_crashing_never_pays(reward):
 @pytest.mark.parametrize("attitude", ["sincos", "euler"])
 @pytest.mark.parametrize("history", [0, 3])
 @pytest.mark.parametrize("privileged", [False, True])
-def test_observation_has_the_documented_layout(attitude, history, privileged):
-    iface = Interface(attitude=attitude, history=history, privileged=privileged, integral=(1e3, 1e3, 1e3, 1e3))
+@pytest.mark.parametrize("fine", [None, (0.5, 0.01, 0.02, 0.03)])
+def test_observation_has_the_documented_layout(attitude, history, privileged, fine):
+    fine_rate = None if fine is None else (0.05, 0.1, 0.2, 0.3)
+    iface = Interface(
+        attitude=attitude, history=history, privileged=privileged, integral=(1e3, 1e3, 1e3, 1e3), fine=fine,
+        fine_rate=fine_rate,
+    )  # fmt: skip
     env = LearnVectorEnv(1, "paper-tracking", interface=iface)
     obs, _ = env.reset(seed=0)
     assert obs.shape == (1, iface.obs_dim) and iface.obs_dim == sum(n for _, n in iface.obs_layout())
@@ -133,6 +138,14 @@ def test_observation_has_the_documented_layout(attitude, history, privileged):
         np.testing.assert_allclose(fields["error"], np.angle(np.exp(1j * e[1:])), rtol=1e-6)
     np.testing.assert_allclose(fields["ref_rate"], o[D.O_RD : D.O_RD + 4], rtol=1e-6)
     np.testing.assert_allclose(fields["ref_accel"], o[D.O_RDD : D.O_RDD + 4], rtol=1e-6)
+    if fine is None:
+        assert fields["fine_error"].size == fields["fine_rate_error"].size == 0
+    else:
+        edot = o[D.O_ED : D.O_ED + 4]
+        np.testing.assert_allclose(fields["fine_rate_error"], np.tanh(edot / np.array(fine_rate)), rtol=1e-5)
+        wrapped = np.r_[e[0], np.angle(np.exp(1j * e[1:]))]
+        np.testing.assert_allclose(fields["fine_error"], np.tanh(wrapped / np.array(fine)), rtol=1e-5)
+        assert np.abs(fields["fine_error"]).max() > 0.05  # the scales resolve errors the raw entries barely move
     # the integrals of the measured errors over every observation (the reset's and 20 periods')
     assert np.all(np.abs(fields["error_integral"]) > 0) and np.all(np.abs(fields["error_integral"]) < 1e-3)
     if history:
