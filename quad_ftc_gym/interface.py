@@ -327,9 +327,11 @@ INTERFACES: dict[str, Interface] = {
     # ablations of the default's observation (docs/from-scratch.md, the pilots table)
     "ctbr-no-history": Interface(history=0),
     "ctbr-no-integral": Interface(integral=None),
-    # options tried on the default (the same table)
+    # options tried on the default (the same table): the fine error entries, errors alone and
+    # errors and their rates (ctbr-fine2: the recipe of docs/from-scratch.md's results) ...
     "ctbr-fine": Interface(fine=(0.01, 0.01, 0.01, 0.01)),
     "ctbr-fine2": Interface(fine=(0.02, 0.01, 0.01, 0.01), fine_rate=(0.1, 0.1, 0.1, 0.1)),
+    # ... and a clipped integral, with a linear pull
     "ctbr-iclip": Interface(integral_clip=(0.1, 0.05, 0.05, 0.05)),
     "ctbr-iclip-pull": Interface(
         integral_clip=(0.1, 0.05, 0.05, 0.05), pull=(2.0, 1.0, 1.0, 1.5), rate_channels=(0.0, 1.0, 1.0, 1.0)

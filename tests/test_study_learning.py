@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from eval.studies.learning import mean_ci, pilots_table
+from eval.studies.learning import channels_table, mean_ci, pilots_table
 
 
 def test_the_bootstrap_interval_of_the_mean_is_the_binomials_quantiles():
@@ -34,8 +34,8 @@ def test_the_pilots_table_reads_each_runs_validation_at_common_steps(tmp_path):
     short = run("short", [0, 4_000_448, 8_000_896], interface="ctbr-iclip")
     killed = run("killed", [0, 1_000_448])
     table = pilots_table([long, short, killed]).splitlines()
-    assert table[2] == "| `long` | ctbr | explore | learn | 0 | 5.00 (0) | 3.33 (0) | 2.50 (0) | 2.00 (0) |"
-    assert table[3] == "| `short` | ctbr-iclip | explore | learn | 0 | 5.00 (0) | 3.33 (0) |  |  |"
+    assert table[2] == "| `long` | ctbr | explore | learn | 0 | 5.00 (0) | 3.33 (0) | 2.50 (0) | 2.00 (0) |  |"
+    assert table[3] == "| `short` | ctbr-iclip | explore | learn | 0 | 5.00 (0) | 3.33 (0) |  |  |  |"
     assert len(table) == 4  # a run stopped before 4M steps has no row
 
 
@@ -53,3 +53,17 @@ def test_the_verdict_places_the_median_seed_among_the_fixed_controllers():
         "- PPO ctbr (explore, 5 seeds) on `heldout-faults-digital-v1`: the median seed scores 0.050 with 1 of 500 "
         "episodes failed over all seeds; above PID; below INDI (0.770), NPFTC (1.000)."
     )
+
+
+def test_the_channels_table_is_the_median_seeds_ratio_at_each_runs_best_step():
+    def record(seed: int, best: int, z: list[float]) -> dict:
+        steps = [0.0, 1e6, 2e6]
+        curve = {"step": steps, "itae_z": z, "itae_phi": [9.0, 0.5 + seed, 0.4], "itae_theta": [1.0] * 3,
+                 "itae_psi": [3.0, 2.0, 1.0]}  # fmt: skip
+        return {"algo": "ppo", "interface": "ctbr-fine2", "episodes": "explore", "setting": "digital",
+                "best_step": best, "curve": curve}  # fmt: skip
+
+    rows = [record(0, 1_000_000, [9.0, 2.0, 1.0]), record(1, 2_000_000, [9.0, 5.0, 3.0]),
+            record(2, 1_000_000, [9.0, 4.0, 0.5])]  # fmt: skip
+    # altitude at each best: 2.0, 3.0, 4.0; roll: 0.5, 0.4, 2.5; yaw: 2.0, 1.0, 2.0
+    assert channels_table(rows).splitlines()[2] == "| PPO | ctbr-fine2 | digital | 3 | 3.00 | 0.50 | 1.00 | 2.00 |"

@@ -105,7 +105,29 @@ def measure(training: Path, jobs: int = 0) -> list[dict[str, Any]]:
 def _curve(run: Path) -> dict[str, list[float]]:
     with (run / "evaluations.csv").open(newline="") as f:
         rows = list(csv.DictReader(f))
-    return {key: [float(r[key]) for r in rows] for key in ("step", "wall_time", "score", "failures")}
+    keys = ("step", "wall_time", "score", "failures", *CHANNEL_KEYS)
+    return {key: [float(r[key]) for r in rows] for key in keys if not rows or key in rows[0]}
+
+
+#: The validation's per-channel ITAE ratios (``evaluations.csv``), z, phi, theta, psi.
+CHANNEL_KEYS = ("itae_z", "itae_phi", "itae_theta", "itae_psi")
+
+
+def channels_table(records: list[dict[str, Any]]) -> str:
+    """Per recipe, the median over seeds of each channel's validation ITAE / PID's at the step
+    each run's ``best`` was picked: which channel holds a recipe back."""
+    lines = [
+        "| algorithm | interface | setting | seeds | altitude | roll | pitch | yaw |",
+        "|---|---|---|--:|--:|--:|--:|--:|",
+    ]
+    for (algo, iface, _, setting), rs in sorted(_by_recipe(records).items()):
+        cells = []
+        for key in CHANNEL_KEYS:
+            at_best = [r["curve"][key][r["curve"]["step"].index(float(r["best_step"]))] for r in rs
+                       if key in r["curve"] and float(r["best_step"]) in r["curve"]["step"]]  # fmt: skip
+            cells.append(f"{np.median(at_best):.2f}" if len(at_best) == len(rs) else "")
+        lines.append(f"| {algo.upper()} | {iface} | {setting} | {len(rs)} | {' | '.join(cells)} |")
+    return "\n".join(lines)
 
 
 def mean_ci(values: Any, level: float = 0.95, resamples: int = 10_000, seed: int = 0) -> tuple[float, float]:
@@ -117,7 +139,7 @@ def mean_ci(values: Any, level: float = 0.95, resamples: int = 10_000, seed: int
     return float(lo), float(hi)
 
 
-PILOT_STEPS = (4_000_000, 8_000_000, 12_000_000, 24_000_000)
+PILOT_STEPS = (4_000_000, 8_000_000, 12_000_000, 24_000_000, 36_000_000)
 
 
 def _at(curve: dict[str, list[float]], step: int) -> str:
@@ -242,7 +264,11 @@ def tables(records: list[dict[str, Any]]) -> dict[str, str]:
                 f"{f.sum()}/{total} | "
                 f"{np.mean([r['wall_time_s'] for r in rs]) / 60:.1f} min |"
             )
-    return {"learn_runs": "\n".join(lines), "learn_summary": "\n".join(summary)}
+    return {
+        "learn_runs": "\n".join(lines),
+        "learn_summary": "\n".join(summary),
+        "learn_channels": channels_table(records),
+    }
 
 
 def curves_figure(records: list[dict[str, Any]], path: Path = FIGURE) -> Path:
@@ -262,7 +288,9 @@ def curves_figure(records: list[dict[str, Any]], path: Path = FIGURE) -> Path:
             x = np.median([r["curve"][x_key][:n] for r in rs], axis=0) / scale
             for row, y_key in ((0, "score"), (1, "failures")):
                 y = np.array([r["curve"][y_key][:n] for r in rs])
-                (line,) = axes[row, col].plot(x, np.median(y, axis=0), label=f"{label}, {len(rs)} seeds")
+                (line,) = axes[row, col].plot(
+                    x, np.median(y, axis=0), label=f"{label}, {len(rs)} seed{'s' if len(rs) > 1 else ''}"
+                )
                 axes[row, col].fill_between(x, y.min(axis=0), y.max(axis=0), color=line.get_color(), alpha=0.2)
     for col, xlabel in ((0, "agent steps [millions]"), (1, "wall time [min]")):
         axes[1, col].set_xlabel(xlabel)
