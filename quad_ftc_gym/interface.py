@@ -487,6 +487,13 @@ def _wrap(a):
 
 
 @kernel(inline="always")
+def _error(obs, i, c):
+    """Env ``i``'s measured tracking error on channel ``c`` (z [m]; roll, pitch, yaw wrapped [rad])."""
+    e = float(obs[i, D.O_E + c])
+    return e if c == 0 else _wrap(e)
+
+
+@kernel(inline="always")
 def _env_action(lp, a0, a1, a2, a3, obs, i):
     """The env's normalised action for agent action ``a`` and env ``i``'s observation ``obs[i]``."""
     mode = int(lp[L_MODE])
@@ -511,9 +518,7 @@ def _integrate(obs, i, integ, lp):
     if lp[L_INTEGRAL] > 0.0:
         dt = lp[L_DT]
         for c in range(4):
-            e = float(obs[i, D.O_E + c])
-            if c > 0:
-                e = _wrap(e)
+            e = _error(obs, i, c)
             clip = lp[L_ICLIP + c]
             lim = lp[L_INTEGRAL + c]
             integ[i, c] = min(lim, max(-lim, integ[i, c] + dt * min(clip, max(-clip, e))))
@@ -540,7 +545,7 @@ def _features(obs, i, hist, integ, lp, info, out):
             k += 2
     else:
         for c in range(1, 4):
-            out[i, k] = _wrap(float(obs[i, o + c]))
+            out[i, k] = _error(obs, i, c)
             k += 1
         for c in range(1, 3):
             out[i, k] = obs[i, D.O_Q + c]
@@ -557,8 +562,7 @@ def _features(obs, i, hist, integ, lp, info, out):
     k += 1
     if lp[L_FINE] > 0.0:
         for c in range(4):
-            e = float(obs[i, o + c])
-            out[i, k] = math.tanh((e if c == 0 else _wrap(e)) / lp[L_FINE + c])
+            out[i, k] = math.tanh(_error(obs, i, c) / lp[L_FINE + c])
             k += 1
     if lp[L_FINE_RATE] > 0.0:
         for c in range(4):

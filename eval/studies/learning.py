@@ -123,8 +123,7 @@ def channels_table(records: list[dict[str, Any]]) -> str:
     for (algo, iface, _, setting), rs in sorted(_by_recipe(records).items()):
         cells = []
         for key in CHANNEL_KEYS:
-            at_best = [r["curve"][key][r["curve"]["step"].index(float(r["best_step"]))] for r in rs
-                       if key in r["curve"] and float(r["best_step"]) in r["curve"]["step"]]  # fmt: skip
+            at_best = [r["curve"][key][_best_index(r)] for r in rs if key in r["curve"] and _best_index(r) >= 0]
             cells.append(f"{np.median(at_best):.2f}" if len(at_best) == len(rs) else "")
         lines.append(f"| {algo.upper()} | {iface} | {setting} | {len(rs)} | {' | '.join(cells)} |")
     return "\n".join(lines)
@@ -196,12 +195,30 @@ def reference_scores(tasks: list[str], jobs: int = 0) -> dict[str, dict[str, flo
     return out
 
 
+def _recipe(r: dict[str, Any]) -> tuple[str, str, str, str]:
+    """A run's recipe: algorithm, interface, training episodes and setting."""
+    return r["algo"], r["interface"], r["episodes"], r["setting"]
+
+
 def _by_recipe(records: list[dict[str, Any]]) -> dict[tuple[str, str, str, str], list[dict[str, Any]]]:
-    """Runs grouped by algorithm, interface, training episodes and setting: the seeds of a recipe."""
+    """Runs grouped by recipe: the seeds of a recipe."""
     groups: dict[tuple[str, str, str, str], list[dict[str, Any]]] = {}
     for r in records:
-        groups.setdefault((r["algo"], r["interface"], r["episodes"], r["setting"]), []).append(r)
+        groups.setdefault(_recipe(r), []).append(r)
     return groups
+
+
+def _median_seed(rs: list[dict[str, Any]], task: str) -> int:
+    """The index in ``rs`` of the median seed on ``task``: with an even count, the lower median
+    (the worse of the middle two)."""
+    order = np.argsort([r[task]["score"] for r in rs], kind="stable")
+    return int(order[(len(rs) - 1) // 2])
+
+
+def _best_index(r: dict[str, Any]) -> int:
+    """The validation row of ``r``'s curve at which its ``best`` was picked (-1: not in the curve)."""
+    steps = r["curve"]["step"]
+    return steps.index(float(r["best_step"])) if float(r["best_step"]) in steps else -1
 
 
 def verdict(records: list[dict[str, Any]], refs: dict[str, dict[str, float]]) -> str:
@@ -210,8 +227,7 @@ def verdict(records: list[dict[str, Any]], refs: dict[str, dict[str, float]]) ->
     lines = []
     for (algo, iface, episodes, _), rs in sorted(groups.items()):
         for task in rs[0]["tasks"]:
-            s = sorted(r[task]["score"] for r in rs)
-            med = s[(len(s) - 1) // 2]
+            med = rs[_median_seed(rs, task)][task]["score"]
             failed = sum(r[task]["failures"] for r in rs)
             episodes_all = sum(r[task]["episodes"] for r in rs)
             beats = [p.upper() for p, v in sorted(refs.get(task, {}).items(), key=lambda kv: kv[1]) if med > v]
@@ -236,7 +252,7 @@ def tables(records: list[dict[str, Any]]) -> dict[str, str]:
     for r in records:
         h, p = (r[t] for t in r["tasks"])
         val = r["curve"]
-        k = val["step"].index(float(r["best_step"])) if float(r["best_step"]) in val["step"] else -1
+        k = _best_index(r)
         lines.append(
             f"| `{r['run']}` | {r['setting']} | {r['timesteps']:,} | {r['wall_time_s'] / 60:.1f} min | "
             f"{r['steps_per_s']:,.0f} | {r['best_step']:,} | {int(val['failures'][k])}/8, {val['score'][k]:.2f} | "
@@ -252,8 +268,7 @@ def tables(records: list[dict[str, Any]]) -> dict[str, str]:
         for task in rs[0]["tasks"]:
             s = np.array([r[task]["score"] for r in rs])
             f = np.array([r[task]["failures"] for r in rs])
-            order = np.argsort(s, kind="stable")
-            med = order[(len(rs) - 1) // 2]  # the lower median: with an even count, the worse of the middle two
+            med = _median_seed(rs, task)
             total = sum(r[task]["episodes"] for r in rs)
             lo, hi = mean_ci(s)
             ci = f" [{lo:.3f}, {hi:.3f}]" if len(rs) > 1 else ""
@@ -330,8 +345,7 @@ def main(argv: list[str] | None = None) -> dict[str, str]:
     blocks["learn_verdict"] = verdict(records, refs)
     if a.pilots is not None:
         default = ("ppo", "ctbr", "explore", "digital")  # the recipe the pilots change one thing of
-        seed0 = [Path(r["path"]) for r in records
-                 if r.get("seed") == 0 and (r["algo"], r["interface"], r["episodes"], r["setting"]) == default]  # fmt: skip
+        seed0 = [Path(r["path"]) for r in records if r.get("seed") == 0 and _recipe(r) == default]
         pilots = sorted(s.parent for s in a.pilots.glob("*/evaluations.csv") if (s.parent / "config.json").is_file())
         blocks["learn_pilots"] = pilots_table(seed0 + pilots)
     for block in blocks.values():
