@@ -101,6 +101,9 @@ RANGES: dict[str, tuple[str, Callable[[float], bool]]] = {
     "max_grad_norm": ("> 0", _positive),
     "vf_coef": (">= 0", _at_least(0)),
     "n_critics": (">= 1", _at_least(1)),
+    "caps_temporal": (">= 0 (0: off)", _at_least(0)),
+    "caps_spatial": (">= 0 (0: off)", _at_least(0)),
+    "caps_sigma": (">= 0", _at_least(0)),
     # VecNormalize (normalize)
     "clip_obs": ("> 0", _positive),
     "clip_reward": ("> 0", _positive),
@@ -297,9 +300,19 @@ def _conform(value: Any, ann: Any) -> Any:
 
 
 def _signature(cls: Any) -> dict[str, Any]:
-    """``cls.__init__``'s keyword arguments and their annotations."""
-    return {n: p.annotation for n, p in inspect.signature(cls.__init__).parameters.items()
-            if n != "self" and p.kind not in (p.VAR_POSITIONAL, p.VAR_KEYWORD)}  # fmt: skip
+    """``cls.__init__``'s keyword arguments and their annotations, with its bases' where it
+    passes ``**kwargs`` on (``ResidualSAC``: its own and SAC's)."""
+    out: dict[str, Any] = {}
+    for klass in cls.__mro__:
+        if "__init__" not in vars(klass):
+            continue
+        params = inspect.signature(klass.__init__).parameters.values()
+        for p in params:
+            if p.name != "self" and p.kind not in (p.VAR_POSITIONAL, p.VAR_KEYWORD):
+                out.setdefault(p.name, p.annotation)
+        if not any(p.kind == p.VAR_KEYWORD for p in params):
+            break
+    return out
 
 
 def _check_mapping(

@@ -61,15 +61,81 @@ __all__ = [
 
 
 class ResidualSAC(SAC):
-    """SAC whose warm-up steps (``learning_starts``) act with the policy, not uniform noise.
+    """SAC whose warm-up steps (``learning_starts``) act with the policy, not uniform noise, and
+    that can regularise its policy's smoothness (CAPS).
 
     Uniform actions over Box(-1, 1) would fill the replay buffer with full-scale residuals that
     the zero-initialised policy never takes; acting with the policy fills it with the base
     controller plus the small initial exploration instead.
+
+    ``caps_temporal`` and ``caps_spatial`` (default 0: plain SAC) add Mysore et al.'s CAPS
+    penalties ("Regularizing Action Policies for Smooth Control with Reinforcement Learning",
+    ICRA 2021) to the actor's loss: ``caps_temporal * |mu(s) - mu(s')|`` over replayed
+    transitions ``(s, s')`` and ``caps_spatial * |mu(s) - mu(s + caps_sigma * n)|``, ``n``
+    standard normal, with ``mu`` the deterministic policy (the one evaluated) and ``|.|`` the
+    Euclidean norm, in normalised observation and action units. SAC's deterministic policy
+    follows the critic's action gradient, which nothing makes smooth; on the learning task it
+    chatters (docs/from-scratch.md). The penalties are computed on a replay batch of their own at
+    each actor update and their gradient is added to the actor loss's before the step.
     """
+
+    def __init__(self, *args: Any, caps_temporal: float = 0.0, caps_spatial: float = 0.0,
+                 caps_sigma: float = 0.1, **kwargs: Any) -> None:  # fmt: skip
+        for name, v in (("caps_temporal", caps_temporal), ("caps_spatial", caps_spatial), ("caps_sigma", caps_sigma)):
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not (np.isfinite(v) and v >= 0):
+                raise ValueError(f"{name} must be a finite number >= 0 (0: off), got {v!r}")
+        self.caps_temporal = float(caps_temporal)
+        self.caps_spatial = float(caps_spatial)
+        self.caps_sigma = float(caps_sigma)
+        super().__init__(*args, **kwargs)
 
     def _sample_action(self, learning_starts: int, action_noise: Any = None, n_envs: int = 1):
         return super()._sample_action(0, action_noise, n_envs)
+
+    def caps_loss(self, batch_size: int) -> torch.Tensor:
+        """The CAPS penalties on a replay batch of ``batch_size`` (differentiable in the actor)."""
+        data = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)
+        mu = self.actor(data.observations, deterministic=True)
+        loss = torch.zeros((), device=mu.device)
+        if self.caps_temporal > 0:
+            loss = (
+                loss
+                + self.caps_temporal * (mu - self.actor(data.next_observations, deterministic=True)).norm(dim=1).mean()
+            )
+        if self.caps_spatial > 0:
+            near = data.observations + self.caps_sigma * torch.randn_like(data.observations)
+            loss = loss + self.caps_spatial * (mu - self.actor(near, deterministic=True)).norm(dim=1).mean()
+        return loss
+
+    def train(self, gradient_steps: int, batch_size: int = 64) -> None:
+        if self.caps_temporal == 0 and self.caps_spatial == 0:
+            return super().train(gradient_steps, batch_size)
+        optimizer = self.actor.optimizer
+        penalties: list[float] = []
+
+        def step(closure: Any = None) -> Any:  # SAC.train has just back-propagated the actor loss
+            loss = self.caps_loss(batch_size)
+            loss.backward()
+            penalties.append(float(loss.item()))
+            return optimizer.step(closure)
+
+        self.actor.optimizer = _StepFirst(optimizer, step)
+        try:
+            super().train(gradient_steps, batch_size)
+        finally:
+            self.actor.optimizer = optimizer
+        self.logger.record("train/caps_loss", float(np.mean(penalties)))
+
+
+class _StepFirst:
+    """``optimizer`` with ``step`` replaced: what ``ResidualSAC.train`` adds to the actor's update."""
+
+    def __init__(self, optimizer: torch.optim.Optimizer, step: Callable[..., Any]) -> None:
+        self._optimizer = optimizer
+        self.step = step
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._optimizer, name)
 
 
 class AgentPPO(PPO):

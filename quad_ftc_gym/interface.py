@@ -35,7 +35,10 @@ The observation (float32, no raw time; the layout is :meth:`Interface.obs_layout
 - the roll, pitch and yaw rate errors [rad/s], the reference's rates and accelerations (4 + 4:
   feedforward), and Omega_t / 1000 [krad/s] (the gyroscopic term);
 - with ``fine`` (``fine_rate``): ``tanh`` of the altitude and attitude errors (their rates) at
-  small scales: precision near the reference;
+  small scales: precision near the reference (with ``altitude_filter`` a time constant tau [s], the altitude entry's error is filtered:
+  ``e_f' = edot + (e - e_f) / tau`` on the measured error and its rate, every control step,
+  from the first measurement: a complementary filter that keeps the climb rate's bandwidth and
+  averages a barometer's noise over tau);
 - the integrals of the measured errors, saturated and scaled to [-1, 1] (``integral``);
 - the agent's last ``history`` actions, newest first (a hold of 0: hover at the start);
 - with ``privileged``: the fault state (sigma and xi per virtual channel), the disturbance and the
@@ -107,7 +110,7 @@ _L, L_DIM = _slots(
     ("half", 4), ("w_track", 4), ("s_track", 4), ("w_rate", 1), ("s_rate", 1), ("w_effort", 1),
     ("w_smooth", 1), ("failure", 1), ("history", 1), ("attitude", 1), ("privileged", 1), ("dt", 1),
     ("integral", 4), ("integral_clip", 4), ("pull", 4), ("rate_channels", 4), ("fine", 4),
-    ("fine_rate", 4),
+    ("fine_rate", 4), ("altitude_filter", 1),
 )  # fmt: skip
 L_MODE, L_SCALE, L_RATE_MAX, L_RATE_K, L_PARAMS = (_L[k] for k in ("mode", "scale", "rate_max", "rate_k", "params"))
 L_HALF, L_W_TRACK, L_S_TRACK, L_W_RATE, L_S_RATE, L_W_EFFORT, L_W_SMOOTH, L_FAILURE = (
@@ -116,7 +119,11 @@ L_HALF, L_W_TRACK, L_S_TRACK, L_W_RATE, L_S_RATE, L_W_EFFORT, L_W_SMOOTH, L_FAIL
 L_HISTORY, L_ATTITUDE, L_PRIVILEGED, L_DT, L_INTEGRAL, L_ICLIP, L_PULL, L_RATE_MASK = (
     _L[k] for k in ("history", "attitude", "privileged", "dt", "integral", "integral_clip", "pull", "rate_channels")
 )
-L_FINE, L_FINE_RATE = _L["fine"], _L["fine_rate"]
+L_FINE, L_FINE_RATE, L_ZFILTER = _L["fine"], _L["fine_rate"], _L["altitude_filter"]
+#: The interface's state per env: the 4 error integrals, the filtered altitude error [m] and
+#: whether that filter has started (``Interface.altitude_filter``).
+STATE_DIM = 6
+S_ZFILTER, S_ZFILTER_ON = 4, 5
 #: The tracking cost's second scale, in units of the first: half of each channel's weight is on
 #: errors near ``track_scale`` (precision), half on errors ten times larger (a pull back from afar).
 TAIL = 10.0
@@ -176,6 +183,13 @@ class Interface:
     fine_rate : 4 floats or None
         The same for the climb-rate and attitude-rate errors [m/s, rad/s]: ``tanh(edot_k /
         fine_rate_k)``.
+    altitude_filter : float or None
+        Time constant [s] of a complementary filter of the measured altitude error and climb
+        rate whose output the fine altitude entry reads, or None: the measured error. A 0.1 m
+        barometer held at 50 Hz swamps a 2 cm fine entry (its tanh then mostly reads noise); the
+        filter averages it over tau while following the climb rate's changes at once, as a
+        flight computer's altitude estimate does. Without noise it is the error itself (to
+        ``dt`` times the climb rate).
     privileged : bool
         Append the privileged entries (faults, disturbance, rotor speeds) for a critic.
     track, track_scale : 4 floats each
@@ -208,6 +222,7 @@ class Interface:
     privileged: bool = False
     fine: tuple[float, float, float, float] | None = None
     fine_rate: tuple[float, float, float, float] | None = None
+    altitude_filter: float | None = None
     track: tuple[float, float, float, float] = (0.2, 0.15, 0.15, 0.1)
     track_scale: tuple[float, float, float, float] = (0.05, 0.02, 0.02, 0.05)
     pull: tuple[float, float, float, float] | None = None
@@ -255,6 +270,11 @@ class Interface:
         if len(mask) != 4 or not all(math.isfinite(w) and w >= 0 for w in mask):
             raise ValueError(f"Interface.rate_channels must be 4 finite numbers >= 0, got {self.rate_channels!r}")
         object.__setattr__(self, "rate_channels", mask)
+        if self.altitude_filter is not None:
+            tau = self.altitude_filter
+            if isinstance(tau, bool) or not isinstance(tau, (int, float)) or not (math.isfinite(tau) and tau > 0):
+                raise ValueError(f"Interface.altitude_filter must be a time constant > 0 [s] or None, got {tau!r}")
+            object.__setattr__(self, "altitude_filter", float(tau))
         for name in ("rate", "rate_scale", "effort", "smooth", "failure"):
             object.__setattr__(self, name, float(getattr(self, name)))
         if not (self.rate_scale > 0 and math.isfinite(self.failure) and self.failure >= 0):
@@ -308,6 +328,7 @@ class Interface:
         row[L_RATE_MASK : L_RATE_MASK + 4] = self.rate_channels
         row[L_FINE : L_FINE + 4] = 0.0 if self.fine is None else self.fine
         row[L_FINE_RATE : L_FINE_RATE + 4] = 0.0 if self.fine_rate is None else self.fine_rate
+        row[L_ZFILTER] = 0.0 if self.altitude_filter is None else self.altitude_filter
         return row
 
     def to_dict(self) -> dict[str, Any]:
@@ -331,6 +352,30 @@ INTERFACES: dict[str, Interface] = {
     # errors and their rates (ctbr-fine2: the recipe of docs/from-scratch.md's results) ...
     "ctbr-fine": Interface(fine=(0.01, 0.01, 0.01, 0.01)),
     "ctbr-fine2": Interface(fine=(0.02, 0.01, 0.01, 0.01), fine_rate=(0.1, 0.1, 0.1, 0.1)),
+    # for the realistic setting (a 0.1 m barometer): the fine altitude entries at 0.2 m, or at
+    # 2 cm on a filtered altitude error, and an altitude weight and a linear pull that pay for
+    # closing a large altitude error; the same reward on ctbr-fine2's observation
+    # (docs/from-scratch.md, the pilots table)
+    "ctbr-real": Interface(
+        fine=(0.2, 0.01, 0.01, 0.01),
+        fine_rate=(0.2, 0.1, 0.1, 0.1),
+        track=(0.35, 0.15, 0.15, 0.1),
+        pull=(1.0, 0.4, 0.4, 1.0),
+    ),
+    "ctbr-real-filter": Interface(
+        fine=(0.02, 0.01, 0.01, 0.01), fine_rate=(0.2, 0.1, 0.1, 0.1), altitude_filter=0.5,
+        track=(0.35, 0.15, 0.15, 0.1), pull=(1.0, 0.4, 0.4, 1.0),
+    ),
+    "ctbr-fine2-pull": Interface(
+        fine=(0.02, 0.01, 0.01, 0.01),
+        fine_rate=(0.1, 0.1, 0.1, 0.1),
+        track=(0.35, 0.15, 0.15, 0.1),
+        pull=(1.0, 0.4, 0.4, 1.0),
+    ),
+    # for SAC, whose deterministic policy chatters (its thrust flips sign every decision): the
+    # change of the action paid five times as much (weights then sum to 1)
+    "ctbr-fine2-smooth": Interface(fine=(0.02, 0.01, 0.01, 0.01), fine_rate=(0.1, 0.1, 0.1, 0.1), smooth=0.25),
+    "ctbr-smooth": Interface(smooth=0.25),
     # ... and a clipped integral, with a linear pull
     "ctbr-iclip": Interface(integral_clip=(0.1, 0.05, 0.05, 0.05)),
     "ctbr-iclip-pull": Interface(
@@ -514,7 +559,16 @@ def _env_action(lp, a0, a1, a2, a3, obs, i):
 
 @kernel(inline="always")
 def _integrate(obs, i, integ, lp):
-    """Env ``i``'s error integrals after its observation ``obs[i]`` (saturated; angles wrapped)."""
+    """Env ``i``'s error integrals after its observation ``obs[i]`` (saturated; angles wrapped),
+    and its filtered altitude error (started at the first measurement)."""
+    tau = lp[L_ZFILTER]
+    if tau > 0.0:
+        e = float(obs[i, D.O_E])
+        if integ[i, S_ZFILTER_ON] == 0.0:
+            integ[i, S_ZFILTER] = e
+            integ[i, S_ZFILTER_ON] = 1.0
+        else:
+            integ[i, S_ZFILTER] += lp[L_DT] * (float(obs[i, D.O_ED]) + (e - integ[i, S_ZFILTER]) / tau)
     if lp[L_INTEGRAL] > 0.0:
         dt = lp[L_DT]
         for c in range(4):
@@ -562,7 +616,8 @@ def _features(obs, i, hist, integ, lp, info, out):
     k += 1
     if lp[L_FINE] > 0.0:
         for c in range(4):
-            out[i, k] = math.tanh(_error(obs, i, c) / lp[L_FINE + c])
+            e = integ[i, S_ZFILTER] if c == 0 and lp[L_ZFILTER] > 0.0 else _error(obs, i, c)
+            out[i, k] = math.tanh(e / lp[L_FINE + c])
             k += 1
     if lp[L_FINE_RATE] > 0.0:
         for c in range(4):
@@ -620,7 +675,8 @@ def features(obs, hist, integ, lp, info, out):
 
 @kernel()
 def integrate(obs, integ, lp):
-    """The error integrals ``integ`` (N, 4) after observations ``obs`` (N, 30)."""
+    """The interface state ``integ`` (N, ``STATE_DIM``: the error integrals, the altitude filter)
+    after observations ``obs`` (N, 30)."""
     for i in range(obs.shape[0]):
         _integrate(obs, i, integ, lp)
 
@@ -677,14 +733,14 @@ class LearnedPolicy:
         self._k = 0
         self._a = np.zeros((0, 4))
         self._hist = np.zeros((0, max(1, interface.history), 4))
-        self._integ = np.zeros((0, 4))
+        self._integ = np.zeros((0, STATE_DIM))
         self._info = np.zeros((0, D.INFO_DIM))
 
     def reset(self, n_envs: int = 1) -> None:
         self._k = 0
         self._a = np.zeros((n_envs, 4))
         self._hist = np.zeros((n_envs, max(1, self.interface.history), 4))
-        self._integ = np.zeros((n_envs, 4))
+        self._integ = np.zeros((n_envs, STATE_DIM))
         self._info = np.zeros((n_envs, D.INFO_DIM))
 
     def act(self, obs: np.ndarray) -> np.ndarray:

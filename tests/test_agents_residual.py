@@ -218,3 +218,39 @@ def test_zoo_normalize_false_trains_and_evaluates_on_raw_observations(tmp_path):
     ckpt = load_checkpoint(save_checkpoint(tmp_path / "c", model, env, spec))
     obs = env.get_original_obs()
     assert np.array_equal(ckpt.normalize(obs), obs.astype(np.float32))
+
+
+def _step_change(model, n=512):
+    """Mean |mu(s) - mu(s')| of the deterministic policy over replayed transitions."""
+    import torch
+
+    torch.manual_seed(0)
+    data = model.replay_buffer.sample(n, env=model._vec_normalize_env)
+    with torch.no_grad():
+        mu = model.actor(data.observations, deterministic=True)
+        nxt = model.actor(data.next_observations, deterministic=True)
+    return float((mu - nxt).norm(dim=1).mean())
+
+
+def test_caps_makes_sacs_policy_change_less_between_consecutive_states():
+    spec = ResidualSpec("sac", "nsmpdc", agent_period=5)
+    changes = {}
+    for caps in (0.0, 50.0):
+        hp = {**small_hyperparams("sac"), "caps_temporal": caps, "caps_spatial": caps}
+        env = make_train_env(spec, 4, hp["normalize"], scenario=SHORT)
+        model = build_agent("sac", env, hp, seed=0)
+        model.learn(600)
+        assert model.caps_temporal == caps
+        changes[caps] = _step_change(model)
+    assert changes[0.0] > 0  # plain SAC's policy moved ...
+    assert changes[50.0] < 0.5 * changes[0.0]  # ... and the penalised one varies far less
+
+
+def test_caps_weights_are_checked():
+    from agents.hyperparams import check_hyperparams
+
+    with pytest.raises(ValueError, match=r"caps_temporal = -1\.0 must be >= 0"):
+        check_hyperparams("sac", {**load_hyperparams("sac"), "caps_temporal": -1.0})
+    with pytest.raises(ValueError, match="caps_temporal is not an argument of PPO"):
+        check_hyperparams("ppo", {**load_hyperparams("ppo"), "caps_temporal": 1.0})
+    assert check_hyperparams("sac", {**load_hyperparams("sac"), "caps_temporal": 1, "gamma": 0.9})["gamma"] == 0.9

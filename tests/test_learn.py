@@ -331,3 +331,49 @@ def test_the_parallel_agent_step_equals_the_serial_one():
             np.testing.assert_array_equal(x, y)
         ended += int((te1 | tr1).sum())
     assert ended > 10  # episodes ended inside agent steps and restarted
+
+
+def _filtered(itf: Interface, e: np.ndarray, edot: np.ndarray) -> np.ndarray:
+    """The fine altitude entry's filtered error after each of a sequence of measurements."""
+    from quad_ftc_gym.interface import S_ZFILTER, STATE_DIM, integrate
+
+    lp = itf.pack(make_scenario("random-faults").nominal, 1e-3)
+    state = np.zeros((1, STATE_DIM))
+    obs = np.zeros((1, D.OBS_DIM), dtype=np.float32)
+    out = []
+    for ek, vk in zip(e, edot, strict=True):
+        obs[0, D.O_E], obs[0, D.O_ED] = ek, vk
+        integrate(obs, state, lp)
+        out.append(state[0, S_ZFILTER])
+    return np.array(out)
+
+
+def test_the_altitude_filter_follows_a_climb_exactly_and_averages_barometer_noise():
+    itf = Interface(fine=(0.02, 0.01, 0.01, 0.01), altitude_filter=0.5)
+    dt, t = 1e-3, np.arange(3000) * 1e-3
+    # Without noise, a climb at 0.5 m/s from 0.3 m: the filter starts at the first measurement
+    # and lags the error by dt times the climb rate at most (its steady state).
+    e = (0.3 + 0.5 * t).astype(np.float32)
+    got = _filtered(itf, e, np.full_like(e, 0.5))
+    assert np.abs(got - e).max() <= dt * 0.5 * 1.01
+    # A barometer's white noise held for 20 ms: averaged over tau = 0.5 s, its standard deviation
+    # falls by about sqrt(0.02 / (2 * 0.5)) = 0.14 (first-order filter of a 50 Hz sequence).
+    noise = np.repeat(np.random.default_rng(0).normal(0.0, 0.1, 150), 20).astype(np.float32)
+    got = _filtered(itf, noise, np.zeros_like(noise))
+    assert 0.07 < got[1000:].std() / 0.1 < 0.25
+    # The fine entry reads the filter (and without the option, the measurement).
+    lp = itf.pack(make_scenario("random-faults").nominal, 1e-3)
+    from quad_ftc_gym.interface import S_ZFILTER, STATE_DIM, features
+
+    state = np.zeros((1, STATE_DIM))
+    state[0, S_ZFILTER] = 0.01
+    obs = np.zeros((1, D.OBS_DIM), dtype=np.float32)
+    obs[0, D.O_E] = 0.5
+    agent = np.zeros((1, itf.obs_dim), dtype=np.float32)
+    features(obs, np.zeros((1, itf.history, 4)), state, lp, np.zeros((1, D.INFO_DIM)), agent)
+    k = dict(itf.obs_layout())
+    start = sum(size for name, size in itf.obs_layout()[: [n for n, _ in itf.obs_layout()].index("fine_error")])
+    assert k["fine_error"] == 4 and agent[0, start] == pytest.approx(math.tanh(0.01 / 0.02))
+    assert agent[0, 0] == pytest.approx(0.5)  # the raw entry stays the measurement
+    with pytest.raises(ValueError, match=r"altitude_filter must be a time constant > 0 \[s\] or None, got 0.0"):
+        Interface(altitude_filter=0.0)

@@ -18,25 +18,32 @@ def test_the_bootstrap_interval_of_the_mean_is_the_binomials_quantiles():
     assert mean_ci([2.0]) == (2.0, 2.0)
 
 
-def test_the_pilots_table_reads_each_runs_validation_at_common_steps(tmp_path):
-    def run(name: str, steps: list[int], interface: str = "ctbr") -> Path:
+def test_the_pilots_table_reads_each_runs_validation_at_its_algorithms_steps(tmp_path):
+    def run(name: str, steps: list[int], interface: str = "ctbr", **cfg: str) -> Path:
         folder = tmp_path / name
         folder.mkdir()
         (folder / "config.json").write_text(json.dumps({"config": {"interface": interface, "episodes": "explore",
-                                                                   "seed": 0}}))  # fmt: skip
+                                                                   "seed": 0, **cfg}}))  # fmt: skip
         rows = ["step,wall_time,score,failures"] + [
             f"{s},{i},{10.0 / (i + 1)},{int(i == 0)}" for i, s in enumerate(steps)
         ]
         (folder / "evaluations.csv").write_text("\n".join(rows) + "\n")
         return folder
 
-    long = run("long", [0, 4_000_448, 8_000_896, 12_001_344, 24_002_688])
-    short = run("short", [0, 4_000_448, 8_000_896], interface="ctbr-iclip")
+    long = run("long", [0, 4_000_448, 8_000_896, 12_001_344, 24_002_688], algo="ppo")
+    short = run("short", [0, 4_000_448, 8_000_896], interface="ctbr-iclip", setting="realistic")
     killed = run("killed", [0, 1_000_448])
-    table = pilots_table([long, short, killed]).splitlines()
-    assert table[2] == "| `long` | ctbr | explore | learn | 0 | 5.00 (0) | 3.33 (0) | 2.50 (0) | 2.00 (0) |  |"
-    assert table[3] == "| `short` | ctbr-iclip | explore | learn | 0 | 5.00 (0) | 3.33 (0) |  |  |  |"
-    assert len(table) == 4  # a run stopped before 4M steps has no row
+    sac = run("sac", [0, 500_032, 1_000_064], algo="sac", hyperparams="agents/hyperparams/variants/sac-x.yml")
+    ppo, sac_table = pilots_table([long, short, killed, sac]).split("\n\n")
+    lines = ppo.splitlines()
+    assert lines[0].startswith("| PPO run | setting | interface | episodes | hyperparameters | seed | 4M | 8M |")
+    assert (
+        lines[2] == "| `long` | digital | ctbr | explore | learn | 0 | 5.00 (0) | 3.33 (0) | 2.50 (0) | 2.00 (0) |  |"
+    )
+    assert lines[3] == "| `short` | realistic | ctbr-iclip | explore | learn | 0 | 5.00 (0) | 3.33 (0) |  |  |  |"
+    assert len(lines) == 4  # a run stopped before 4M steps has no row
+    assert sac_table.splitlines()[0].endswith("| seed | 0.5M | 1M | 1.5M |")
+    assert sac_table.splitlines()[2] == "| `sac` | digital | ctbr | explore | sac-x | 0 | 5.00 (0) | 3.33 (0) |  |"
 
 
 def test_the_verdict_places_the_median_seed_among_the_fixed_controllers():

@@ -16,8 +16,8 @@ docs/from-scratch.md:
   bootstrap interval (10,000 resamples of the seeds; with 5 seeds a coarse one), the standard
   deviation;
 - ``learn_pilots`` (with ``--pilots``): the validation score of single-seed pilot runs at common
-  step counts beside the default recipe's seed 0: what each option changed, on validation
-  schedules only;
+  step counts of their algorithm, beside each recipe's seed 0: what each option changed, on
+  validation schedules only;
 - the figure ``docs/figures/learning_curves.png``: validation score (mean ITAE / PID's, lower is
   better) and failed validation episodes against agent steps and against wall time, the median
   over seeds as a line and their range as a band.
@@ -138,7 +138,11 @@ def mean_ci(values: Any, level: float = 0.95, resamples: int = 10_000, seed: int
     return float(lo), float(hi)
 
 
-PILOT_STEPS = (4_000_000, 8_000_000, 12_000_000, 24_000_000, 36_000_000)
+#: The step counts at which the pilots table reads each algorithm's validation score.
+PILOT_STEPS = {
+    "ppo": (4_000_000, 8_000_000, 12_000_000, 24_000_000, 36_000_000),
+    "sac": (500_000, 1_000_000, 1_500_000),
+}
 
 
 def _at(curve: dict[str, list[float]], step: int) -> str:
@@ -150,24 +154,34 @@ def _at(curve: dict[str, list[float]], step: int) -> str:
 
 
 def pilots_table(runs: list[Path]) -> str:
-    """Validation score (and failed episodes of 8) of each run at ``PILOT_STEPS``."""
-    lines = [
-        "| run | interface | episodes | hyperparameters | seed | "
-        + " | ".join(f"{s / 1e6:.0f}M" for s in PILOT_STEPS)
-        + " |",
-        "|---|---|---|---|--:|" + "--:|" * len(PILOT_STEPS),
-    ]
+    """Validation score (and failed episodes of 8) of each run at its algorithm's ``PILOT_STEPS``:
+    one table per algorithm, in ``PILOT_STEPS``' order."""
+    rows: dict[str, list[str]] = {algo: [] for algo in PILOT_STEPS}
     for run in runs:
         cfg = json.loads((run / "config.json").read_text())["config"]
+        algo = cfg.get("algo", "ppo")
         curve = _curve(run)
-        cells = [_at(curve, s) for s in PILOT_STEPS]
+        cells = [_at(curve, s) for s in PILOT_STEPS[algo]]
         if not any(cells):  # stopped before its first common step
             continue
         hp = Path(cfg.get("hyperparams") or "learn").stem  # the learning task's file unless a variant's
-        lines.append(
-            f"| `{run.name}` | {cfg['interface']} | {cfg['episodes']} | {hp} | {cfg['seed']} | {' | '.join(cells)} |"
+        rows[algo].append(
+            f"| `{run.name}` | {cfg.get('setting', 'digital')} | {cfg['interface']} | {cfg['episodes']} | {hp} | "
+            f"{cfg['seed']} | {' | '.join(cells)} |"
         )
-    return "\n".join(lines)
+    tables = []
+    for algo, lines in rows.items():
+        if lines:
+            steps = PILOT_STEPS[algo]
+            head = " | ".join(f"{s / 1e6:g}M" for s in steps)
+            tables.append(
+                f"| {algo.upper()} run | setting | interface | episodes | hyperparameters | seed | {head} |\n"
+                + "|---|---|---|---|---|--:|"
+                + "--:|" * len(steps)
+                + "\n"
+                + "\n".join(lines)
+            )
+    return "\n\n".join(tables)
 
 
 def _f(v: float) -> str:
@@ -344,8 +358,8 @@ def main(argv: list[str] | None = None) -> dict[str, str]:
     )
     blocks["learn_verdict"] = verdict(records, refs)
     if a.pilots is not None:
-        default = ("ppo", "ctbr", "explore", "digital")  # the recipe the pilots change one thing of
-        seed0 = [Path(r["path"]) for r in records if r.get("seed") == 0 and _recipe(r) == default]
+        # each pilot changes one thing of a recipe: every recipe's seed 0 is the reference row
+        seed0 = sorted(Path(r["path"]) for r in records if r.get("seed") == 0)
         pilots = sorted(s.parent for s in a.pilots.glob("*/evaluations.csv") if (s.parent / "config.json").is_file())
         blocks["learn_pilots"] = pilots_table(seed0 + pilots)
     for block in blocks.values():

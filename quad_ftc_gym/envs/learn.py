@@ -33,6 +33,7 @@ from quad_ftc_gym.envs.vector import sub_env_seeds
 from quad_ftc_gym.faults import FaultSchedule
 from quad_ftc_gym.interface import (
     L_FAILURE,
+    STATE_DIM,
     Episodes,
     Interface,
     _cost,
@@ -195,7 +196,7 @@ class LearnVectorEnv(VectorEnv):
         self._kernel = agent_step_parallel if self._sim.parallel else agent_step
         self._lp = self.interface.pack(scen.nominal, scen.control_dt)
         self._hist = np.zeros((self.num_envs, max(1, self.interface.history), 4))
-        self._integ = np.zeros((self.num_envs, 4))
+        self._integ = np.zeros((self.num_envs, STATE_DIM))
         self._act = np.zeros((self.num_envs, 4))
         dim = self.interface.obs_dim
         self._obs = np.zeros((self.num_envs, dim), dtype=np.float32)
