@@ -363,8 +363,11 @@ INTERFACES: dict[str, Interface] = {
         pull=(1.0, 0.4, 0.4, 1.0),
     ),
     "ctbr-real-filter": Interface(
-        fine=(0.02, 0.01, 0.01, 0.01), fine_rate=(0.2, 0.1, 0.1, 0.1), altitude_filter=0.5,
-        track=(0.35, 0.15, 0.15, 0.1), pull=(1.0, 0.4, 0.4, 1.0),
+        fine=(0.02, 0.01, 0.01, 0.01),
+        fine_rate=(0.2, 0.1, 0.1, 0.1),
+        altitude_filter=0.5,
+        track=(0.35, 0.15, 0.15, 0.1),
+        pull=(1.0, 0.4, 0.4, 1.0),
     ),
     "ctbr-fine2-pull": Interface(
         fine=(0.02, 0.01, 0.01, 0.01),
