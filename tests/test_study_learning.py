@@ -74,3 +74,22 @@ def test_the_channels_table_is_the_median_seeds_ratio_at_each_runs_best_step():
             record(2, 1_000_000, [9.0, 4.0, 0.5])]  # fmt: skip
     # altitude at each best: 2.0, 3.0, 4.0; roll: 0.5, 0.4, 2.5; yaw: 2.0, 1.0, 2.0
     assert channels_table(rows).splitlines()[2] == "| PPO | ctbr-fine2 | digital | 3 | 3.00 | 0.50 | 1.00 | 2.00 |"
+
+
+def test_a_recipe_is_told_apart_by_what_its_hyperparameters_change(tmp_path):
+    import yaml
+
+    from eval.studies.learning import _algorithm, hyperparams_change
+    from train.sweep import hyperparams_file
+
+    shipped = yaml.safe_load(hyperparams_file("sac", "none", "ctbr-fine2").read_text())
+    for name, change in (("plain", {}), ("nstep", {"n_steps": 8, "n_timesteps": 1.0e6})):
+        run = tmp_path / name
+        run.mkdir()
+        (run / "config.json").write_text(json.dumps({"config": {"algo": "sac", "interface": "ctbr-fine2"}}))
+        data = {key: {**entry, **change} for key, entry in shipped.items()}
+        (run / "hyperparams.yml").write_text(yaml.safe_dump(data))
+    assert hyperparams_change(tmp_path / "plain") == ""
+    assert hyperparams_change(tmp_path / "nstep") == "n_steps 8"  # the step count is the budget's, not a recipe's
+    assert _algorithm({"algo": "sac", "change": "n_steps 8"}) == "SAC (n_steps 8)"
+    assert _algorithm({"algo": "ppo", "change": ""}) == "PPO"

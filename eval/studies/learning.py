@@ -4,7 +4,7 @@
     python -m train.experiment --interface ctbr --algos sac --seeds 0 1 2 3 4 --out runs/learn
     python -m eval.studies.learning --training runs/learn --write-docs
 
-Evaluates the ``best`` checkpoint of every finished run on the learning task in ``--training``
+Evaluates the ``best`` checkpoint of every finished run on the learning task in the ``--training`` folders
 (runs with an ``interface`` in their config) on the benchmark tasks of its training setting
 (``heldout-faults-<setting>-v1``, ``paper-tracking-<setting>-v1``), and writes, into
 docs/from-scratch.md:
@@ -70,13 +70,30 @@ def _digest(run: Path, tasks: tuple[str, ...]) -> str:
     return h.hexdigest()
 
 
-def measure(training: Path, jobs: int = 0) -> list[dict[str, Any]]:
-    """Per finished run on the learning task: its training record and its test scores (from the
-    run's ``learning_eval.json`` when its digest still matches, evaluated and written otherwise)."""
-    runs = _learning_runs(training)
+def hyperparams_change(run: Path) -> str:
+    """What a run's hyperparameters change of its algorithm's learning-task file
+    (``agents/hyperparams/learn/<algo>.yml``, as it is now): ``""`` for none, else the changed
+    entries, ``"n_steps 8"``: a recipe is told apart by it (a sweep's overrides, a variant's file)."""
+    from agents.hyperparams import load_hyperparams
+    from train.sweep import hyperparams_file
+
+    cfg = json.loads((run / "config.json").read_text())["config"]
+    mine = load_hyperparams(cfg["algo"], run / "hyperparams.yml")
+    default = load_hyperparams(cfg["algo"], hyperparams_file(cfg["algo"], "none", cfg["interface"]))
+    keys = sorted((set(mine) | set(default)) - {"n_timesteps"})
+    return ", ".join(f"{k} {mine.get(k, 'unset')}" for k in keys if mine.get(k) != default.get(k))
+
+
+def measure(training: Path | list[Path], jobs: int = 0) -> list[dict[str, Any]]:
+    """Per finished run on the learning task (in ``training``, a folder or several): its training
+    record and its test scores (from the run's ``learning_eval.json`` when its digest still
+    matches, evaluated and written otherwise)."""
+    folders = [training] if isinstance(training, Path) else list(training)
+    runs = [run for folder in folders for run in _learning_runs(folder)]
     if not runs:
         raise SystemExit(
-            f"no finished runs on the learning task in {training} (python -m train.experiment --interface ...)"
+            f"no finished runs on the learning task in {', '.join(map(str, folders))} "
+            "(python -m train.experiment --interface ...)"
         )
     records = []
     for setting in sorted({json.loads((r / "config.json").read_text())["config"]["setting"] for r in runs}):
@@ -89,14 +106,15 @@ def measure(training: Path, jobs: int = 0) -> list[dict[str, Any]]:
             if kept.get("digest") == digests[r]:
                 cached[r] = kept["record"]
         todo = [r for r in mine if r not in cached]
-        fresh = dict(zip(todo, measure_runs(training, jobs, runs=todo, task_names=tasks))) if todo else {}
+        fresh = dict(zip(todo, measure_runs(folders[0], jobs, runs=todo, task_names=tasks))) if todo else {}
         for run in todo:
             (run / CACHE).write_text(json.dumps({"digest": digests[run], "record": fresh[run]}, indent=1))
         for run in mine:
             rec = dict(cached.get(run) or fresh[run])
             cfg = json.loads((run / "config.json").read_text())["config"]
             rec.update(interface=cfg["interface"], episodes=cfg["episodes"], setting=setting, tasks=list(tasks),
-                       seed=cfg["seed"], path=str(run))  # fmt: skip
+                       seed=cfg["seed"], path=str(run), run=f"{run.parent.name}/{run.name}",
+                       change=hyperparams_change(run))  # fmt: skip
             rec["curve"] = _curve(run)
             records.append(rec)
     return records
@@ -125,7 +143,7 @@ def channels_table(records: list[dict[str, Any]]) -> str:
         for key in CHANNEL_KEYS:
             at_best = [r["curve"][key][_best_index(r)] for r in rs if key in r["curve"] and _best_index(r) >= 0]
             cells.append(f"{np.median(at_best):.2f}" if len(at_best) == len(rs) else "")
-        lines.append(f"| {algo.upper()} | {iface} | {setting} | {len(rs)} | {' | '.join(cells)} |")
+        lines.append(f"| {algo} | {iface} | {setting} | {len(rs)} | {' | '.join(cells)} |")
     return "\n".join(lines)
 
 
@@ -209,9 +227,16 @@ def reference_scores(tasks: list[str], jobs: int = 0) -> dict[str, dict[str, flo
     return out
 
 
+def _algorithm(r: dict[str, Any]) -> str:
+    """A run's algorithm with what its hyperparameters change of the learning task's file:
+    ``SAC``, ``SAC (n_steps 8)``."""
+    return r["algo"].upper() + (f" ({r['change']})" if r.get("change") else "")
+
+
 def _recipe(r: dict[str, Any]) -> tuple[str, str, str, str]:
-    """A run's recipe: algorithm, interface, training episodes and setting."""
-    return r["algo"], r["interface"], r["episodes"], r["setting"]
+    """A run's recipe: algorithm (with its hyperparameters' changes), interface, training
+    episodes and setting."""
+    return _algorithm(r), r["interface"], r["episodes"], r["setting"]
 
 
 def _by_recipe(records: list[dict[str, Any]]) -> dict[tuple[str, str, str, str], list[dict[str, Any]]]:
@@ -248,7 +273,7 @@ def verdict(records: list[dict[str, Any]], refs: dict[str, dict[str, float]]) ->
             below = [f"{p.upper()} ({_f(v)})" for p, v in sorted(refs.get(task, {}).items(), key=lambda kv: kv[1])
                      if med <= v]  # fmt: skip
             lines.append(
-                f"- {algo.upper()} {iface} ({episodes}, {len(rs)} seed{'s' if len(rs) > 1 else ''}) on `{task}-v1`: "
+                f"- {algo} {iface} ({episodes}, {len(rs)} seed{'s' if len(rs) > 1 else ''}) on `{task}-v1`: "
                 f"the {'median ' if len(rs) > 1 else ''}seed scores "
                 f"{med:.3f} with {failed} of {episodes_all} episodes failed over all seeds; "
                 + (f"above {', '.join(beats)}" if beats else "above none of the fixed controllers")
@@ -288,7 +313,7 @@ def tables(records: list[dict[str, Any]]) -> dict[str, str]:
             ci = f" [{lo:.3f}, {hi:.3f}]" if len(rs) > 1 else ""
             sd = f"{s.std(ddof=1):.3f}" if len(rs) > 1 else ""
             summary.append(
-                f"| {algo.upper()} | {iface} | {episodes} | {setting} | {len(rs)} | {task}-v1 | "
+                f"| {algo} | {iface} | {episodes} | {setting} | {len(rs)} | {task}-v1 | "
                 f"{s[med]:.3f}, {f[med]}/{rs[med][task]['episodes']} | {s.mean():.3f}{ci} | {sd} | "
                 f"{f.sum()}/{total} | "
                 f"{np.mean([r['wall_time_s'] for r in rs]) / 60:.1f} min |"
@@ -309,7 +334,7 @@ def curves_figure(records: list[dict[str, Any]], path: Path = FIGURE) -> Path:
 
     groups: dict[str, list[dict[str, Any]]] = {}
     for r in records:
-        groups.setdefault(f"{r['algo'].upper()} {r['interface']} ({r['setting']})", []).append(r)
+        groups.setdefault(f"{_algorithm(r)} {r['interface']} ({r['setting']})", []).append(r)
     fig, axes = plt.subplots(2, 2, figsize=(11, 7), sharey="row")
     for label, rs in sorted(groups.items()):
         n = min(len(r["curve"]["step"]) for r in rs)
@@ -339,7 +364,8 @@ def curves_figure(records: list[dict[str, Any]], path: Path = FIGURE) -> Path:
 def main(argv: list[str] | None = None) -> dict[str, str]:
     p = argparse.ArgumentParser(prog="python -m eval.studies.learning", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)  # fmt: skip
-    p.add_argument("--training", type=Path, default=Path("runs/learn"), help="folder of the training runs")
+    p.add_argument("--training", type=Path, nargs="+", default=[Path("runs/learn")],
+                   help="folders of the training runs (a sweep's folder too)")  # fmt: skip
     p.add_argument("--jobs", type=int, default=0)
     p.add_argument("--write-docs", action="store_true", help="write the tables and the figure into docs/")
     p.add_argument("--save", type=Path, default=None, help="also write the measured records as JSON")
