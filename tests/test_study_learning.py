@@ -42,8 +42,8 @@ def test_the_pilots_table_reads_each_runs_validation_at_its_algorithms_steps(tmp
     )
     assert lines[3] == "| `short` | realistic | ctbr-iclip | explore | learn | 0 | 5.00 (0) | 3.33 (0) |  |  |  |"
     assert len(lines) == 4  # a run stopped before 4M steps has no row
-    assert sac_table.splitlines()[0].endswith("| seed | 0.5M | 1M | 1.5M |")
-    assert sac_table.splitlines()[2] == "| `sac` | digital | ctbr | explore | sac-x | 0 | 5.00 (0) | 3.33 (0) |  |"
+    assert sac_table.splitlines()[0].endswith("| seed | 0.5M | 1M | 1.5M | 3M |")
+    assert sac_table.splitlines()[2] == "| `sac` | digital | ctbr | explore | sac-x | 0 | 5.00 (0) | 3.33 (0) |  |  |"
 
 
 def test_the_verdict_places_the_median_seed_among_the_fixed_controllers():
@@ -62,17 +62,12 @@ def test_the_verdict_places_the_median_seed_among_the_fixed_controllers():
     )
 
 
-def test_the_channels_table_is_the_median_seeds_ratio_at_each_runs_best_step():
-    def record(seed: int, best: int, z: list[float]) -> dict:
-        steps = [0.0, 1e6, 2e6]
-        curve = {"step": steps, "itae_z": z, "itae_phi": [9.0, 0.5 + seed, 0.4], "itae_theta": [1.0] * 3,
-                 "itae_psi": [3.0, 2.0, 1.0]}  # fmt: skip
+def test_the_channels_table_is_the_median_over_seeds_of_each_best_checkpoints_ratio():
+    def record(ratio: list[float]) -> dict:
         return {"algo": "ppo", "interface": "ctbr-fine2", "episodes": "explore", "setting": "digital",
-                "best_step": best, "curve": curve}  # fmt: skip
+                "itae_ratio": ratio}  # fmt: skip
 
-    rows = [record(0, 1_000_000, [9.0, 2.0, 1.0]), record(1, 2_000_000, [9.0, 5.0, 3.0]),
-            record(2, 1_000_000, [9.0, 4.0, 0.5])]  # fmt: skip
-    # altitude at each best: 2.0, 3.0, 4.0; roll: 0.5, 0.4, 2.5; yaw: 2.0, 1.0, 2.0
+    rows = [record([2.0, 0.5, 1.0, 2.0]), record([3.0, 0.4, 1.0, 1.0]), record([4.0, 2.5, 1.0, 2.0])]
     assert channels_table(rows).splitlines()[2] == "| PPO | ctbr-fine2 | digital | 3 | 3.00 | 0.50 | 1.00 | 2.00 |"
 
 

@@ -79,6 +79,9 @@ def test_from_scratch_has_full_authority_and_is_measured_against_pid(tmp_path):
     val = ckpt.meta["validation"]
     # (the live agent normalises with VecNormalize, the checkpoint with its saved statistics: 1e-9 apart)
     assert val["score"] == pytest.approx(float((agent["itae"] / pid["itae"]).mean()), rel=1e-6)
+    assert val["itae_ratio"] == pytest.approx((agent["itae"] / pid["itae"]).tolist(), rel=1e-6)  # per channel
+    best_row = [r for r in rows(run) if r["best"] == "True"][-1]
+    assert float(best_row["itae_z"]) == pytest.approx(agent["itae"][0], rel=1e-6)  # the csv: the ITAE itself
     assert val["survival"] == pytest.approx(agent["survival"], abs=0.01) and val["failures"] == agent["failures"]
     assert float(rows(run)[0]["survival_s"]) < 5.0  # a fresh agent commands hover and falls over
 

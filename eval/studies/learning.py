@@ -114,7 +114,8 @@ def measure(training: Path | list[Path], jobs: int = 0) -> list[dict[str, Any]]:
             cfg = json.loads((run / "config.json").read_text())["config"]
             rec.update(interface=cfg["interface"], episodes=cfg["episodes"], setting=setting, tasks=list(tasks),
                        seed=cfg["seed"], path=str(run), run=f"{run.parent.name}/{run.name}",
-                       change=hyperparams_change(run))  # fmt: skip
+                       change=hyperparams_change(run),
+                       itae_ratio=json.loads((run / "best" / "checkpoint.json").read_text())["validation"]["itae_ratio"])  # fmt: skip
             rec["curve"] = _curve(run)
             records.append(rec)
     return records
@@ -133,16 +134,16 @@ CHANNEL_KEYS = ("itae_z", "itae_phi", "itae_theta", "itae_psi")
 
 def channels_table(records: list[dict[str, Any]]) -> str:
     """Per recipe, the median over seeds of each channel's validation ITAE / PID's at the step
-    each run's ``best`` was picked: which channel holds a recipe back."""
+    each run's ``best`` was picked (``itae_ratio``, which ``python -m train`` records in the
+    checkpoint; ``evaluations.csv``'s ``itae_*`` are the ITAE itself): which channel holds a
+    recipe back."""
     lines = [
         "| algorithm | interface | setting | seeds | altitude | roll | pitch | yaw |",
         "|---|---|---|--:|--:|--:|--:|--:|",
     ]
     for (algo, iface, _, setting), rs in sorted(_by_recipe(records).items()):
-        cells = []
-        for key in CHANNEL_KEYS:
-            at_best = [r["curve"][key][_best_index(r)] for r in rs if key in r["curve"] and _best_index(r) >= 0]
-            cells.append(f"{np.median(at_best):.2f}" if len(at_best) == len(rs) else "")
+        ratios = np.array([r["itae_ratio"] for r in rs])
+        cells = [f"{v:.2f}" for v in np.median(ratios, axis=0)]
         lines.append(f"| {algo} | {iface} | {setting} | {len(rs)} | {' | '.join(cells)} |")
     return "\n".join(lines)
 
@@ -159,7 +160,7 @@ def mean_ci(values: Any, level: float = 0.95, resamples: int = 10_000, seed: int
 #: The step counts at which the pilots table reads each algorithm's validation score.
 PILOT_STEPS = {
     "ppo": (4_000_000, 8_000_000, 12_000_000, 24_000_000, 36_000_000),
-    "sac": (500_000, 1_000_000, 1_500_000),
+    "sac": (500_000, 1_000_000, 1_500_000, 3_000_000),
 }
 
 

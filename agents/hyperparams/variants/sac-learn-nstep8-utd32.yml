@@ -1,0 +1,20 @@
+# A variant of agents/hyperparams/learn/sac.yml, not the shipped protocol: 8-step critic targets
+# (as sac-learn-nstep8.yml) and half the gradient steps (2 per vector step of 64 envs: one update
+# per 32 transitions). SAC's time goes to its updates, so within the 30-minute limit this buys
+# about twice the agent steps; with 8-step targets each update carries more of the return.
+QuadAttitudeFaultLearn-v0:
+  n_envs: 64
+  n_timesteps: !!float 5e6
+  policy: 'MlpPolicy'
+  normalize: "{'norm_obs': True, 'norm_reward': True, 'gamma': 0.99}"
+  learning_rate: !!float 5e-4
+  buffer_size: 2000000
+  learning_starts: 20000
+  batch_size: 512
+  tau: 0.005
+  gamma: 0.99
+  train_freq: 1
+  gradient_steps: 2
+  n_steps: 8
+  ent_coef: 'auto'
+  policy_kwargs: "dict(log_std_init=-1.0, net_arch=[64, 64])"
