@@ -160,7 +160,7 @@ def mean_ci(values: Any, level: float = 0.95, resamples: int = 10_000, seed: int
 #: The step counts at which the pilots table reads each algorithm's validation score.
 PILOT_STEPS = {
     "ppo": (4_000_000, 8_000_000, 12_000_000, 24_000_000, 36_000_000),
-    "sac": (500_000, 1_000_000, 1_500_000, 3_000_000),
+    "sac": (500_000, 1_000_000, 1_500_000, 3_000_000, 6_000_000, 10_000_000),
 }
 
 
