@@ -43,7 +43,10 @@ def test_the_pilots_table_reads_each_runs_validation_at_its_algorithms_steps(tmp
     assert lines[3] == "| `short` | realistic | ctbr-iclip | explore | learn | 0 | 5.00 (0) | 3.33 (0) |  |  |  |"
     assert len(lines) == 4  # a run stopped before 4M steps has no row
     assert sac_table.splitlines()[0].endswith("| seed | 0.5M | 1M | 1.5M | 3M | 6M | 10M |")
-    assert sac_table.splitlines()[2] == "| `sac` | digital | ctbr | explore | sac-x | 0 | 5.00 (0) | 3.33 (0) |  |  |  |  |"
+    assert (
+        sac_table.splitlines()[2]
+        == "| `sac` | digital | ctbr | explore | sac-x | 0 | 5.00 (0) | 3.33 (0) |  |  |  |  |"
+    )
 
 
 def test_the_verdict_places_the_median_seed_among_the_fixed_controllers():
