@@ -116,7 +116,7 @@ def test_from_scratch_on_the_learning_task_trains_saves_and_evaluates_its_interf
     import eval.studies.learning as study
 
     first = study.measure(tmp_path)
-    assert (run / study.CACHE).is_file() and [r["run"] for r in first] == ["l"]
+    assert (run / study.CACHE).is_file() and [r["run"] for r in first] == [f"{tmp_path.name}/l"]  # folder/run
     with monkeypatch.context() as m:
         m.setattr(study, "measure_runs", lambda *a, **k: pytest.fail("a cached run was evaluated again"))
         assert study.measure(tmp_path) == first
