@@ -35,17 +35,19 @@ def test_the_pilots_table_reads_each_runs_validation_at_its_algorithms_steps(tmp
     killed = run("killed", [0, 1_000_448])
     sac = run("sac", [0, 500_032, 1_000_064], algo="sac", hyperparams="agents/hyperparams/variants/sac-x.yml")
     ppo, sac_table = pilots_table([long, short, killed, sac]).split("\n\n")
+    d = tmp_path.name  # rows name their run folder/run
     lines = ppo.splitlines()
     assert lines[0].startswith("| PPO run | setting | interface | episodes | hyperparameters | seed | 4M | 8M |")
     assert (
-        lines[2] == "| `long` | digital | ctbr | explore | learn | 0 | 5.00 (0) | 3.33 (0) | 2.50 (0) | 2.00 (0) |  |"
+        lines[2]
+        == f"| `{d}/long` | digital | ctbr | explore | learn | 0 | 5.00 (0) | 3.33 (0) | 2.50 (0) | 2.00 (0) |  |"
     )
-    assert lines[3] == "| `short` | realistic | ctbr-iclip | explore | learn | 0 | 5.00 (0) | 3.33 (0) |  |  |  |"
+    assert lines[3] == f"| `{d}/short` | realistic | ctbr-iclip | explore | learn | 0 | 5.00 (0) | 3.33 (0) |  |  |  |"
     assert len(lines) == 4  # a run stopped before 4M steps has no row
     assert sac_table.splitlines()[0].endswith("| seed | 0.5M | 1M | 1.5M | 3M | 6M | 10M |")
     assert (
         sac_table.splitlines()[2]
-        == "| `sac` | digital | ctbr | explore | sac-x | 0 | 5.00 (0) | 3.33 (0) |  |  |  |  |"
+        == f"| `{d}/sac` | digital | ctbr | explore | sac-x | 0 | 5.00 (0) | 3.33 (0) |  |  |  |  |"
     )
 
 

@@ -185,7 +185,7 @@ def pilots_table(runs: list[Path]) -> str:
             continue
         hp = Path(cfg.get("hyperparams") or "learn").stem  # the learning task's file unless a variant's
         rows[algo].append(
-            f"| `{run.name}` | {cfg.get('setting', 'digital')} | {cfg['interface']} | {cfg['episodes']} | {hp} | "
+            f"| `{run.parent.name}/{run.name}` | {cfg.get('setting', 'digital')} | {cfg['interface']} | {cfg['episodes']} | {hp} | "
             f"{cfg['seed']} | {' | '.join(cells)} |"
         )
     tables = []
