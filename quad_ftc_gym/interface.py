@@ -35,10 +35,10 @@ The observation (float32, no raw time; the layout is :meth:`Interface.obs_layout
 - the roll, pitch and yaw rate errors [rad/s], the reference's rates and accelerations (4 + 4:
   feedforward), and Omega_t / 1000 [krad/s] (the gyroscopic term);
 - with ``fine`` (``fine_rate``): ``tanh`` of the altitude and attitude errors (their rates) at
-  small scales: precision near the reference (with ``altitude_filter`` a time constant tau [s], the altitude entry's error is filtered:
-  ``e_f' = edot + (e - e_f) / tau`` on the measured error and its rate, every control step,
-  from the first measurement: a complementary filter that keeps the climb rate's bandwidth and
-  averages a barometer's noise over tau);
+  small scales: precision near the reference (with ``altitude_filter`` a time constant tau [s],
+  the altitude entry reads a filtered error, ``e_f' = edot + (e - e_f) / tau`` on the measured
+  error and its rate, every control step from the first measurement: a complementary filter
+  that keeps the climb rate's bandwidth and averages a barometer's noise over tau);
 - the integrals of the measured errors, saturated and scaled to [-1, 1] (``integral``);
 - the agent's last ``history`` actions, newest first (a hold of 0: hover at the start);
 - with ``privileged``: the fault state (sigma and xi per virtual channel), the disturbance and the
@@ -120,10 +120,10 @@ L_HISTORY, L_ATTITUDE, L_PRIVILEGED, L_DT, L_INTEGRAL, L_ICLIP, L_PULL, L_RATE_M
     _L[k] for k in ("history", "attitude", "privileged", "dt", "integral", "integral_clip", "pull", "rate_channels")
 )
 L_FINE, L_FINE_RATE, L_ZFILTER = _L["fine"], _L["fine_rate"], _L["altitude_filter"]
-#: The interface's state per env: the 4 error integrals, the filtered altitude error [m] and
-#: whether that filter has started (``Interface.altitude_filter``).
-STATE_DIM = 6
-S_ZFILTER, S_ZFILTER_ON = 4, 5
+#: The interface's state per env (``integ``): the 4 error integrals, the filtered altitude error
+#: [m] and whether that filter has started (``Interface.altitude_filter``).
+_S, STATE_DIM = _slots(("integral", 4), ("zfilter", 1), ("zfilter_on", 1))
+S_INTEGRAL, S_ZFILTER, S_ZFILTER_ON = _S["integral"], _S["zfilter"], _S["zfilter_on"]
 #: The tracking cost's second scale, in units of the first: half of each channel's weight is on
 #: errors near ``track_scale`` (precision), half on errors ten times larger (a pull back from afar).
 TAIL = 10.0
@@ -339,6 +339,9 @@ class Interface:
         return make_interface(dict(d))
 
 
+#: ``ctbr-fine2``'s fine entries, and the realistic recipes' altitude weight and linear pull.
+_FINE2: dict[str, Any] = {"fine": (0.02, 0.01, 0.01, 0.01), "fine_rate": (0.1, 0.1, 0.1, 0.1)}
+_PULL_Z: dict[str, Any] = {"track": (0.35, 0.15, 0.15, 0.1), "pull": (1.0, 0.4, 0.4, 1.0)}
 #: Named interfaces (``python -m train --interface NAME``).
 INTERFACES: dict[str, Interface] = {
     "ctbr": Interface(),
@@ -351,34 +354,14 @@ INTERFACES: dict[str, Interface] = {
     # options tried on the default (the same table): the fine error entries, errors alone and
     # errors and their rates (ctbr-fine2: the recipe of docs/from-scratch.md's results) ...
     "ctbr-fine": Interface(fine=(0.01, 0.01, 0.01, 0.01)),
-    "ctbr-fine2": Interface(fine=(0.02, 0.01, 0.01, 0.01), fine_rate=(0.1, 0.1, 0.1, 0.1)),
+    "ctbr-fine2": Interface(**_FINE2),
     # for the realistic setting (a 0.1 m barometer): the fine altitude entries at 0.2 m, or at
     # 2 cm on a filtered altitude error, and an altitude weight and a linear pull that pay for
     # closing a large altitude error; the same reward on ctbr-fine2's observation
     # (docs/from-scratch.md, the pilots table)
-    "ctbr-real": Interface(
-        fine=(0.2, 0.01, 0.01, 0.01),
-        fine_rate=(0.2, 0.1, 0.1, 0.1),
-        track=(0.35, 0.15, 0.15, 0.1),
-        pull=(1.0, 0.4, 0.4, 1.0),
-    ),
-    "ctbr-real-filter": Interface(
-        fine=(0.02, 0.01, 0.01, 0.01),
-        fine_rate=(0.2, 0.1, 0.1, 0.1),
-        altitude_filter=0.5,
-        track=(0.35, 0.15, 0.15, 0.1),
-        pull=(1.0, 0.4, 0.4, 1.0),
-    ),
-    "ctbr-fine2-pull": Interface(
-        fine=(0.02, 0.01, 0.01, 0.01),
-        fine_rate=(0.1, 0.1, 0.1, 0.1),
-        track=(0.35, 0.15, 0.15, 0.1),
-        pull=(1.0, 0.4, 0.4, 1.0),
-    ),
-    # for SAC, whose deterministic policy chatters (its thrust flips sign every decision): the
-    # change of the action paid five times as much (weights then sum to 1)
-    "ctbr-fine2-smooth": Interface(fine=(0.02, 0.01, 0.01, 0.01), fine_rate=(0.1, 0.1, 0.1, 0.1), smooth=0.25),
-    "ctbr-smooth": Interface(smooth=0.25),
+    "ctbr-real": Interface(fine=(0.2, 0.01, 0.01, 0.01), fine_rate=(0.2, 0.1, 0.1, 0.1), **_PULL_Z),
+    "ctbr-real-filter": Interface(fine=_FINE2["fine"], fine_rate=(0.2, 0.1, 0.1, 0.1), altitude_filter=0.5, **_PULL_Z),
+    "ctbr-fine2-pull": Interface(**_FINE2, **_PULL_Z),
     # ... and a clipped integral, with a linear pull
     "ctbr-iclip": Interface(integral_clip=(0.1, 0.05, 0.05, 0.05)),
     "ctbr-iclip-pull": Interface(
@@ -578,7 +561,8 @@ def _integrate(obs, i, integ, lp):
             e = _error(obs, i, c)
             clip = lp[L_ICLIP + c]
             lim = lp[L_INTEGRAL + c]
-            integ[i, c] = min(lim, max(-lim, integ[i, c] + dt * min(clip, max(-clip, e))))
+            k = S_INTEGRAL + c
+            integ[i, k] = min(lim, max(-lim, integ[i, k] + dt * min(clip, max(-clip, e))))
 
 
 @kernel(inline="always")
@@ -628,7 +612,7 @@ def _features(obs, i, hist, integ, lp, info, out):
             k += 1
     if lp[L_INTEGRAL] > 0.0:
         for c in range(4):
-            out[i, k] = integ[i, c] / lp[L_INTEGRAL + c]
+            out[i, k] = integ[i, S_INTEGRAL + c] / lp[L_INTEGRAL + c]
             k += 1
     for h in range(int(lp[L_HISTORY])):
         for c in range(4):

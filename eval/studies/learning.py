@@ -4,10 +4,10 @@
     python -m train.experiment --interface ctbr --algos sac --seeds 0 1 2 3 4 --out runs/learn
     python -m eval.studies.learning --training runs/learn --write-docs
 
-Evaluates the ``best`` checkpoint of every finished run on the learning task in the ``--training`` folders
-(runs with an ``interface`` in their config) on the benchmark tasks of its training setting
-(``heldout-faults-<setting>-v1``, ``paper-tracking-<setting>-v1``), and writes, into
-docs/from-scratch.md:
+Evaluates the ``best`` checkpoint of every finished run on the learning task in the
+``--training`` folders (runs with an ``interface`` in their config) on the benchmark tasks of
+its training setting (``heldout-faults-<setting>-v1``, ``paper-tracking-<setting>-v1``), and
+writes, into docs/from-scratch.md:
 
 - ``learn_runs``: per run, its training (agent steps, wall time, agent steps/s, the checkpoint
   picked by validation on schedules 900-907) and its test scores and failures;
@@ -124,12 +124,8 @@ def measure(training: Path | list[Path], jobs: int = 0) -> list[dict[str, Any]]:
 def _curve(run: Path) -> dict[str, list[float]]:
     with (run / "evaluations.csv").open(newline="") as f:
         rows = list(csv.DictReader(f))
-    keys = ("step", "wall_time", "score", "failures", *CHANNEL_KEYS)
+    keys = ("step", "wall_time", "score", "failures")
     return {key: [float(r[key]) for r in rows] for key in keys if not rows or key in rows[0]}
-
-
-#: The validation's per-channel ITAE ratios (``evaluations.csv``), z, phi, theta, psi.
-CHANNEL_KEYS = ("itae_z", "itae_phi", "itae_theta", "itae_psi")
 
 
 def channels_table(records: list[dict[str, Any]]) -> str:
